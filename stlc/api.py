@@ -1,0 +1,47 @@
+"""The Python API: thin functions over the pipeline stages."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+from .errors import ModelError, SpecError
+from .spec import Signature, parse_spec as _parse_spec, read_spec_text
+from .spec import ir
+from .spec.parse import parse_file
+
+
+def parse_spec(text_or_path: str | os.PathLike, signature: Signature | None = None) -> ir.Spec:
+    """Parse and resolve a spec.  With ``signature=None``, names resolve against the model the
+    spec names in its ``model`` line (if any); a spec without a model line then accepts no free
+    names, and each one is an error listing what is known."""
+    if signature is not None:
+        return _parse_spec(text_or_path, signature)
+    spec, _ = resolve_spec(text_or_path)
+    return spec
+
+
+def resolve_spec(text_or_path: str | os.PathLike, model: Any = None) -> tuple[ir.Spec, Any]:
+    """Parse a spec and resolve its names against ``model`` (a name, path or Model), or else
+    against the model named by the spec's own ``model`` line.  Returns (spec, model or None)."""
+    text, source = read_spec_text(text_or_path)
+    if model is None:
+        # the model line is read from the AST before resolution: the names depend on the model
+        for st in parse_file(text, source).statements:
+            if st.kind == "model_stmt":
+                try:
+                    model_obj = _load_model(st.name)
+                except ModelError as err:
+                    raise SpecError(err.message, span=st.name_span, hint=err.hint) from None
+                break
+        else:
+            return _parse_spec(text, None, source=source), None
+    else:
+        model_obj = _load_model(model)
+    return _parse_spec(text, model_obj.signature(), source=source), model_obj
+
+
+def _load_model(ref: Any):
+    from .model.registry import load_model
+
+    return load_model(ref)

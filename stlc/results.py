@@ -1,0 +1,195 @@
+"""Frozen result dataclasses and their JSON form (the stable public interface).
+
+Schema ``stlc.certificate/1``.  The key names below are public: fields may be added, never renamed.
+
+::
+
+    {"schema": "stlc.certificate/1",
+     "verdict": "certified" | "not_certified" | "unsound",
+     "delta": float | null,          # certified δᵀ (Theorem 3): min over conjuncts' certified values
+     "paper_delta": float | null,    # the paper's formulas with the paper's assumptions taken at face value
+     "unbounded": bool,              # every conjunct holds for every δ (delta is then null)
+     "reason": str | null,           # why not certified (null when certified)
+     "require": float | null,        # the bar (spec `require` line or --require)
+     "meets_requirement": bool | null,
+     "spec": str,                    # canonical spec text
+     "model": {...},                 # name, description, states, bounds, equations, controller, eigenvalues
+     "certified_set": {...},         # description of C_ψ = X₀ ∩ ⋂ C_ω (∩ invariance region)
+     "conjuncts": [ConjunctResult...],
+     "validation": {...} | null,     # Monte Carlo (trials, satisfied, min_robustness, violation_upper95,
+                                     #   left_domain, delta, disturbances, histogram, trajectories)
+     "falsification": {...} | null,  # delta_upper, cap, counterexample, evaluations, budget
+     "settings": {...},              # resolutions, dt, seed, options actually used
+     "timings": {stage: seconds},
+     "versions": {package: version},
+     "seed": int,
+     "kernel": {"sha256": str, "source": str},
+     "command": str | null}
+
+Each conjunct::
+
+    {"formula": str, "fragment": "delta0" | "delta1" | "monitor-only", "theorem": str | null,
+     "paper": float | null, "certified": float | null, "unbounded": bool, "reason": str | null,
+     "method": str | null,
+     "bounds": {"paper": .., "gronwall": .., "lognorm": .., "contraction": .., ...} | null,
+     "Delta": float | null, "L_f": float | null, "L_rho": float | null, "b": float | null,
+     "alpha": str | null, "delta0_by_gamma": [[gamma, value], ...] | null, "argmin": {state: value} | null,
+     "assumptions": [{"name": str, "status": "verified" | "assumed" | "violated", "detail": str}],
+     "details": {...}}
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any, Mapping
+
+SCHEMA = "stlc.certificate/1"
+VERDICTS = ("certified", "not_certified", "unsound")
+STATUSES = ("verified", "assumed", "violated")
+
+
+def _clean(x: Any) -> Any:
+    """JSON-safe: numpy scalars/arrays to Python, non-finite floats to None, tuples to lists."""
+    try:
+        import numpy as np
+    except ImportError:  # pragma: no cover
+        np = None
+    if np is not None:
+        if isinstance(x, np.ndarray):
+            return _clean(x.tolist())
+        if isinstance(x, np.generic):
+            x = x.item()
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, Mapping):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    return x
+
+
+@dataclass(frozen=True)
+class Assumption:
+    """One condition a proof needs, with how it was settled."""
+
+    name: str
+    status: str
+    detail: str
+
+    def __post_init__(self) -> None:
+        if self.status not in STATUSES:
+            raise ValueError(f"assumption status must be one of {STATUSES}, got {self.status!r}")
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "status": self.status, "detail": self.detail}
+
+
+@dataclass(frozen=True)
+class ConjunctResult:
+    formula: str
+    fragment: str
+    theorem: str | None = None
+    paper: float | None = None
+    certified: float | None = None
+    unbounded: bool = False
+    reason: str | None = None
+    method: str | None = None
+    bounds: Mapping[str, float | None] | None = None
+    Delta: float | None = None
+    L_f: float | None = None
+    L_rho: float | None = None
+    b: float | None = None
+    alpha: str | None = None
+    delta0_by_gamma: tuple[tuple[float, float | None], ...] | None = None
+    argmin: Mapping[str, float] | None = None
+    assumptions: tuple[Assumption, ...] = ()
+    details: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def violated(self) -> tuple[Assumption, ...]:
+        return tuple(a for a in self.assumptions if a.status == "violated")
+
+    def to_json(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["assumptions"] = [a.to_json() for a in self.assumptions]
+        return _clean(d)
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "ConjunctResult":
+        kw = {f.name: d[f.name] for f in fields(cls) if f.name in d}
+        kw["assumptions"] = tuple(Assumption(**a) for a in d.get("assumptions", []))
+        if kw.get("delta0_by_gamma") is not None:
+            kw["delta0_by_gamma"] = tuple(tuple(p) for p in kw["delta0_by_gamma"])
+        kw.setdefault("details", {})
+        return cls(**kw)
+
+
+@dataclass(frozen=True)
+class Certificate:
+    verdict: str
+    delta: float | None
+    paper_delta: float | None
+    spec: str
+    model: Mapping[str, Any]
+    certified_set: Mapping[str, Any]
+    conjuncts: tuple[ConjunctResult, ...]
+    unbounded: bool = False
+    reason: str | None = None
+    require: float | None = None
+    meets_requirement: bool | None = None
+    validation: Mapping[str, Any] | None = None
+    falsification: Mapping[str, Any] | None = None
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    timings: Mapping[str, float] = field(default_factory=dict)
+    versions: Mapping[str, str] = field(default_factory=dict)
+    seed: int = 0
+    kernel: Mapping[str, str] = field(default_factory=dict)
+    command: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.verdict not in VERDICTS:
+            raise ValueError(f"verdict must be one of {VERDICTS}, got {self.verdict!r}")
+
+    @property
+    def passed(self) -> bool:
+        """Certified, and the bar (if any) met: exit code 0."""
+        return self.verdict == "certified" and self.meets_requirement is not False
+
+    def replace(self, **changes: Any) -> "Certificate":
+        return replace(self, **changes)
+
+    def to_json(self) -> dict:
+        d: dict[str, Any] = {"schema": SCHEMA}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "conjuncts":
+                v = [c.to_json() for c in v]
+            d[f.name] = v
+        return _clean(d)
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "Certificate":
+        if d.get("schema") != SCHEMA:
+            raise ValueError(f"not a {SCHEMA} document (schema: {d.get('schema')!r})")
+        kw = {f.name: d[f.name] for f in fields(cls) if f.name in d}
+        kw["conjuncts"] = tuple(ConjunctResult.from_json(c) for c in d.get("conjuncts", []))
+        return cls(**kw)
+
+
+def clopper_pearson_upper(failures: int, trials: int, confidence: float = 0.95) -> float:
+    """One-sided Clopper–Pearson upper bound on a failure probability.
+
+    With k failures in n trials, p_upper solves P[Bin(n, p) ≤ k] = 1 − confidence, i.e.
+    p_upper = Beta⁻¹(confidence; k + 1, n − k); for k = n it is 1.
+    """
+    if trials <= 0:
+        return 1.0
+    if failures >= trials:
+        return 1.0
+    from scipy.stats import beta
+
+    return float(beta.ppf(confidence, failures + 1, trials - failures))
+
+
+__all__ = ["SCHEMA", "Assumption", "ConjunctResult", "Certificate", "clopper_pearson_upper", "asdict"]

@@ -1,0 +1,349 @@
+"""The frozen, normalised formula and expression IR.
+
+Expressions (arithmetic over resolved names)::
+
+    Num(value)                 a float constant (``pi`` is Num(math.pi))
+    Var(name)                  a state, input, parameter, trace column, or ``h`` in an alpha line
+    Neg(arg)                   unary minus; Neg(Num(c)) normalises to Num(-c)
+    BinOp(op, left, right)     op in + - * / ^
+    Call(fn, args)             fn in FUNCTIONS, arity checked on construction by the lowering
+
+Formulas::
+
+    TrueF(), FalseF()
+    Pred(expr, strict, name)   the predicate ``expr >= 0`` (``expr > 0`` when strict); ``lhs OP rhs``
+                               normalises to ``lhs - rhs >= 0`` for >=, > and ``rhs - lhs >= 0`` for <=, <.
+                               ``name`` is the spec's predicate name, or None for an inline comparison.
+    Not(arg)
+    And(args), Or(args)        n-ary, flattened, constants absorbed; ``a -> b`` is Or(Not(a), b)
+    Always(a, b, arg)          G[a,b]
+    Eventually(a, b, arg)      F[a,b]
+    Until(a, b, left, right)   left U[a,b] right
+
+Normalisation happens in the smart constructors :func:`mk_not`, :func:`mk_and`, :func:`mk_or`,
+:func:`mk_neg`, :func:`mk_implies`; every IR built through them is in normal form, so the
+canonical printer and the parser agree (``parse(print(ir)) == ir``).
+
+Spans are carried for diagnostics but never take part in equality.  Deep formulas are walked
+with an explicit stack (:func:`postorder`), never by recursion.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Iterator, Union
+
+from ..errors import Span
+
+#: function name -> (min arity, max arity or None for variadic)
+FUNCTIONS: dict[str, tuple[int, int | None]] = {
+    "norm": (1, None),
+    "abs": (1, 1),
+    "sqrt": (1, 1),
+    "exp": (1, 1),
+    "log": (1, 1),
+    "sin": (1, 1),
+    "cos": (1, 1),
+    "tan": (1, 1),
+    "tanh": (1, 1),
+    "atan2": (2, 2),
+    "min": (1, None),
+    "max": (1, None),
+}
+
+CONSTANTS: dict[str, float] = {"pi": math.pi}
+
+BINOPS = ("+", "-", "*", "/", "^")
+
+
+def _span() -> Span | None:
+    return field(default=None, compare=False, repr=False)  # type: ignore[return-value]
+
+
+# --------------------------------------------------------------------------- expressions
+
+
+@dataclass(frozen=True, slots=True)
+class Num:
+    value: float
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Var:
+    name: str
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Neg:
+    arg: "Expr"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class BinOp:
+    op: str
+    left: "Expr"
+    right: "Expr"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Call:
+    fn: str
+    args: tuple["Expr", ...]
+    span: Span | None = _span()
+
+
+Expr = Union[Num, Var, Neg, BinOp, Call]
+EXPR_TYPES = (Num, Var, Neg, BinOp, Call)
+
+
+def mk_neg(arg: Expr, span: Span | None = None) -> Expr:
+    """-arg, with Neg(Num(c)) folded to Num(-c) so that printed negative numbers parse back."""
+    if isinstance(arg, Num):
+        return Num(-arg.value, span or arg.span)
+    return Neg(arg, span)
+
+
+def expr_children(e: Expr) -> tuple[Expr, ...]:
+    if isinstance(e, Neg):
+        return (e.arg,)
+    if isinstance(e, BinOp):
+        return (e.left, e.right)
+    if isinstance(e, Call):
+        return e.args
+    return ()
+
+
+def free_names(e: Expr) -> tuple[str, ...]:
+    """Names used by an expression, in first-use order (explicit stack, no recursion)."""
+    seen: dict[str, None] = {}
+    stack = [e]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, Var):
+            seen.setdefault(node.name, None)
+        else:
+            stack.extend(reversed(expr_children(node)))
+    return tuple(seen)
+
+
+# --------------------------------------------------------------------------- formulas
+
+
+@dataclass(frozen=True, slots=True)
+class TrueF:
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class FalseF:
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Pred:
+    """``expr >= 0`` (or ``expr > 0`` when ``strict``); robustness is ``expr`` either way."""
+
+    expr: Expr
+    strict: bool = False
+    name: str | None = None
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Not:
+    arg: "Formula"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class And:
+    args: tuple["Formula", ...]
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Or:
+    args: tuple["Formula", ...]
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Always:
+    a: float
+    b: float
+    arg: "Formula"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Eventually:
+    a: float
+    b: float
+    arg: "Formula"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Until:
+    a: float
+    b: float
+    left: "Formula"
+    right: "Formula"
+    span: Span | None = _span()
+
+
+Formula = Union[TrueF, FalseF, Pred, Not, And, Or, Always, Eventually, Until]
+FORMULA_TYPES = (TrueF, FalseF, Pred, Not, And, Or, Always, Eventually, Until)
+TEMPORAL_TYPES = (Always, Eventually, Until)
+
+
+def mk_not(arg: Formula, span: Span | None = None) -> Formula:
+    """¬arg with ¬¬φ = φ, ¬true = false, ¬false = true."""
+    if isinstance(arg, Not):
+        return arg.arg
+    if isinstance(arg, TrueF):
+        return FalseF(span or arg.span)
+    if isinstance(arg, FalseF):
+        return TrueF(span or arg.span)
+    return Not(arg, span)
+
+
+def _mk_nary(cls, unit, absorb, args, span):
+    flat: list[Formula] = []
+    for a in args:
+        if isinstance(a, cls):
+            flat.extend(a.args)
+        else:
+            flat.append(a)
+    if any(isinstance(a, absorb) for a in flat):
+        return absorb(span)
+    flat = [a for a in flat if not isinstance(a, unit)]
+    if not flat:
+        return unit(span)
+    if len(flat) == 1:
+        return flat[0]
+    return cls(tuple(flat), span)
+
+
+def mk_and(args, span: Span | None = None) -> Formula:
+    """n-ary ∧: flattened, ``true`` dropped, ``false`` absorbing, one argument returned as is."""
+    return _mk_nary(And, TrueF, FalseF, args, span)
+
+
+def mk_or(args, span: Span | None = None) -> Formula:
+    """n-ary ∨: flattened, ``false`` dropped, ``true`` absorbing."""
+    return _mk_nary(Or, FalseF, TrueF, args, span)
+
+
+def mk_implies(left: Formula, right: Formula, span: Span | None = None) -> Formula:
+    """a → b is ¬a ∨ b."""
+    return mk_or([mk_not(left), right], span)
+
+
+def formula_children(f: Formula) -> tuple[Formula, ...]:
+    if isinstance(f, (Not, Always, Eventually)):
+        return (f.arg,)
+    if isinstance(f, (And, Or)):
+        return f.args
+    if isinstance(f, Until):
+        return (f.left, f.right)
+    return ()
+
+
+def postorder(f: Formula) -> Iterator[Formula]:
+    """Every node of ``f``, children before parents, with an explicit stack (no recursion).
+
+    Shared subtrees are visited once per occurrence.
+    """
+    stack: list[tuple[Formula, bool]] = [(f, False)]
+    while stack:
+        node, expanded = stack.pop()
+        if expanded:
+            yield node
+            continue
+        stack.append((node, True))
+        for child in reversed(formula_children(node)):
+            stack.append((child, False))
+
+
+def predicates(f: Formula) -> tuple[Pred, ...]:
+    """The distinct predicates of ``f`` in first-occurrence (left-to-right) order."""
+    out: list[Pred] = []
+    seen: set[int] = set()
+    stack = [f]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, Pred):
+            if id(node) not in seen and node not in out:
+                out.append(node)
+            seen.add(id(node))
+        else:
+            stack.extend(reversed(formula_children(node)))
+    return tuple(out)
+
+
+def horizon(f: Formula) -> float:
+    """How far into the future ``f`` looks from t = 0: hrz(G[a,b]φ) = b + hrz(φ), etc."""
+    memo: dict[int, float] = {}
+    for node in postorder(f):
+        kids = [memo[id(c)] for c in formula_children(node)]
+        if isinstance(node, (Always, Eventually, Until)):
+            memo[id(node)] = node.b + (max(kids) if kids else 0.0)
+        else:
+            memo[id(node)] = max(kids) if kids else 0.0
+    return memo[id(f)]
+
+
+# --------------------------------------------------------------------------- the whole spec
+
+
+@dataclass(frozen=True, slots=True)
+class Constraint:
+    """An initial-set constraint ``expr >= 0`` (strict or not), e.g. ``norm(x, v) <= 0.1``."""
+
+    expr: Expr
+    strict: bool = False
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Spec:
+    """One resolved task: the formula plus the statements around it.
+
+    ``predicates`` maps each named predicate (in definition order) to its Pred; ``alphas`` maps
+    a predicate name to its class-K expression in the variable ``h``, or the string ``"auto"``.
+    ``domain`` and ``initial_box`` map a state name to ``(lo, hi)``.  ``lipschitz`` is a
+    user-asserted constant (``assume lipschitz L``), ``invariant`` records ``assume
+    invariant``, ``require`` is the bar a pipeline demands of the certified δ, ``region`` is
+    the requested invariance region for δ⁰ (``None`` for the default order of checks).
+    """
+
+    formula: Formula
+    predicates: tuple[tuple[str, Pred], ...] = ()
+    alphas: tuple[tuple[str, Union[Expr, str]], ...] = ()
+    domain: tuple[tuple[str, tuple[float, float]], ...] = ()
+    initial_box: tuple[tuple[str, tuple[float, float]], ...] = ()
+    initial_constraints: tuple[Constraint, ...] = ()
+    lipschitz: float | None = None
+    invariant: bool = False
+    require: float | None = None
+    region: str | None = None
+    model: str | None = None
+    source: str = field(default="<string>", compare=False)
+
+    def predicate(self, name: str) -> Pred:
+        for n, p in self.predicates:
+            if n == name:
+                return p
+        raise KeyError(name)
+
+    def alpha_for(self, name: str) -> Union[Expr, str, None]:
+        for n, a in self.alphas:
+            if n == name:
+                return a
+        return None

@@ -1,0 +1,443 @@
+"""AST → IR: name resolution against a signature, interval checks, statement checks.
+
+A :class:`Signature` says which free names an expression may use and what they are (a model's
+states, inputs and parameters, or a trace's columns).  ``Signature.free()`` accepts any name;
+``signature=None`` accepts none, so every free name is an error that lists what is known.
+
+Resolution order for a name in an expression: ``let`` names (inlined, so the IR never contains
+them), then the signature, then the constant ``pi``.  In formula position a name must be a
+``predicate``.  All walks over expressions and formulas use explicit stacks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Iterable, Mapping
+
+from ..errors import Span, SpecError, did_you_mean
+from . import ir
+from .ast import File, Node, Stmt
+from .parse import number_value
+
+ARITH_KINDS = {"number", "name", "call", "neg", "pos", "add", "sub", "mul", "div", "pow"}
+CMP_KINDS = {"ge", "gt", "le", "lt"}
+FORMULA_KINDS = {"true", "false", "not_", "and_", "or_", "implies", "always", "eventually",
+                 "until"} | CMP_KINDS
+REGIONS = ("auto", "inside", "faces", "lyapunov")
+_FN_USAGE = {"atan2": "write atan2(y, x)", "norm": "write norm(a, b, ...) with at least one argument",
+             "min": "write min(a, b, ...)", "max": "write max(a, b, ...)"}
+_BINOP = {"add": "+", "sub": "-", "mul": "*", "div": "/", "pow": "^"}
+
+
+@dataclass(frozen=True)
+class Signature:
+    """The names an expression may use, each with its kind (``state``, ``input``,
+    ``parameter``, ``column``, ...).  ``free=True`` accepts any name (kind ``free``)."""
+
+    names: Mapping[str, str] = field(default_factory=dict)
+    free_names: bool = False
+
+    @classmethod
+    def free(cls) -> "Signature":
+        return cls({}, True)
+
+    @classmethod
+    def of(cls, kind: str, names: Iterable[str]) -> "Signature":
+        return cls({n: kind for n in names})
+
+    def kind(self, name: str) -> str | None:
+        if name in self.names:
+            return self.names[name]
+        return "free" if self.free_names else None
+
+    def states(self) -> tuple[str, ...]:
+        return tuple(n for n, k in self.names.items() if k == "state")
+
+
+def _strip_paren(node: Node) -> Node:
+    while node.kind == "paren":
+        node = node.children[0]
+    return node
+
+
+class _Lowerer:
+    def __init__(self, signature: Signature | None, source: str, text: str):
+        self.sig = signature if signature is not None else Signature()
+        self.source = source
+        self.text = text
+        self.lets: dict[str, ir.Expr] = {}
+        self.preds: dict[str, ir.Pred] = {}
+        self.pred_spans: dict[str, Span | None] = {}
+
+    # ------------------------------------------------------------------ helpers
+    def err(self, message: str, span: Span | None, hint: str | None = None) -> SpecError:
+        return SpecError(message, span=span, hint=hint)
+
+    def known_value_names(self) -> list[str]:
+        return list(self.lets) + list(self.sig.names) + list(ir.CONSTANTS)
+
+    # ------------------------------------------------------------------ expressions
+    def expr(self, node: Node, *, extra: Mapping[str, str] | None = None, what: str = "expression") -> ir.Expr:
+        """Lower an arithmetic AST node (explicit stack)."""
+        out: dict[int, ir.Expr] = {}
+        stack: list[tuple[Node, bool]] = [(node, False)]
+        while stack:
+            n, done = stack.pop()
+            if n.kind == "paren":
+                inner = n.children[0]
+                if done:
+                    out[id(n)] = out.pop(id(inner))
+                else:
+                    stack.append((n, True))
+                    stack.append((inner, False))
+                continue
+            if n.kind not in ARITH_KINDS:
+                raise self.err(f"expected an arithmetic {what} here, found a formula", n.span,
+                               "comparisons and logical operators (>=, &, |, !, G, F, U) give truth "
+                               "values; they cannot be used inside arithmetic")
+            if not done and n.children:
+                stack.append((n, True))
+                for ch in reversed(n.children):
+                    stack.append((ch, False))
+                continue
+            kids = [out.pop(id(ch)) for ch in n.children]
+            out[id(n)] = self._expr_node(n, kids, extra)
+        return out[id(node)]
+
+    def _expr_node(self, n: Node, kids: list[ir.Expr], extra: Mapping[str, str] | None) -> ir.Expr:
+        k = n.kind
+        if k == "number":
+            return ir.Num(number_value(n.value or "", n.span), n.span)
+        if k == "name":
+            name = n.value or ""
+            if extra is not None:
+                if name in extra:
+                    return ir.Var(name, n.span)
+                raise self.err(f"unknown name '{name}'", n.span, did_you_mean(name, extra))
+            if name in self.lets:
+                return self.lets[name]
+            if name in self.sig.names:
+                return ir.Var(name, n.span)
+            if name in ir.CONSTANTS:
+                return ir.Num(ir.CONSTANTS[name], n.span)
+            if self.sig.free_names:
+                return ir.Var(name, n.span)
+            if name in self.preds:
+                raise self.err(f"'{name}' is a predicate, not a value", n.span,
+                               "predicates are truth values; use its expression in a `let` to "
+                               "compute with it")
+            raise self.err(f"unknown name '{name}'", n.span, did_you_mean(name, self.known_value_names()))
+        if k == "neg":
+            return ir.mk_neg(kids[0], n.span)
+        if k == "pos":
+            return kids[0]
+        if k in _BINOP:
+            return ir.BinOp(_BINOP[k], kids[0], kids[1], n.span)
+        if k == "call":
+            fn = n.value or ""
+            if fn not in ir.FUNCTIONS:
+                raise self.err(f"unknown function '{fn}'", n.span, did_you_mean(fn, ir.FUNCTIONS, what="functions"))
+            lo, hi = ir.FUNCTIONS[fn]
+            if len(kids) < lo or (hi is not None and len(kids) > hi):
+                want = f"{lo}" if lo == hi else (f"at least {lo}" if hi is None else f"{lo} to {hi}")
+                raise self.err(f"{fn}() takes {want} argument{'s' if want != '1' else ''}, got {len(kids)}",
+                               n.span, _FN_USAGE.get(fn, f"write {fn}(x)"))
+            return ir.Call(fn, tuple(kids), n.span)
+        raise self.err(f"unsupported expression '{k}'", n.span)
+
+    def constant(self, node: Node, what: str) -> float:
+        """A constant arithmetic expression (no names), evaluated to a finite float."""
+        e = self.expr(node, extra={}, what=what)
+        try:
+            value = _eval_const(e)
+        except (ArithmeticError, ValueError):
+            value = math.nan
+        if not math.isfinite(value):
+            raise self.err(f"{what} is not a finite number", node.span)
+        return value
+
+    def comparison(self, node: Node, what: str) -> tuple[ir.Expr, bool]:
+        """``lhs OP rhs`` → (h, strict) with ``h >= 0`` (``> 0``) equivalent to the comparison."""
+        node = _strip_paren(node)
+        if node.kind not in CMP_KINDS:
+            raise self.err(f"{what} must be a comparison such as `x >= 0`", node.span,
+                           "write `lhs >= rhs`, `lhs > rhs`, `lhs <= rhs` or `lhs < rhs`")
+        lhs = self.expr(node.children[0])
+        rhs = self.expr(node.children[1])
+        if node.kind in ("ge", "gt"):
+            h = lhs if _is_zero(rhs) else ir.BinOp("-", lhs, rhs, node.span)
+        else:
+            h = rhs if _is_zero(lhs) else ir.BinOp("-", rhs, lhs, node.span)
+        return h, node.kind in ("gt", "lt")
+
+    # ------------------------------------------------------------------ formulas
+    def interval(self, node: Node, op: str) -> tuple[float, float]:
+        a = self.constant(node.children[0], "interval bound")
+        b = self.constant(node.children[1], "interval bound")
+        if a < 0:
+            raise self.err(f"{op} interval starts before 0: [{_fmt(a)}, {_fmt(b)}]", node.span,
+                           "interval bounds are times in seconds with 0 <= a <= b")
+        if b < a:
+            raise self.err(f"{op} interval is empty: [{_fmt(a)}, {_fmt(b)}] has b < a", node.span,
+                           "write [a, b] with a <= b")
+        return a, b
+
+    def formula(self, node: Node) -> ir.Formula:
+        out: dict[int, ir.Formula] = {}
+        stack: list[tuple[Node, bool]] = [(node, False)]
+        while stack:
+            n, done = stack.pop()
+            k = n.kind
+            if k == "paren":
+                inner = n.children[0]
+                if done:
+                    out[id(n)] = out.pop(id(inner))
+                else:
+                    stack.append((n, True))
+                    stack.append((inner, False))
+                continue
+            if k in CMP_KINDS:
+                h, strict = self.comparison(n, "predicate")
+                out[id(n)] = ir.Pred(h, strict, None, n.span)
+                continue
+            if k == "name":
+                out[id(n)] = self.pred_ref(n)
+                continue
+            if k in ARITH_KINDS:
+                raise self.err("expected a formula here, found an arithmetic expression", n.span,
+                               "compare it with a threshold, e.g. `... >= 0`, or name a predicate")
+            sub = [ch for ch in n.children if ch.kind != "range"]
+            if not done and sub:
+                stack.append((n, True))
+                for ch in reversed(sub):
+                    stack.append((ch, False))
+                continue
+            kids = [out.pop(id(ch)) for ch in sub]
+            out[id(n)] = self._formula_node(n, kids)
+        return out[id(node)]
+
+    def pred_ref(self, n: Node) -> ir.Formula:
+        name = n.value or ""
+        if name in self.preds:
+            return self.preds[name]
+        kind = self.sig.kind(name)
+        if name in self.lets or (kind is not None and kind != "free"):
+            what = "a let" if name in self.lets else f"a {kind}"
+            raise self.err(f"'{name}' is {what}, not a predicate", n.span,
+                           f"a formula needs a truth value: compare it, e.g. `{name} >= 0`, or "
+                           f"define `predicate p = {name} >= 0`")
+        raise self.err(f"unknown predicate '{name}'", n.span,
+                       did_you_mean(name, self.preds, what="predicates"))
+
+    def _formula_node(self, n: Node, kids: list[ir.Formula]) -> ir.Formula:
+        k = n.kind
+        if k == "true":
+            return ir.TrueF(n.span)
+        if k == "false":
+            return ir.FalseF(n.span)
+        if k == "not_":
+            return ir.mk_not(kids[0], n.span)
+        if k == "and_":
+            return ir.mk_and(kids, n.span)
+        if k == "or_":
+            return ir.mk_or(kids, n.span)
+        if k == "implies":
+            return ir.mk_implies(kids[0], kids[1], n.span)
+        rng = [ch for ch in n.children if ch.kind == "range"][0]
+        if k == "always":
+            a, b = self.interval(rng, "G")
+            return ir.Always(a, b, kids[0], n.span)
+        if k == "eventually":
+            a, b = self.interval(rng, "F")
+            return ir.Eventually(a, b, kids[0], n.span)
+        if k == "until":
+            a, b = self.interval(rng, "U")
+            return ir.Until(a, b, kids[0], kids[1], n.span)
+        raise self.err(f"unsupported formula '{k}'", n.span)
+
+    # ------------------------------------------------------------------ statements
+    def file(self, f: File) -> ir.Spec:
+        fields: dict[str, object] = {}
+        seen: dict[str, Span | None] = {}
+        alphas: list[tuple[Stmt, str]] = []
+        domain: dict[str, tuple[float, float]] = {}
+        initial_box: dict[str, tuple[float, float]] = {}
+        constraints: list[ir.Constraint] = []
+        spec_formula: ir.Formula | None = None
+        states_hint = self.sig.states()
+
+        def once(key: str, st: Stmt, hint: str) -> None:
+            if key in seen:
+                prev = seen[key]
+                at = f" (first at line {prev.line})" if prev else ""
+                raise self.err(f"duplicate `{key}` statement{at}", st.span, hint)
+            seen[key] = st.span
+
+        def fresh(name: str, st: Stmt) -> None:
+            if name in self.lets or name in self.preds:
+                raise self.err(f"'{name}' is already defined", st.name_span, "choose another name")
+            kind = self.sig.kind(name)
+            if kind not in (None, "free"):
+                raise self.err(f"'{name}' is already a {kind} of the model", st.name_span,
+                               "choose a name that is not a state, input, parameter or column")
+            if name in ir.CONSTANTS or name in ir.FUNCTIONS:
+                raise self.err(f"'{name}' is a built-in name", st.name_span, "choose another name")
+
+        def box_line(st: Stmt, target: dict, what: str) -> None:
+            name = st.name or ""
+            if states_hint and name not in states_hint:
+                raise self.err(f"{what} names '{name}', which is not a state", st.name_span,
+                               did_you_mean(name, states_hint, what="states"))
+            if not states_hint and self.sig.kind(name) is None:
+                raise self.err(f"{what} names '{name}', which is not a known state", st.name_span,
+                               did_you_mean(name, self.sig.names, what="names"))
+            if name in target:
+                raise self.err(f"duplicate {what} line for '{name}'", st.span, "one line per state")
+            rng = st.body[0]
+            lo = self.constant(rng.children[0], f"{what} bound")
+            hi = self.constant(rng.children[1], f"{what} bound")
+            if lo > hi:
+                raise self.err(f"{what} for '{name}' is empty: [{_fmt(lo)}, {_fmt(hi)}] has min > max",
+                               rng.span, "write [lo, hi] with lo <= hi")
+            target[name] = (lo, hi)
+
+        for st in f.statements:
+            k = st.kind
+            if k == "model_stmt":
+                once("model", st, "one model per spec; the CLI --model overrides it")
+                fields["model"] = st.name
+            elif k == "let_stmt":
+                fresh(st.name or "", st)
+                self.lets[st.name or ""] = self.expr(st.body[0], what="`let` value")
+            elif k == "predicate_stmt":
+                fresh(st.name or "", st)
+                h, strict = self.comparison(st.body[0], f"predicate '{st.name}'")
+                self.preds[st.name or ""] = ir.Pred(h, strict, st.name, st.span)
+                self.pred_spans[st.name or ""] = st.name_span
+            elif k == "alpha_stmt":
+                alphas.append((st, st.name or ""))
+            elif k == "domain_stmt":
+                box_line(st, domain, "domain")
+            elif k == "initial_box":
+                box_line(st, initial_box, "initial")
+            elif k == "initial_constraint":
+                h, strict = self.comparison(st.body[0], "an `initial` constraint")
+                constraints.append(ir.Constraint(h, strict, st.span))
+            elif k == "assume_lipschitz":
+                once("assume lipschitz", st, "state the constant once")
+                lip = self.constant(st.body[0], "Lipschitz constant")
+                if lip <= 0:
+                    raise self.err(f"a Lipschitz constant must be positive, got {_fmt(lip)}",
+                                   st.body[0].span, "write e.g. `assume lipschitz 1.0`")
+                fields["lipschitz"] = lip
+            elif k == "assume_invariant":
+                once("assume invariant", st, "state it once")
+                fields["invariant"] = True
+            elif k == "require_stmt":
+                once("require", st, "one requirement per spec; --require overrides it")
+                req = self.constant(st.body[0], "required delta")
+                if req < 0:
+                    raise self.err(f"a required delta must be >= 0, got {_fmt(req)}",
+                                   st.body[0].span, "write e.g. `require delta >= 0.01`")
+                fields["require"] = req
+            elif k == "region_stmt":
+                once("region", st, "choose one invariance region")
+                if st.name not in REGIONS:
+                    raise self.err(f"unknown region '{st.name}'", st.name_span,
+                                   did_you_mean(st.name or "", REGIONS, what="regions"))
+                fields["region"] = st.name
+            elif k == "spec_stmt":
+                once("spec", st, "exactly one spec line per file; join tasks with &")
+                spec_formula = self.formula(st.body[0])
+            else:  # pragma: no cover - grammar and lowering out of sync
+                raise self.err(f"unsupported statement '{k}'", st.span)
+
+        if spec_formula is None:
+            lines = f.text.splitlines() or [""]
+            span = Span(len(lines), 1, None, None, self.source, self.text)
+            raise self.err("the file has no `spec = ...` line", span,
+                           "add exactly one line such as `spec = G[0,2] mu1`")
+
+        alpha_items: list[tuple[str, ir.Expr | str]] = []
+        seen_alpha: set[str] = set()
+        for st, name in alphas:
+            if name not in self.preds:
+                raise self.err(f"alpha names '{name}', which is not a predicate", st.name_span,
+                               did_you_mean(name, self.preds, what="predicates"))
+            if name in seen_alpha:
+                raise self.err(f"duplicate alpha line for '{name}'", st.span, "one alpha per predicate")
+            seen_alpha.add(name)
+            body = _strip_paren(st.body[0])
+            if body.kind == "name" and body.value == "auto":
+                alpha_items.append((name, "auto"))
+            else:
+                alpha_items.append((name, self.expr(body, extra={"h": "alpha"}, what="alpha")))
+
+        return ir.Spec(
+            formula=spec_formula,
+            predicates=tuple(self.preds.items()),
+            alphas=tuple(alpha_items),
+            domain=tuple(domain.items()),
+            initial_box=tuple(initial_box.items()),
+            initial_constraints=tuple(constraints),
+            lipschitz=fields.get("lipschitz"),  # type: ignore[arg-type]
+            invariant=bool(fields.get("invariant", False)),
+            require=fields.get("require"),  # type: ignore[arg-type]
+            region=fields.get("region"),  # type: ignore[arg-type]
+            model=fields.get("model"),  # type: ignore[arg-type]
+            source=self.source,
+        )
+
+
+_CONST_FN = {
+    "abs": abs, "sqrt": math.sqrt, "exp": math.exp, "log": math.log, "sin": math.sin,
+    "cos": math.cos, "tan": math.tan, "tanh": math.tanh, "atan2": math.atan2,
+    "min": min, "max": max, "norm": lambda *a: math.sqrt(sum(v * v for v in a)),
+}
+
+
+def _eval_const(e: ir.Expr) -> float:
+    """Evaluate a name-free expression on floats (explicit stack)."""
+    out: dict[int, float] = {}
+    stack: list[tuple[ir.Expr, bool]] = [(e, False)]
+    while stack:
+        n, done = stack.pop()
+        kids = ir.expr_children(n)
+        if not done and kids:
+            stack.append((n, True))
+            stack.extend((c, False) for c in reversed(kids))
+            continue
+        vals = [out[id(c)] for c in kids]
+        if isinstance(n, ir.Num):
+            out[id(n)] = n.value
+        elif isinstance(n, ir.Neg):
+            out[id(n)] = -vals[0]
+        elif isinstance(n, ir.BinOp):
+            a, b = vals
+            out[id(n)] = {"+": a + b, "-": a - b, "*": a * b}.get(n.op) if n.op in "+-*" else (
+                a / b if n.op == "/" else float(a) ** b)
+            if isinstance(out[id(n)], complex):
+                raise ValueError("complex result")
+        elif isinstance(n, ir.Call):
+            out[id(n)] = float(_CONST_FN[n.fn](*vals))
+        else:
+            raise ValueError(f"name in a constant: {n}")
+    return float(out[id(e)])
+
+
+def _is_zero(e: ir.Expr) -> bool:
+    return isinstance(e, ir.Num) and e.value == 0.0
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def lower_file(f: File, signature: Signature | None) -> ir.Spec:
+    return _Lowerer(signature, f.source, f.text).file(f)
+
+
+def lower_expression(node: Node, names: Iterable[str] | None, source: str = "<string>") -> ir.Expr:
+    sig = Signature.free() if names is None else Signature.of("name", names)
+    return _Lowerer(sig, source, "").expr(node)

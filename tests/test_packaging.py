@@ -1,0 +1,87 @@
+"""Build a wheel, install it into a fresh venv, and run the CLI from outside the checkout.
+
+A data file that is not packaged (grammar, models, templates, examples) fails here, not for a user.
+The venv sees the outer site-packages for the third-party dependencies (so the test needs no
+network), but stlc itself comes only from the wheel, and the checkout is not on sys.path.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import venv
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.packaging
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    work = tmp_path_factory.mktemp("wheel")
+    src = work / "src"
+    # build from a copy, so the build never writes into the checkout
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", ".venv*", "__pycache__", ".hypothesis",
+                                                           "build", "dist", "*.egg-info"))
+    dist = work / "dist"
+    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(dist), str(src)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    (wheel,) = dist.glob("stlc-*.whl")
+    env_dir = work / "venv"
+    venv.EnvBuilder(with_pip=False, system_site_packages=True).create(env_dir)
+    py = env_dir / ("Scripts" if os.name == "nt" else "bin") / "python"
+    r = subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--quiet", str(wheel)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    run_dir = work / "elsewhere"
+    run_dir.mkdir()
+    return {"wheel": wheel, "python": py, "bin": py.parent, "cwd": run_dir}
+
+
+def _run(inst, *args):
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH",)}
+    return subprocess.run([str(inst["bin"] / "stlc"), *args], capture_output=True, text=True,
+                          cwd=inst["cwd"], env=env)
+
+
+def test_wheel_contains_data(installed):
+    names = zipfile.ZipFile(installed["wheel"]).namelist()
+    for needed in ["stlc/_data/grammar/stl.lark", "stlc/_data/examples/segway.stl", "stlc/py.typed"]:
+        assert needed in names, f"{needed} missing from the wheel"
+    assert any(n.startswith("stlc/_data/models/") and n.endswith(".yaml") for n in names)
+    meta = [n for n in names if n.endswith("METADATA")][0]
+    text = zipfile.ZipFile(installed["wheel"]).read(meta).decode()
+    for dep in ["lark", "numpy", "scipy", "sympy", "jinja2", "matplotlib", "pyyaml"]:
+        assert f"Requires-Dist: {dep}" in text, f"{dep} not declared"
+
+
+def test_installed_package_reads_packaged_data(installed):
+    code = ("import stlc, stlc._resources as r; print(stlc.__file__); print(r.origin())")
+    out = subprocess.run([str(installed["python"]), "-c", code], capture_output=True, text=True,
+                         cwd=installed["cwd"])
+    assert out.returncode == 0, out.stderr
+    path, origin = out.stdout.split()
+    assert str(installed["bin"].parent) in path, path
+    assert origin == "package"
+
+
+def test_installed_cli_parses_packaged_example(installed):
+    example = installed["cwd"] / "segway.stl"
+    shutil.copy(ROOT / "examples" / "segway.stl", example)
+    r = _run(installed, "parse", str(example))
+    assert r.returncode == 0, r.stderr
+    assert "F[0, 2] mu1" in r.stdout and "delta0" in r.stdout and "delta1" in r.stdout
+
+
+def test_installed_cli_reports_input_errors(installed):
+    bad = installed["cwd"] / "bad.stl"
+    bad.write_text("spec = G[0,1] (x >= \n")
+    r = _run(installed, "parse", str(bad))
+    assert r.returncode == 2
+    assert f"{bad}:1:" in r.stderr and "Traceback" not in r.stderr
