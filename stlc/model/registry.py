@@ -1,0 +1,279 @@
+"""Finding models: built-ins, YAML files, Python files and the ``stlc.models`` entry points.
+
+:func:`load_model` resolves, in this order:
+
+1. ``path/to/file.py:NAME`` — a Python model (loading a Python file runs it: the user's
+   explicit choice; a YAML model never runs code);
+2. a path ending in ``.yaml``/``.yml`` (or any existing file) — a YAML model;
+3. the name of a built-in model (``stlc models`` lists them), read from the packaged
+   ``models`` folder through :mod:`stlc._resources`;
+4. the name of an entry point in the group ``stlc.models``; it may load to a
+   :class:`~stlc.model.schema.Model`, a path to a YAML file, or a Python model object.
+
+A **Python model** is any object (or a dict, or a zero-argument factory/class returning one) with
+
+* ``states``: names, with ``bounds = [(lo, hi), ...]``; or ``[{name, min, max}, ...]``; or
+  ``[(name, lo, hi), ...]``;
+* ``f_cl(X)``: vectorised, ``(N, n) -> (N, n)``;
+* optionally ``jacobian(X)``: ``(N, n) -> (N, n, n)``; without it later stages use central
+  finite differences (``Model.jacobian_source == "finite-difference"``) and say so;
+* optionally ``name``, ``description``, ``source``, ``parameters``.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import math
+import os
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import _resources
+from ..errors import ModelError, did_you_mean
+from .schema import Controller, Model, State, load_yaml_model, model_from_text
+
+ENTRY_POINT_GROUP = "stlc.models"
+_PY_RE = re.compile(r"^(?P<path>.+\.py):(?P<name>[A-Za-z_][A-Za-z0-9_]*)$")
+
+
+def builtin_names() -> list[str]:
+    """Names of the packaged models (the ``models/*.yaml`` files)."""
+    return [n[: -len(".yaml")] for n in _resources.list_names("models", ".yaml")]
+
+
+def builtin_summaries() -> list[tuple[str, str]]:
+    """(name, description) of every built-in model, read without building controllers."""
+    import yaml
+
+    out = []
+    for n in builtin_names():
+        try:
+            data = yaml.safe_load(_resources.read_text("models", n + ".yaml")) or {}
+            desc = str(data.get("description", "")).strip() if isinstance(data, dict) else ""
+        except yaml.YAMLError:
+            desc = "(unreadable)"
+        out.append((n, desc))
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def load_builtin(name: str) -> Model:
+    """A packaged model by name (cached: models are immutable)."""
+    if name not in builtin_names():
+        raise ModelError(f"no built-in model named '{name}'", where=name,
+                         hint=did_you_mean(name, builtin_names(), what="built-in models"))
+    text = _resources.read_text("models", name + ".yaml")
+    return model_from_text(text, source=f"{name}.yaml", origin=f"builtin:{name}")
+
+
+def _entry_points() -> dict[str, Any]:
+    from importlib.metadata import entry_points
+
+    try:
+        eps = entry_points(group=ENTRY_POINT_GROUP)
+    except TypeError:  # pragma: no cover - Python < 3.10 API
+        eps = entry_points().get(ENTRY_POINT_GROUP, [])
+    return {ep.name: ep for ep in eps}
+
+
+def entry_point_names() -> list[str]:
+    return sorted(_entry_points())
+
+
+def load_model(name_or_path: str | os.PathLike | Model) -> Model:
+    """Resolve a model reference (see the module docstring).  Errors are :class:`ModelError`."""
+    if isinstance(name_or_path, Model):
+        return name_or_path
+    s = os.fspath(name_or_path)
+    m = _PY_RE.match(s)
+    if m:
+        return load_python_model(m.group("path"), m.group("name"))
+    if s.endswith(".py"):
+        raise ModelError(f"'{s}' is a Python file; name the model object inside it", where=s,
+                         hint=f"use '{s}:NAME', where NAME is the model object defined in the file")
+    if s.endswith((".yaml", ".yml")) or "/" in s or os.sep in s:
+        return load_yaml_model(s)
+    if s in builtin_names():
+        return load_builtin(s)
+    eps = _entry_points()
+    if s in eps:
+        return _from_entry_point(s, eps[s])
+    if Path(s).is_file():
+        return load_yaml_model(s)
+    raise ModelError(f"unknown model '{s}'", where=s,
+                     hint=did_you_mean(s, builtin_names() + sorted(eps), what="models")
+                     + "; or give a path to a .yaml file, or file.py:NAME")
+
+
+def _from_entry_point(name: str, ep) -> Model:
+    origin = f"entry-point:{name}"
+    try:
+        obj = ep.load()
+    except Exception as exc:  # noqa: BLE001 - user code: report, don't crash
+        raise ModelError(f"loading entry point '{name}' ({ep.value}) failed: {type(exc).__name__}: {exc}",
+                         where=origin) from None
+    if isinstance(obj, Model):
+        return obj
+    if isinstance(obj, (str, os.PathLike)):
+        return load_yaml_model(os.fspath(obj), origin=origin)
+    return python_model(obj, origin=origin)
+
+
+def load_python_model(path: str, name: str) -> Model:
+    """Import ``path`` (a .py file) and build a Python model from its attribute ``name``."""
+    origin = f"{path}:{name}"
+    p = Path(path)
+    if not p.is_file():
+        raise ModelError(f"Python model file '{path}' does not exist", where=origin,
+                         hint="check the path; it is relative to the current folder")
+    mod_name = f"_stlc_user_model_{abs(hash(str(p.resolve())))}"
+    spec = importlib.util.spec_from_file_location(mod_name, p)
+    if spec is None or spec.loader is None:
+        raise ModelError(f"cannot import '{path}' as a Python module", where=origin)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[mod_name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:  # noqa: BLE001 - user code: report, don't crash
+        sys.modules.pop(mod_name, None)
+        raise ModelError(f"importing '{path}' failed: {type(exc).__name__}: {exc}", where=origin,
+                         hint="run the file with python to see the full error") from None
+    if not hasattr(module, name):
+        public = [k for k in vars(module) if not k.startswith("_")]
+        raise ModelError(f"'{path}' defines no '{name}'", where=origin,
+                         hint=did_you_mean(name, public, what="names in the file"))
+    return python_model(getattr(module, name), origin=origin, default_name=name)
+
+
+def _get(obj: Any, key: str, default: Any = None) -> Any:
+    if isinstance(obj, dict):
+        return obj.get(key, default)
+    return getattr(obj, key, default)
+
+
+def _float(v: Any, where: str, what: str) -> float:
+    if isinstance(v, bool):
+        raise ModelError(f"{what}: expected a number, got {v!r}", where=where)
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ModelError(f"{what}: expected a number, got {v!r}", where=where) from None
+    if not math.isfinite(x):
+        raise ModelError(f"{what}: expected a finite number, got {v!r}", where=where)
+    return x
+
+
+def python_model(obj: Any, *, origin: str, default_name: str = "python_model") -> Model:
+    """Validate a Python model object (see the module docstring) and wrap it in a :class:`Model`."""
+    if not isinstance(obj, dict) and _get(obj, "f_cl") is None and callable(obj):
+        try:
+            obj = obj()
+        except Exception as exc:  # noqa: BLE001
+            raise ModelError(f"calling the model factory failed: {type(exc).__name__}: {exc}",
+                             where=origin) from None
+    f = _get(obj, "f_cl")
+    if not callable(f):
+        raise ModelError("f_cl: the Python model has no callable f_cl(X)", where=f"{origin}: f_cl",
+                         hint="define f_cl(X) mapping an (N, n) array of states to (N, n) derivatives")
+    raw_states = _get(obj, "states")
+    if raw_states is None:
+        raw_states = _get(obj, "state_names")
+    if raw_states is None or isinstance(raw_states, (str, bytes)):
+        raise ModelError("states: the Python model has no list of states", where=f"{origin}: states",
+                         hint="states = ['x', 'v'] with bounds = [(-1, 1), (-1, 1)], or [{name, min, max}]")
+    raw_states = list(raw_states)
+    bounds = _get(obj, "bounds")
+    states: list[State] = []
+    seen: set[str] = set()
+    for i, s in enumerate(raw_states):
+        w = f"{origin}: states[{i}]"
+        if isinstance(s, dict):
+            nm, lo, hi = s.get("name"), s.get("min"), s.get("max")
+        elif isinstance(s, (tuple, list)) and len(s) == 3:
+            nm, lo, hi = s
+        elif isinstance(s, str):
+            if bounds is None or len(bounds) != len(raw_states):
+                raise ModelError(f"bounds: expected one (lo, hi) pair per state ({len(raw_states)})",
+                                 where=f"{origin}: bounds")
+            nm = s
+            try:
+                lo, hi = bounds[i]
+            except (TypeError, ValueError):
+                raise ModelError(f"bounds[{i}]: expected a (lo, hi) pair, got {bounds[i]!r}",
+                                 where=f"{origin}: bounds[{i}]") from None
+        else:
+            raise ModelError(f"states[{i}]: expected a name, {{name, min, max}} or (name, lo, hi); got {s!r}",
+                             where=w)
+        if not isinstance(nm, str) or not nm.isidentifier():
+            raise ModelError(f"states[{i}].name: '{nm}' is not a valid name", where=w)
+        if nm in seen:
+            raise ModelError(f"states[{i}].name: '{nm}' appears twice", where=w)
+        seen.add(nm)
+        lo = _float(lo, w, f"states[{i}].min")
+        hi = _float(hi, w, f"states[{i}].max")
+        if not lo < hi:
+            raise ModelError(f"states[{i}].max: min ({lo:g}) must be smaller than max ({hi:g})", where=w)
+        states.append(State(nm, lo, hi))
+    if not states:
+        raise ModelError("states: the Python model has no states", where=f"{origin}: states")
+    params = _get(obj, "parameters") or {}
+    try:
+        params_t = tuple((str(k), _float(v, f"{origin}: parameters.{k}", f"parameters.{k}"))
+                         for k, v in dict(params).items())
+    except (TypeError, ValueError):
+        raise ModelError("parameters: expected a mapping name -> number", where=f"{origin}: parameters") from None
+    jac = _get(obj, "jacobian")
+    if jac is not None and not callable(jac):
+        raise ModelError("jacobian: expected a callable jacobian(X) or nothing", where=f"{origin}: jacobian")
+
+    _probe(f, jac, states, origin)
+    name = _get(obj, "name") or default_name
+    return Model(
+        name=str(name),
+        description=str(_get(obj, "description", "") or ""),
+        source=str(_get(obj, "source", "") or ""),
+        origin=origin,
+        states=tuple(states),
+        parameters=params_t,
+        controller=Controller("python", note="closed loop given as a Python callable"),
+        kind="python",
+        jacobian_source="user" if jac is not None else "finite-difference",
+        python=_PyCallables(f, jac),
+    )
+
+
+class _PyCallables:
+    """The user's f_cl and jacobian, nothing else (what :mod:`stlc.symbolic.emit` reads)."""
+
+    __slots__ = ("f_cl", "jacobian")
+
+    def __init__(self, f_cl, jacobian) -> None:
+        self.f_cl = f_cl
+        self.jacobian = jacobian
+
+
+def _probe(f, jac, states: list[State], origin: str) -> None:
+    """Call f_cl (and jacobian) on three points of the domain and check shapes and finiteness."""
+    lo = np.array([s.lo for s in states])
+    hi = np.array([s.hi for s in states])
+    X = np.stack([0.5 * (lo + hi), lo + 0.25 * (hi - lo), hi - 0.25 * (hi - lo)])
+    n = len(states)
+    for what, fn, shape in (("f_cl", f, (3, n)), ("jacobian", jac, (3, n, n))):
+        if fn is None:
+            continue
+        try:
+            Y = np.asarray(fn(X.copy()), dtype=float)
+        except Exception as exc:  # noqa: BLE001 - user code
+            raise ModelError(f"{what}: calling {what}(X) with X of shape {X.shape} failed: "
+                             f"{type(exc).__name__}: {exc}", where=f"{origin}: {what}",
+                             hint=f"{what} must be vectorised over the first axis") from None
+        if Y.shape != shape:
+            raise ModelError(f"{what}: returned shape {Y.shape} for X of shape {X.shape}; expected {shape}",
+                             where=f"{origin}: {what}", hint=f"{what} must be vectorised over the first axis")
+        if not np.all(np.isfinite(Y)):
+            raise ModelError(f"{what}: returned non-finite values inside the domain", where=f"{origin}: {what}")

@@ -1,0 +1,676 @@
+"""Model files (YAML) → :class:`Model`, with errors that name the file, the key path and the column.
+
+A model file describes the closed loop ``ẋ = f(x, sat(k(x)))``::
+
+    name: segway
+    description: ...
+    source: the paper or book the equations come from
+    states:     [{name: x, min: -1, max: 1}, ...]        # the domain X, one box per state
+    inputs:     [{name: u, min: -20, max: 20}]           # optional bounds saturate the controller
+    parameters: {g: 9.81}                                # usable in every expression
+    dynamics:   {x: "v", v: "...", ...}                  # one expression per state
+    controller: {type: lqr, Q: [...], R: [...], equilibrium: {...}}
+             or {type: linear, K: [[...]], equilibrium: {...}}
+             or {type: expression, <input>: "<expression in states and parameters>", ...}
+
+Loading never runs code: the text is read with ``yaml.safe_load`` (values) and
+``yaml.compose(..., Loader=yaml.SafeLoader)`` (node positions only, no object construction), and
+every expression is parsed by the spec grammar (:func:`stlc.spec.parse_expression`) into the IR.
+"""
+
+from __future__ import annotations
+
+import keyword
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ..errors import ModelError, Span, SpecError, did_you_mean
+from ..spec import ir
+
+TOP_KEYS = ("name", "description", "source", "states", "inputs", "parameters", "dynamics", "controller")
+CONTROLLER_TYPES = ("lqr", "linear", "expression")
+_NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_NUMBER_RE = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
+#: names an expression may not use for a state/input/parameter
+RESERVED = frozenset(ir.FUNCTIONS) | frozenset(ir.CONSTANTS) | {"h", "t"}
+#: tolerance for "f(x_eq, u_eq) = 0"
+EQUILIBRIUM_TOL = 1e-8
+
+
+# --------------------------------------------------------------------------- the model
+
+
+@dataclass(frozen=True, slots=True)
+class State:
+    """One state and its domain interval ``[lo, hi]``."""
+
+    name: str
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True, slots=True)
+class Input:
+    """One input; ``lo``/``hi`` (either may be None) saturate the controller's output."""
+
+    name: str
+    lo: float | None = None
+    hi: float | None = None
+
+    @property
+    def saturated(self) -> bool:
+        return self.lo is not None or self.hi is not None
+
+
+Matrix = tuple[tuple[float, ...], ...]
+
+
+def _mat(a: np.ndarray | None) -> Matrix | None:
+    if a is None:
+        return None
+    return tuple(tuple(float(v) for v in row) for row in np.atleast_2d(a))
+
+
+@dataclass(frozen=True, slots=True)
+class Controller:
+    """The feedback law and what was learned from linearising the closed loop.
+
+    ``type`` is ``lqr``, ``linear``, ``expression``, ``none`` (autonomous) or ``python``.
+    ``law`` is the unsaturated ``u_i = k_i(x)`` per input (IR in states and parameters).
+    ``A``/``B`` linearise the open loop at the equilibrium, ``A_cl`` the unsaturated closed
+    loop; ``eigenvalues`` are those of ``A_cl``; ``P`` is the Riccati matrix (``P_kind ==
+    "riccati"``) or a Lyapunov matrix with ``A_clᵀP + PA_cl = -I`` (``"lyapunov"``), or None.
+    """
+
+    type: str
+    law: tuple[tuple[str, ir.Expr], ...] = ()
+    K: Matrix | None = None
+    Q: Matrix | None = None
+    R: Matrix | None = None
+    equilibrium: tuple[tuple[str, float], ...] | None = None
+    A: Matrix | None = None
+    B: Matrix | None = None
+    A_cl: Matrix | None = None
+    eigenvalues: tuple[complex, ...] | None = None
+    P: Matrix | None = None
+    P_kind: str | None = None
+    note: str = ""
+
+    def matrix(self, name: str) -> np.ndarray | None:
+        """One of K, Q, R, A, B, A_cl, P as a float array (None when absent)."""
+        m = getattr(self, name)
+        return None if m is None else np.array(m, dtype=float)
+
+
+@dataclass(frozen=True)
+class Model:
+    """A closed-loop model ``ẋ = f_cl(x)`` on the box domain ``X = Π [lo_i, hi_i]``.
+
+    ``kind`` is ``"yaml"`` (symbolic dynamics and controller) or ``"python"`` (a user object
+    with a vectorised ``f_cl`` and maybe a ``jacobian``).  ``jacobian_source`` says where later
+    stages get ``Df_cl``: ``"symbolic"``, ``"user"`` or ``"finite-difference"``.
+    ``origin`` is where the model came from (``builtin:segway``, a path, ``file.py:NAME``,
+    ``entry-point:NAME``).
+    """
+
+    name: str
+    description: str
+    source: str
+    origin: str
+    states: tuple[State, ...]
+    inputs: tuple[Input, ...] = ()
+    parameters: tuple[tuple[str, float], ...] = ()
+    dynamics: tuple[tuple[str, ir.Expr], ...] = ()
+    controller: Controller = field(default_factory=lambda: Controller("none"))
+    kind: str = "yaml"
+    jacobian_source: str = "symbolic"
+    python: Any = field(default=None, compare=False, repr=False)
+
+    @property
+    def n(self) -> int:
+        return len(self.states)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.states)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(u.name for u in self.inputs)
+
+    @property
+    def parameter_values(self) -> dict[str, float]:
+        return dict(self.parameters)
+
+    @property
+    def lo(self) -> np.ndarray:
+        return np.array([s.lo for s in self.states], dtype=float)
+
+    @property
+    def hi(self) -> np.ndarray:
+        return np.array([s.hi for s in self.states], dtype=float)
+
+    @property
+    def saturated(self) -> bool:
+        return any(u.saturated for u in self.inputs)
+
+    def kinds(self) -> dict[str, str]:
+        """name → kind for every name an expression over this model may use."""
+        out = {s.name: "state" for s in self.states}
+        out.update({u.name: "input" for u in self.inputs})
+        out.update({p: "parameter" for p, _ in self.parameters})
+        return out
+
+    def signature(self):
+        """A :class:`stlc.spec.Signature` for parsing specs against this model."""
+        from ..spec import Signature
+
+        return Signature(self.kinds())
+
+
+# --------------------------------------------------------------------------- locations
+
+
+KeyPath = tuple[Any, ...]
+
+
+def format_path(path: KeyPath) -> str:
+    """``('states', 2, 'min')`` → ``states[2].min``."""
+    out = ""
+    for p in path:
+        if isinstance(p, int):
+            out += f"[{p}]"
+        else:
+            out += ("." if out else "") + str(p)
+    return out or "<top>"
+
+
+class _Marks:
+    """Positions of YAML nodes by key path, from ``yaml.compose`` (no object construction)."""
+
+    def __init__(self, text: str) -> None:
+        import yaml
+
+        self.pos: dict[KeyPath, tuple[int, int, str | None]] = {}
+        self.key_pos: dict[KeyPath, tuple[int, int]] = {}
+        try:
+            root = yaml.compose(text, Loader=yaml.SafeLoader)
+        except yaml.YAMLError:
+            return
+        if root is None:
+            return
+        stack: list[tuple[KeyPath, Any]] = [((), root)]
+        while stack:
+            path, node = stack.pop()
+            self.pos[path] = (node.start_mark.line + 1, node.start_mark.column + 1, getattr(node, "style", None))
+            if isinstance(node, yaml.MappingNode):
+                for k, v in node.value:
+                    key = k.value if isinstance(k, yaml.ScalarNode) else str(k.value)
+                    self.key_pos[path + (key,)] = (k.start_mark.line + 1, k.start_mark.column + 1)
+                    stack.append((path + (key,), v))
+            elif isinstance(node, yaml.SequenceNode):
+                for i, v in enumerate(node.value):
+                    stack.append((path + (i,), v))
+
+    def span(self, path: KeyPath, source: str, text: str) -> Span | None:
+        p = self.pos.get(path) or self.key_pos.get(path)
+        if p is None:
+            return None
+        return Span(p[0], p[1], source=source, text=text)
+
+
+class _Ctx:
+    def __init__(self, source: str, text: str) -> None:
+        self.source = source
+        self.text = text
+        self.marks = _Marks(text)
+
+    def error(self, path: KeyPath, message: str, hint: str | None = None, *, at_key: bool = False) -> ModelError:
+        kp = format_path(path)
+        span = None
+        if at_key and path in self.marks.key_pos:
+            line, col = self.marks.key_pos[path]
+            span = Span(line, col, source=self.source, text=self.text)
+        if span is None:
+            # the deepest ancestor we have a position for
+            for k in range(len(path), -1, -1):
+                span = self.marks.span(path[:k], self.source, self.text)
+                if span is not None:
+                    break
+        return ModelError(f"{kp}: {message}", span=span, hint=hint, where=f"{self.source}: {kp}")
+
+    def expr_origin(self, path: KeyPath) -> tuple[int, int]:
+        """1-based line and column where the expression text at ``path`` starts."""
+        p = self.marks.pos.get(path)
+        if p is None:
+            return 1, 1
+        line, col, style = p
+        if style in ('"', "'"):
+            return line, col + 1
+        if style in ("|", ">"):
+            return line + 1, 1
+        return line, col
+
+
+# --------------------------------------------------------------------------- value checks
+
+
+def _number(ctx: _Ctx, path: KeyPath, v: Any, what: str = "a number") -> float:
+    if isinstance(v, bool) or v is None:
+        raise ctx.error(path, f"expected {what}, got {_show(v)}")
+    if isinstance(v, (int, float)):
+        x = float(v)
+    elif isinstance(v, str) and _NUMBER_RE.match(v.strip()):
+        x = float(v)  # PyYAML reads 1e-3 (no dot) as a string; accept plain numerals
+    else:
+        raise ctx.error(path, f"expected {what}, got {_show(v)}",
+                        hint="write a plain number such as 1.5 or -0.4")
+    if not math.isfinite(x):
+        raise ctx.error(path, f"expected a finite number, got {_show(v)}")
+    return x
+
+
+def _show(v: Any) -> str:
+    if isinstance(v, str):
+        return repr(v if len(v) < 60 else v[:57] + "...")
+    if isinstance(v, (list, tuple)):
+        return "a list"
+    if isinstance(v, dict):
+        return "a mapping"
+    if v is None:
+        return "nothing (null)"
+    return repr(v)
+
+
+def _mapping(ctx: _Ctx, path: KeyPath, v: Any) -> Mapping:
+    if not isinstance(v, dict):
+        raise ctx.error(path, f"expected a mapping (key: value), got {_show(v)}")
+    return v
+
+
+def _list(ctx: _Ctx, path: KeyPath, v: Any) -> list:
+    if not isinstance(v, list):
+        raise ctx.error(path, f"expected a list, got {_show(v)}")
+    return v
+
+
+def _string(ctx: _Ctx, path: KeyPath, v: Any) -> str:
+    if not isinstance(v, str):
+        raise ctx.error(path, f"expected a string, got {_show(v)}")
+    return v
+
+
+def _check_keys(ctx: _Ctx, path: KeyPath, m: Mapping, allowed: Sequence[str], what: str) -> None:
+    for k in m:
+        if not isinstance(k, str) or k not in allowed:
+            raise ctx.error(path + (str(k),), f"unknown key '{k}' in {what}",
+                            hint=did_you_mean(str(k), allowed, what="keys"), at_key=True)
+
+
+def _name(ctx: _Ctx, path: KeyPath, v: Any, taken: Mapping[str, str]) -> str:
+    n = _string(ctx, path, v)
+    if not _NAME_RE.match(n):
+        raise ctx.error(path, f"'{n}' is not a valid name",
+                        hint="names are letters, digits and underscores, not starting with a digit")
+    if n in RESERVED or keyword.iskeyword(n):
+        raise ctx.error(path, f"'{n}' is reserved and cannot name a {path[0][:-1] if path else 'value'}",
+                        hint="reserved: " + ", ".join(sorted(RESERVED)))
+    if n in taken:
+        raise ctx.error(path, f"'{n}' is already used as a {taken[n]} name")
+    return n
+
+
+def _expression(ctx: _Ctx, path: KeyPath, v: Any, names: Sequence[str]) -> ir.Expr:
+    """Parse the expression at ``path`` with the spec grammar; errors carry file/line/column."""
+    if isinstance(v, bool) or v is None:
+        raise ctx.error(path, f"expected an expression, got {_show(v)}")
+    if isinstance(v, (int, float)):
+        if not math.isfinite(float(v)):
+            raise ctx.error(path, "expected a finite number")
+        return ir.Num(float(v))
+    if not isinstance(v, str):
+        raise ctx.error(path, f"expected an expression (a string), got {_show(v)}")
+    if not v.strip():
+        raise ctx.error(path, "the expression is empty")
+    from ..spec import parse_expression
+
+    line, col = ctx.expr_origin(path)
+    try:
+        return parse_expression(v, names=list(names), source=ctx.source, line=line, column=col)
+    except SpecError as exc:
+        span = exc.span.with_source(ctx.source, ctx.text) if exc.span is not None else None
+        raise ModelError(f"{format_path(path)}: {exc.message}", span=span, hint=exc.hint,
+                         where=f"{ctx.source}: {format_path(path)}") from None
+
+
+def _matrix(ctx: _Ctx, path: KeyPath, v: Any, rows: int, cols: int, *, diag_ok: bool) -> np.ndarray:
+    """A rows×cols matrix from a full nested list, or a diagonal list / scalar when ``diag_ok``."""
+    if diag_ok and not isinstance(v, list):
+        if rows != cols:
+            raise ctx.error(path, f"expected a {rows}×{cols} matrix")
+        return _number(ctx, path, v) * np.eye(rows)
+    lst = _list(ctx, path, v)
+    if diag_ok and all(not isinstance(r, list) for r in lst):
+        if rows != cols or len(lst) != rows:
+            raise ctx.error(path, f"expected {rows} diagonal entries (one per "
+                            f"{'state' if path[-1] == 'Q' else 'input'}), got {len(lst)}")
+        return np.diag([_number(ctx, path + (i,), r) for i, r in enumerate(lst)])
+    if len(lst) != rows:
+        raise ctx.error(path, f"expected {rows} rows, got {len(lst)}")
+    out = np.zeros((rows, cols))
+    for i, r in enumerate(lst):
+        row = _list(ctx, path + (i,), r)
+        if len(row) != cols:
+            raise ctx.error(path + (i,), f"expected {cols} columns, got {len(row)}")
+        for j, x in enumerate(row):
+            out[i, j] = _number(ctx, path + (i, j), x)
+    return out
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def load_yaml_model(path: str | Path, *, origin: str | None = None, text: str | None = None) -> Model:
+    """Read and validate a YAML model file.  Every problem is a :class:`ModelError`."""
+    source = str(path)
+    if text is None:
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ModelError(f"model file '{source}' does not exist", where=source) from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ModelError(f"cannot read model file '{source}': {exc}", where=source) from None
+    return model_from_text(text, source=source, origin=origin or source)
+
+
+def model_from_text(text: str, *, source: str = "<string>", origin: str | None = None) -> Model:
+    """Validate the YAML text of a model (see the module docstring for the schema)."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        span = Span(mark.line + 1, mark.column + 1, source=source, text=text) if mark else None
+        raise ModelError(f"invalid YAML: {problem}", span=span, where=source,
+                         hint="check indentation and quoting; expressions containing ':' or '#' need quotes") from None
+    ctx = _Ctx(source, text)
+    if not isinstance(data, dict):
+        raise ctx.error((), f"a model file is a mapping with keys {', '.join(TOP_KEYS)}; got {_show(data)}")
+    _check_keys(ctx, (), data, TOP_KEYS, "a model file")
+    for req in ("name", "states", "dynamics"):
+        if req not in data:
+            raise ctx.error((req,), f"missing required key '{req}'")
+
+    name = _string(ctx, ("name",), data["name"]).strip()
+    if not name:
+        raise ctx.error(("name",), "the model name is empty")
+    description = _string(ctx, ("description",), data.get("description", "") or "")
+    src = _string(ctx, ("source",), data.get("source", "") or "")
+
+    taken: dict[str, str] = {}
+    # states
+    states: list[State] = []
+    raw_states = _list(ctx, ("states",), data["states"])
+    if not raw_states:
+        raise ctx.error(("states",), "a model needs at least one state")
+    for i, s in enumerate(raw_states):
+        p = ("states", i)
+        s = _mapping(ctx, p, s)
+        _check_keys(ctx, p, s, ("name", "min", "max"), "a state")
+        for req in ("name", "min", "max"):
+            if req not in s:
+                raise ctx.error(p + (req,), f"missing required key '{req}'",
+                                hint="each state is {name: ..., min: ..., max: ...}: the domain X is a box")
+        n = _name(ctx, p + ("name",), s["name"], taken)
+        lo = _number(ctx, p + ("min",), s["min"])
+        hi = _number(ctx, p + ("max",), s["max"])
+        if not lo < hi:
+            raise ctx.error(p + ("max",), f"min ({lo:g}) must be smaller than max ({hi:g}) for state '{n}'")
+        taken[n] = "state"
+        states.append(State(n, lo, hi))
+
+    # inputs
+    inputs: list[Input] = []
+    raw_inputs = data.get("inputs", None) or []
+    for i, u in enumerate(_list(ctx, ("inputs",), raw_inputs)):
+        p = ("inputs", i)
+        u = _mapping(ctx, p, u)
+        _check_keys(ctx, p, u, ("name", "min", "max"), "an input")
+        if "name" not in u:
+            raise ctx.error(p + ("name",), "missing required key 'name'")
+        n = _name(ctx, p + ("name",), u["name"], taken)
+        lo = _number(ctx, p + ("min",), u["min"]) if u.get("min") is not None else None
+        hi = _number(ctx, p + ("max",), u["max"]) if u.get("max") is not None else None
+        if lo is not None and hi is not None and not lo < hi:
+            raise ctx.error(p + ("max",), f"min ({lo:g}) must be smaller than max ({hi:g}) for input '{n}'")
+        taken[n] = "input"
+        inputs.append(Input(n, lo, hi))
+
+    # parameters
+    params: list[tuple[str, float]] = []
+    raw_params = data.get("parameters", None) or {}
+    for k, v in _mapping(ctx, ("parameters",), raw_params).items():
+        p = ("parameters", str(k))
+        n = _name(ctx, p, k, taken) if isinstance(k, str) else _name(ctx, p, str(k), taken)
+        params.append((n, _number(ctx, p, v)))
+        taken[n] = "parameter"
+
+    state_names = [s.name for s in states]
+    input_names = [u.name for u in inputs]
+    param_names = [n for n, _ in params]
+
+    # dynamics
+    dyn_raw = _mapping(ctx, ("dynamics",), data["dynamics"])
+    for k in dyn_raw:
+        if k not in state_names:
+            raise ctx.error(("dynamics", str(k)), f"'{k}' is not a state",
+                            hint=did_you_mean(str(k), state_names, what="states"), at_key=True)
+    dynamics: list[tuple[str, ir.Expr]] = []
+    for sname in state_names:
+        if sname not in dyn_raw:
+            raise ctx.error(("dynamics", sname), f"missing the equation for state '{sname}'",
+                            hint=f"add '{sname}: <expression>' giving d{sname}/dt")
+        dynamics.append((sname, _expression(ctx, ("dynamics", sname), dyn_raw[sname],
+                                            state_names + input_names + param_names)))
+
+    controller = _controller(ctx, data.get("controller"), states, inputs, dict(params), dynamics)
+    return Model(
+        name=name,
+        description=description.strip(),
+        source=src.strip(),
+        origin=origin or source,
+        states=tuple(states),
+        inputs=tuple(inputs),
+        parameters=tuple(params),
+        dynamics=tuple(dynamics),
+        controller=controller,
+        kind="yaml",
+        jacobian_source="symbolic",
+    )
+
+
+def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
+                params: dict[str, float], dynamics: list[tuple[str, ir.Expr]]) -> Controller:
+    from . import controllers as C
+
+    state_names = [s.name for s in states]
+    input_names = [u.name for u in inputs]
+    if raw is None:
+        if inputs:
+            raise ctx.error(("controller",), "the model has inputs but no controller",
+                            hint="add 'controller: {type: lqr, Q: [...], R: [...]}' (or linear/expression)")
+        return _autonomous(ctx, states, params, dynamics)
+    raw = _mapping(ctx, ("controller",), raw)
+    if not inputs:
+        raise ctx.error(("controller",), "a controller needs inputs, and the model has none",
+                        hint="declare 'inputs:' or remove 'controller:' for an autonomous model")
+    if "type" not in raw:
+        raise ctx.error(("controller", "type"), "missing required key 'type'",
+                        hint="one of: " + ", ".join(CONTROLLER_TYPES))
+    ctype = raw["type"]
+    if ctype not in CONTROLLER_TYPES:
+        raise ctx.error(("controller", "type"), f"unknown controller type {_show(ctype)}",
+                        hint=did_you_mean(str(ctype), CONTROLLER_TYPES, what="controller types"))
+    if ctype == "lqr":
+        _check_keys(ctx, ("controller",), raw, ("type", "Q", "R", "equilibrium"), "an lqr controller")
+    elif ctype == "linear":
+        _check_keys(ctx, ("controller",), raw, ("type", "K", "equilibrium"), "a linear controller")
+    else:
+        _check_keys(ctx, ("controller",), raw, ["type", "equilibrium", *input_names],
+                    "an expression controller (one key per input)")
+
+    n, m = len(states), len(inputs)
+    eq_given = "equilibrium" in raw and raw["equilibrium"] is not None
+    eq = _equilibrium(ctx, raw.get("equilibrium"), state_names, input_names)
+    x_eq = np.array([eq.get(s, 0.0) for s in state_names])
+    where = f"{ctx.source}: controller"
+
+    if ctype == "expression":
+        law = []
+        for u in input_names:
+            if u not in raw:
+                raise ctx.error(("controller", u), f"missing the control law for input '{u}'",
+                                hint=f"add '{u}: <expression in the states and parameters>'")
+            law.append(_expression(ctx, ("controller", u), raw[u], state_names + list(params)))
+        law_t = tuple(law)
+        # u_eq: the law at x_eq, unless the file fixes it
+        from ..symbolic.expr import evaluate_at
+
+        u_law = evaluate_at(law_t, dict(zip(state_names, x_eq)), params)
+        u_eq = np.array([eq.get(u, u_law[i]) for i, u in enumerate(input_names)])
+    else:
+        u_eq = np.array([eq.get(u, 0.0) for u in input_names])
+
+    A, B = _linearise(ctx, dynamics, state_names, input_names, params, x_eq, u_eq)
+    fixed = _residual(dynamics, state_names, input_names, params, x_eq, u_eq)
+    equilibrium = tuple(zip(state_names, map(float, x_eq))) + tuple(zip(input_names, map(float, u_eq)))
+    is_fixed = bool(np.all(np.abs(fixed) <= EQUILIBRIUM_TOL * max(1.0, float(np.abs(x_eq).max(initial=0)))))
+    note = ""
+    if not is_fixed:
+        bad = ", ".join(f"d{s}/dt = {r:.3g}" for s, r in zip(state_names, fixed) if abs(r) > EQUILIBRIUM_TOL)
+        if ctype == "lqr" or eq_given:
+            raise ctx.error(("controller", "equilibrium"),
+                            f"the {'given' if eq_given else 'default (origin)'} equilibrium is not a fixed "
+                            f"point of the dynamics: {bad}",
+                            hint="give 'equilibrium: {state: value, input: value}' with f(x_eq, u_eq) = 0")
+        note = f"no equilibrium: the closed loop at the origin has {bad}"
+
+    Q = R = K = P = None
+    P_kind = None
+    if ctype == "lqr":
+        for req in ("Q", "R"):
+            if req not in raw:
+                raise ctx.error(("controller", req), f"missing required key '{req}'",
+                                hint=f"{req} is a diagonal list or a full matrix")
+        Q = _matrix(ctx, ("controller", "Q"), raw["Q"], n, n, diag_ok=True)
+        R = _matrix(ctx, ("controller", "R"), raw["R"], m, m, diag_ok=True)
+        K, P, _ = C.lqr(A, B, Q, R, where=where)
+        P_kind = "riccati"
+        law_t = C.linear_law(K, state_names, x_eq, u_eq)
+    elif ctype == "linear":
+        if "K" not in raw:
+            raise ctx.error(("controller", "K"), "missing required key 'K'",
+                            hint=f"K is a {m}×{n} matrix (one row per input): u = u_eq - K (x - x_eq)")
+        K = _matrix(ctx, ("controller", "K"), raw["K"] if m > 1 or _nested(raw["K"]) else [raw["K"]],
+                    m, n, diag_ok=False)
+        law_t = C.linear_law(K, state_names, x_eq, u_eq)
+
+    if ctype == "expression":
+        from ..symbolic.expr import jacobian_at
+
+        Kx = -jacobian_at(law_t, state_names, dict(zip(state_names, x_eq)), params) + 0.0
+    else:
+        Kx = K
+    A_cl = A - B @ Kx
+    eig = None
+    if is_fixed and np.all(np.isfinite(A_cl)):
+        eig = tuple(complex(v) for v in np.linalg.eigvals(A_cl))
+        if P is None:
+            P = C.lyapunov_P(A_cl)
+            P_kind = "lyapunov" if P is not None else None
+    sat = [u.name for u, v in zip(inputs, u_eq)
+           if (u.lo is not None and v <= u.lo) or (u.hi is not None and v >= u.hi)]
+    if sat and is_fixed:
+        note = (note + " " if note else "") + (
+            f"u_eq is at or beyond the saturation bound of {', '.join(sat)}: the eigenvalues are "
+            "those of the unsaturated law")
+    return Controller(
+        type=ctype,
+        law=tuple(zip(input_names, law_t)),
+        K=_mat(K) if K is not None else _mat(Kx) if ctype == "expression" and np.all(np.isfinite(Kx)) else None,
+        Q=_mat(Q),
+        R=_mat(R),
+        equilibrium=equilibrium if is_fixed else None,
+        A=_mat(A),
+        B=_mat(B),
+        A_cl=_mat(A_cl),
+        eigenvalues=eig,
+        P=_mat(P),
+        P_kind=P_kind,
+        note=note,
+    )
+
+
+def _nested(v: Any) -> bool:
+    return isinstance(v, list) and bool(v) and isinstance(v[0], list)
+
+
+def _autonomous(ctx, states, params, dynamics) -> Controller:
+    from . import controllers as C
+
+    names = [s.name for s in states]
+    x_eq = np.zeros(len(names))
+    A, _ = _linearise(ctx, dynamics, names, [], params, x_eq, np.zeros(0))
+    fixed = _residual(dynamics, names, [], params, x_eq, np.zeros(0))
+    if np.all(np.abs(fixed) <= EQUILIBRIUM_TOL) and np.all(np.isfinite(A)):
+        P = C.lyapunov_P(A)
+        return Controller("none", equilibrium=tuple((n, 0.0) for n in names), A=_mat(A), A_cl=_mat(A),
+                          eigenvalues=tuple(complex(v) for v in np.linalg.eigvals(A)),
+                          P=_mat(P), P_kind="lyapunov" if P is not None else None)
+    return Controller("none", A=_mat(A), note="the origin is not an equilibrium")
+
+
+def _equilibrium(ctx, raw, state_names, input_names) -> dict[str, float]:
+    if raw is None:
+        return {}
+    m = _mapping(ctx, ("controller", "equilibrium"), raw)
+    out: dict[str, float] = {}
+    for k, v in m.items():
+        p = ("controller", "equilibrium", str(k))
+        if k not in state_names and k not in input_names:
+            raise ctx.error(p, f"'{k}' is neither a state nor an input",
+                            hint=did_you_mean(str(k), list(state_names) + list(input_names)), at_key=True)
+        out[k] = _number(ctx, p, v)
+    return out
+
+
+def _linearise(ctx, dynamics, state_names, input_names, params, x_eq, u_eq):
+    from ..symbolic.expr import jacobian_at
+
+    exprs = [e for _, e in dynamics]
+    at = dict(zip(state_names, map(float, x_eq)))
+    at.update(zip(input_names, map(float, u_eq)))
+    J = jacobian_at(exprs, list(state_names) + list(input_names), at, params)
+    n = len(state_names)
+    A, B = J[:, :n], J[:, n:]
+    if not np.all(np.isfinite(J)):
+        bad = [state_names[i] for i in range(n) if not np.all(np.isfinite(J[i]))]
+        raise ctx.error(("dynamics", bad[0]),
+                        "the dynamics are not differentiable (or not finite) at the equilibrium",
+                        hint="choose another 'controller.equilibrium' or smooth the expression")
+    return A, B
+
+
+def _residual(dynamics, state_names, input_names, params, x_eq, u_eq) -> np.ndarray:
+    from ..symbolic.expr import evaluate_at
+
+    at = dict(zip(state_names, map(float, x_eq)))
+    at.update(zip(input_names, map(float, u_eq)))
+    return evaluate_at([e for _, e in dynamics], at, params)

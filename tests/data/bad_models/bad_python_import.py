@@ -1,0 +1,2 @@
+"""expect: importing"""
+raise RuntimeError("this model file fails on import")

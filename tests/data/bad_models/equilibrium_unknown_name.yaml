@@ -1,0 +1,13 @@
+# expect: controller.equilibrium.z: 'z' is neither a state nor an input
+name: equnknown
+states:
+  - {name: x, min: -1, max: 1}
+inputs:
+  - {name: u}
+dynamics:
+  x: "-x + u"
+controller:
+  type: lqr
+  Q: [1]
+  R: [1]
+  equilibrium: {z: 0}

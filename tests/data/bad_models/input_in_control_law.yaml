@@ -1,0 +1,11 @@
+# expect: controller.u: unknown name 'u'
+name: selfref
+states:
+  - {name: x, min: -1, max: 1}
+inputs:
+  - {name: u}
+dynamics:
+  x: u
+controller:
+  type: expression
+  u: "-x - u"

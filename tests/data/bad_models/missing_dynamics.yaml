@@ -1,0 +1,4 @@
+# expect: dynamics: missing required key
+name: no_dynamics
+states:
+  - {name: x, min: -1, max: 1}

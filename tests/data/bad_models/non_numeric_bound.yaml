@@ -1,0 +1,8 @@
+# expect: states[1].max: expected a number
+name: nonnumeric
+states:
+  - {name: x, min: -1, max: 1}
+  - {name: v, min: -1, max: one}
+dynamics:
+  x: v
+  v: -x

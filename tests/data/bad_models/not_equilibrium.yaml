@@ -1,0 +1,13 @@
+# expect: controller.equilibrium: the given equilibrium is not a fixed point
+name: noteq
+states:
+  - {name: x, min: -1, max: 1}
+inputs:
+  - {name: u}
+dynamics:
+  x: "-x + u"
+controller:
+  type: lqr
+  Q: [1]
+  R: [1]
+  equilibrium: {x: 0.5}

@@ -1,0 +1,6 @@
+# expect: states[0].name: 'sin' is reserved
+name: reserved
+states:
+  - {name: sin, min: -1, max: 1}
+dynamics:
+  sin: -sin

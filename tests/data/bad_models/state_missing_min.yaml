@@ -1,0 +1,6 @@
+# expect: states[0].min: missing required key 'min'
+name: nomin
+states:
+  - {name: x, max: 1}
+dynamics:
+  x: -x

@@ -1,0 +1,3 @@
+# expect: a model file is a mapping
+- name: list
+- states: []

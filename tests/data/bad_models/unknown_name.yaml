@@ -1,0 +1,8 @@
+# expect: dynamics.v: unknown name 'thta'
+name: typo
+states:
+  - {name: theta, min: -1, max: 1}
+  - {name: v, min: -1, max: 1}
+dynamics:
+  theta: v
+  v: "-sin(thta) - v"
