@@ -85,3 +85,26 @@ def test_installed_cli_reports_input_errors(installed):
     r = _run(installed, "parse", str(bad))
     assert r.returncode == 2
     assert f"{bad}:1:" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_installed_cli_monitors_packaged_trace(installed):
+    code = ("import stlc._resources as r; d = r.data_dir('examples'); "
+            "print(d.joinpath('segway.stl')); print(d.joinpath('traces').joinpath('segway_nominal.csv'))")
+    out = subprocess.run([str(installed["python"]), "-c", code], capture_output=True, text=True,
+                         cwd=installed["cwd"])
+    assert out.returncode == 0, out.stderr
+    spec, trace = out.stdout.split()
+    assert "_data" in spec  # read from the installed package, not the checkout
+    r = _run(installed, "monitor", spec, trace)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "satisfied" in r.stdout
+
+
+def test_installed_models_listing(installed):
+    r = _run(installed, "models")
+    assert r.returncode == 0, r.stderr
+    for name in ["segway", "single_integrator", "double_integrator", "inverted_pendulum", "segway_molnar"]:
+        assert name in r.stdout
+    r = _run(installed, "models", "show", "segway")
+    assert r.returncode == 0, r.stderr
+    assert "-13.8" in r.stdout  # the LQR gain

@@ -1,0 +1,181 @@
+"""Benchmark of the vectorised robustness (stlc.numerics.robustness), ratios measured in one run.
+
+    python -m benchmarks.bench_monitor            # from the repository root
+    python -m benchmarks.bench_monitor --quick    # smaller sizes, for a smoke run
+
+Cases, all with the nested formula (sampling step 10 ms, so windows of 100-500 samples)::
+
+    φ = G[0,5]( F[0,1] p0  |  p1 U[0,2] p0 )  &  F[0,3] G[0,1] p1
+
+1. one trace of 10⁵ samples; 2. one trace of 10⁶ samples; 3. a batch of 1000 traces × 2000.
+Baselines, timed on the same inputs in the same run:
+
+- the naive reference interpreter of ``tests/reference`` (per sample, straight from the
+  definitions) on a 200-sample prefix, and
+- RTAMT's discrete-time offline monitor (``pip install rtamt``), if it imports, with bounds in
+  seconds via ``set_sampling_period``.  It costs milliseconds per sample, so it is timed on two
+  traces of the batch and its per-sample time scaled to each case (marked ``RTAMT*``).  RTAMT's until is ``[t, t')`` (φ need not hold at t'),
+  ours is closed ``[t, t']``; ``φ U ψ`` (closed) equals ``φ U (φ ∧ ψ)`` (half-open), so RTAMT is
+  given that formula.  Values are asserted equal wherever both are finite.
+
+Predicate signals are smooth random waveforms from a seeded generator.  Times are the best of a
+few repeats.  Not part of the test suite.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+if str(ROOT / "tests") not in sys.path:
+    sys.path.insert(0, str(ROOT / "tests"))
+
+from stlc.numerics.robustness import robustness  # noqa: E402
+from stlc.spec import ir  # noqa: E402
+
+DT = 0.01
+P0 = ir.Pred(ir.Var("p0"), False, "p0")
+P1 = ir.Pred(ir.Var("p1"), False, "p1")
+FORMULA = ir.mk_and([
+    ir.Always(0, 5, ir.mk_or([ir.Eventually(0, 1, P0), ir.Until(0, 2, P1, P0)])),
+    ir.Eventually(0, 3, ir.Always(0, 1, P1)),
+])
+RTAMT_TEXT = ("(always[0,5]((eventually[0,1](p0)) or (p1 until[0,2] (p1 and p0)))) "
+              "and (eventually[0,3](always[0,1](p1)))")
+
+
+def waveforms(rng: np.random.Generator, batch: int, T: int) -> dict[ir.Pred, np.ndarray]:
+    """Sums of a few random sinusoids plus noise, (batch, T) per predicate."""
+    t = np.arange(T) * DT
+    out = {}
+    for p in (P0, P1):
+        freq = rng.uniform(0.05, 2.0, size=(batch, 3, 1))
+        phase = rng.uniform(0, 2 * np.pi, size=(batch, 3, 1))
+        x = np.sin(2 * np.pi * freq * t + phase).sum(axis=1) * 0.5 + 0.4
+        x += 0.05 * rng.standard_normal((batch, T))
+        out[p] = x if batch > 1 else x[0]
+    return out
+
+
+def best_of(fn, repeats: int) -> tuple[float, object]:
+    best, result = np.inf, None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, result
+
+
+def rtamt_monitor():
+    try:
+        import rtamt  # type: ignore[import-not-found]
+    except Exception:  # noqa: BLE001 - any import failure means "not available"
+        return None
+
+    def run(times: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        spec = rtamt.StlDiscreteTimeSpecification()
+        spec.declare_var("p0", "float")
+        spec.declare_var("p1", "float")
+        spec.set_sampling_period(int(round(DT * 1000)), "ms", 0.1)
+        spec.spec = RTAMT_TEXT
+        spec.parse()
+        out = spec.evaluate({"time": times.tolist(), "p0": p0.tolist(), "p1": p1.tolist()})
+        return np.array([v for _, v in out], dtype=np.float64)
+
+    return run
+
+
+def compare(ours: np.ndarray, theirs: np.ndarray, what: str) -> int:
+    """Assert equality where both are finite; return how many samples were compared."""
+    n = min(ours.size, theirs.size)
+    a, b = ours[:n], theirs[:n]
+    both = np.isfinite(a) & np.isfinite(b)
+    if not np.allclose(a[both], b[both], rtol=0, atol=1e-12):
+        k = int(np.flatnonzero(both & ~np.isclose(a, b, rtol=0, atol=1e-12))[0])
+        raise AssertionError(f"{what}: stlc {a[k]!r} != baseline {b[k]!r} at sample {k}")
+    return int(both.sum())
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="smaller sizes (a smoke run)")
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(20240611)
+    quick = args.quick
+    sizes = (10**4, 10**5) if quick else (10**5, 10**6)
+    batch = (100, 2000) if quick else (1000, 2000)
+    rows: list[tuple[str, str, float, str, float | None]] = []
+    checks: list[str] = []
+
+    from reference import robustness_ref as ref
+
+    rt = rtamt_monitor()
+
+    # naive reference on a prefix
+    n_ref = 200
+    sig = waveforms(rng, 1, n_ref)
+    times = np.arange(n_ref) * DT
+    t_fast, r_fast = best_of(lambda: robustness(FORMULA, times, sig), 5)
+    t_ref, r_ref = best_of(lambda: np.array(ref.signal(FORMULA, list(times), lambda p, j: sig[p][j])), 1)
+    checks.append(f"reference, {n_ref} samples: {compare(r_fast.signal[0], r_ref, 'reference')} samples equal")
+    rows.append((f"1 × {n_ref} (naive reference)", f"{n_ref}", t_fast, "naive ref", t_ref))
+
+    # RTAMT is O(T·W) in Python (about 7 ms per sample here), so it runs on two traces of the
+    # batch (2000 samples each, the very inputs stlc scores) and its time per sample is scaled
+    # to each case; it is linear in T for fixed windows.
+    B, T = batch
+    bsig = waveforms(rng, B, T)
+    btimes = np.arange(T) * DT
+    t_batch, r_batch = best_of(lambda: robustness(FORMULA, btimes, bsig), 2)
+    rt_per_sample = None
+    if rt is not None:
+        sub = 2
+        t0 = time.perf_counter()
+        for b in range(sub):
+            v_rt = rt(btimes, bsig[P0][b], bsig[P1][b])
+            n_eq = compare(r_batch.signal[b], v_rt, f"RTAMT on batch trace {b}")
+            checks.append(f"RTAMT, batch trace {b} ({T} samples): {n_eq} samples equal")
+        t_rt_sub = time.perf_counter() - t0
+        rt_per_sample = t_rt_sub / (sub * T)
+        one = {p: bsig[p][:sub] for p in (P0, P1)}
+        t_one, _ = best_of(lambda: robustness(FORMULA, btimes, one), 5)
+        rows.append((f"{sub} × {T} (RTAMT measured)", f"{sub * T:.0e}", t_one, "RTAMT", t_rt_sub))
+
+    def scaled(n: int) -> float | None:
+        return None if rt_per_sample is None else rt_per_sample * n
+
+    for T1 in sizes:
+        sig = waveforms(rng, 1, T1)
+        times = np.arange(T1) * DT
+        reps = 3 if T1 <= 10**5 else 2
+        t_ours, r = best_of(lambda: robustness(FORMULA, times, sig), reps)
+        rows.append((f"1 × {T1:.0e}", f"{T1:.0e}", t_ours, "RTAMT*" if rt else "-", scaled(T1)))
+    rows.append((f"{B} × {T}", f"{B * T:.0e}", t_batch, "RTAMT*" if rt else "-", scaled(B * T)))
+
+    print(f"formula: {RTAMT_TEXT.replace('(p1 and p0)', 'p0  [closed U]')}")
+    print(f"sampling step {DT} s; rtamt: {'available' if rt is not None else 'not installed'}\n")
+    head = f"{'case':<30} {'samples':>8} {'stlc [s]':>10} {'baseline':>10} {'base [s]':>10} {'ratio':>9}"
+    print(head)
+    print("-" * len(head))
+    for name, n, ours, base, theirs in rows:
+        ratio = f"{theirs / ours:8.1f}x" if theirs is not None else "-"
+        th = f"{theirs:10.3f}" if theirs is not None else f"{'-':>10}"
+        print(f"{name:<30} {n:>8} {ours:10.4f} {base:>10} {th} {ratio:>9}")
+    print()
+    if rt is not None:
+        print(f"RTAMT*: measured on {2} traces x {batch[1]} samples "
+              f"({rt_per_sample * 1e3:.2f} ms per sample), scaled linearly to the case size")
+    for c in checks:
+        print("check:", c)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

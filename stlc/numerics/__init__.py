@@ -1,0 +1,1 @@
+"""Numerical kernels: numpy (and scipy) only, no sympy, no lark."""

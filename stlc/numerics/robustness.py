@@ -1,0 +1,509 @@
+"""Vectorised quantitative semantics of STL over ``(batch, time)`` arrays.
+
+Semantics (Donzé–Maler, on samples)
+===================================
+
+A trace is sampled at strictly increasing times ``t_0 < t_1 < ... < t_{T-1}`` (uniform or not).
+For a sample ``k`` and an interval ``[a, b]`` the *window* is the set of samples
+
+    W_k[a,b] = { j : t_k + a ≤ t_j ≤ t_k + b }                      (closed, cut at the trace end)
+
+so a window that runs past ``t_{T-1}`` uses only the samples present, and a window between two
+samples of a sparse trace may hold no sample at all.  Robustness at sample ``k``:
+
+    ρ(true, k)          = +∞                       ρ(false, k)        = −∞
+    ρ(h ≥ 0, k)         = h(t_k)                   (also for the strict h > 0)
+    ρ(¬φ, k)            = −ρ(φ, k)
+    ρ(φ1 ∧ ... ∧ φn, k) = min_i ρ(φi, k)           ρ(φ1 ∨ ... ∨ φn, k) = max_i ρ(φi, k)
+    ρ(G[a,b] φ, k)      = min_{j ∈ W_k[a,b]} ρ(φ, j)
+    ρ(F[a,b] φ, k)      = max_{j ∈ W_k[a,b]} ρ(φ, j)
+    ρ(φ U[a,b] ψ, k)    = max_{j ∈ W_k[a,b]} min( ρ(ψ, j), min_{i ∈ [k, j]} ρ(φ, i) )
+
+The until is the *closed* one: φ must hold on ``[t, t']`` including ``t'`` itself (some tools
+use ``[t, t')``).  ``a → b`` reaches this module as ``¬a ∨ b``.
+
+**Empty windows.** ``min`` over no sample is ``+∞`` and ``max`` over no sample is ``−∞``: so
+``G`` over an empty window is ``+∞`` and ``F`` and ``U`` are ``−∞``.  These are the identities of
+min and max, which keeps ``G φ ≡ ¬F¬φ`` exact, matches the Boolean reading (a universal over
+nothing holds, an existential over nothing fails), and makes the value at the end of a trace the
+limit of shrinking windows.  Callers who need "undecided" instead compare the horizon
+(:func:`stlc.spec.ir.horizon`) with the trace length; :mod:`stlc.monitor` warns.
+
+**Time tolerance.** ``t_k + a`` is computed in floating point, so on a grid ``t_k = k·dt`` a
+sample meant to sit exactly on a window boundary may miss it by an ulp.  Window boundaries are
+therefore widened by ``ε = 1e-6 · min_k (t_{k+1} − t_k)`` (:func:`time_tolerance`), far below any
+sampling step, so a window is ``{ j : t_k + a − ε ≤ t_j ≤ t_k + b + ε }``.  The reference
+interpreter in ``tests/reference`` uses the same rule.
+
+Algorithms and cost
+===================
+
+Windows are index ranges ``[lo_k, hi_k]`` from :func:`numpy.searchsorted`; both ends are
+non-decreasing in ``k`` (:func:`window_bounds`).  ``B`` is the batch, ``T`` the samples, ``W``
+the largest window (in samples).  Everything is vectorised over the batch and time; no Python
+loop runs over samples.
+
+*G and F* (:func:`sliding_min`, :func:`sliding_max`): van Herk / Gil-Werman per *length class*.
+A window of ``n`` samples has class ``c = ⌊log₂ n⌋``; with ``L = 2^c`` (so ``L ≤ n < 2L``)
+
+    max x[s..e] = max( M_L[s], M_L[e − L + 1] ),    M_L[i] = max x[i .. i+L−1]
+
+(the two length-``L`` pieces overlap and cover ``[s, e]``; max is idempotent), and ``M_L`` is one
+van Herk pass: split the padded array into blocks of ``L``, take a prefix max ``P`` and a suffix
+max ``S`` inside every block (``ufunc.accumulate`` on a reshaped array), then
+``M_L[i] = max(S[i], P[i+L−1])``.  Each class present costs O(B·T), so G/F cost O(B·T·C) where
+``C`` is the number of distinct classes among the windows.  Windows that reach the last sample
+may be extended into the identity padding at no cost to the result, and take the class of the
+interior windows; so on a uniform grid ``C = 1`` and G/F are O(B·T) whatever ``W``.  On a
+non-uniform trace ``C ≤ 1 + log₂(n_max / n_min)`` (the spread of window lengths), at most
+``1 + log₂ W``.
+
+*Until* (:func:`until_signal`).  For a non-empty window ``[s, e] = [lo_k, hi_k]`` (``s ≥ k``)
+the min over ``[k, j]`` splits at ``s``: ``min φ[k..j] = min(min φ[k..s], min φ[s..j])``, and
+``max_j min(A, c_j) = min(A, max_j c_j)``, so
+
+    ρ(φ U ψ, k) = min( A_k, U(s, e) ),    A_k = min φ[k .. s],
+    U(s, e)     = max_{j ∈ [s, e]} min( ψ_j, min φ[s..j] ).
+
+``A`` is a sliding min over the monotone windows ``[k, lo_k]``.  ``U`` satisfies
+``U(s, e) = min(φ_s, max(ψ_s, U(s+1, e)))`` with ``U(e+1, e) = −∞``; that is, with the clip maps
+``f_j(x) = min(α_j, max(β_j, x))``, ``α_j = φ_j``, ``β_j = min(φ_j, ψ_j)``,
+
+    U(s, e) = (f_s ∘ f_{s+1} ∘ ... ∘ f_e)(−∞).
+
+Clip maps are closed under composition,
+
+    (α₁, β₁) ∘ (α₂, β₂) = ( min(α₁, max(β₁, α₂)), max(β₁, β₂) ),   value at −∞: min(α, β),
+
+and every clip map is idempotent (``f ∘ f = f``), so the composition over ``[s, e]`` equals the
+composition of the two overlapping pieces ``[s, s+L−1]`` and ``[e−L+1, e]`` (the overlap is
+applied twice, which changes nothing): a sparse table over this monoid.  Level ``c`` is built
+from level ``c−1`` by one vectorised composition, and the queries of class ``c`` are answered
+before level ``c+1`` overwrites it, so memory stays O(B·T) and the cost is O(B·T·log W).
+This is the one operator that is not O(T): the composition has no inverse and no
+``ufunc.accumulate``, and a linear-time form would need a sequential scan.
+
+All operations are min, max and negation, so every value is exactly one of the predicate
+values (or ±∞): results are exact, and equal the reference interpreter bit for bit.
+
+The formula is walked with an explicit stack (5000-deep formulas are fine); shared subformulas
+(the same object) are evaluated once.  The function is pure: no state survives a call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Mapping, Union
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import UsageError
+from ..spec import ir
+
+__all__ = [
+    "Robustness",
+    "robustness",
+    "window_bounds",
+    "time_tolerance",
+    "sliding_min",
+    "sliding_max",
+    "until_signal",
+    "TIME_RTOL",
+]
+
+#: relative time tolerance, as a fraction of the smallest sampling step
+TIME_RTOL = 1e-6
+
+SignalSource = Union[Callable[[ir.Pred], NDArray], Mapping[ir.Pred, NDArray]]
+
+
+@dataclass(frozen=True, eq=False)
+class Robustness:
+    """The robustness of one formula over a batch of traces sharing a time vector.
+
+    ``times`` (T,), ``signal`` (B, T) with ``signal[b, k] = ρ(φ, trace b, t_k)``, ``value`` (B,)
+    the robustness at t = 0.  With ``binding=True`` in :func:`robustness`,
+    ``binding_index[b]`` is the sample whose predicate value *is* ``value[b]`` (``−1`` when the
+    value is ±∞ from a constant or an empty window) and ``binding_predicate[b]`` that
+    predicate; otherwise both are None.  Arrays are read-only.
+    """
+
+    times: NDArray[np.float64]
+    signal: NDArray[np.float64]
+    value: NDArray[np.float64]
+    binding_index: NDArray[np.int64] | None = None
+    binding_predicate: tuple[ir.Pred | None, ...] | None = None
+
+    @property
+    def binding_time(self) -> NDArray[np.float64] | None:
+        """``t[binding_index]`` per trace (NaN where there is no binding sample)."""
+        if self.binding_index is None:
+            return None
+        idx = self.binding_index
+        out = np.full(idx.shape, np.nan)
+        ok = idx >= 0
+        out[ok] = self.times[idx[ok]]
+        return out
+
+
+# --------------------------------------------------------------------------- windows
+
+
+def time_tolerance(times: NDArray) -> float:
+    """ε = TIME_RTOL · min_k (t_{k+1} − t_k): the slack on window boundaries (0 for T < 2)."""
+    t = np.asarray(times, dtype=np.float64)
+    if t.size < 2:
+        return 0.0
+    return TIME_RTOL * float(np.min(np.diff(t)))
+
+
+def window_bounds(times: NDArray, a: float, b: float, tol: float | None = None) -> tuple[NDArray, NDArray]:
+    """Index windows ``[lo_k, hi_k]`` = {j : t_k + a − ε ≤ t_j ≤ t_k + b + ε}, inclusive.
+
+    Both are non-decreasing in k; ``lo_k > hi_k`` means the window is empty.  ``times`` must be
+    strictly increasing and ``0 ≤ a ≤ b``.
+    """
+    t = np.asarray(times, dtype=np.float64)
+    if tol is None:
+        tol = time_tolerance(t)
+    lo = np.searchsorted(t, t + a - tol, side="left").astype(np.int64)
+    hi = np.searchsorted(t, t + b + tol, side="right").astype(np.int64) - 1
+    return lo, hi
+
+
+def _length_class(n: NDArray) -> NDArray:
+    """⌊log₂ n⌋ for positive integers n (exact, via frexp)."""
+    return np.frexp(n.astype(np.float64))[1].astype(np.int64) - 1
+
+
+def _van_herk(x: NDArray, L: int, op: np.ufunc, ident: float) -> NDArray:
+    """M[:, i] = op over x[:, i : i+L] for i < T (x padded on the right with ``ident``)."""
+    B, T = x.shape
+    if L == 1:
+        return x
+    nblocks = -(-(T + L - 1) // L)
+    N = nblocks * L
+    xp = np.full((B, N), ident)
+    xp[:, :T] = x
+    blocks = xp.reshape(B, nblocks, L)
+    prefix = op.accumulate(blocks, axis=2).reshape(B, N)
+    suffix = op.accumulate(blocks[:, :, ::-1], axis=2)[:, :, ::-1].reshape(B, N)
+    return op(suffix[:, :T], prefix[:, L - 1: L - 1 + T])
+
+
+def _sliding(x: NDArray, lo: NDArray, hi: NDArray, op: np.ufunc, ident: float) -> NDArray:
+    x = np.asarray(x, dtype=np.float64)
+    squeeze = x.ndim == 1
+    if squeeze:
+        x = x[None, :]
+    B, T = x.shape
+    lo = np.asarray(lo, dtype=np.int64)
+    hi = np.asarray(hi, dtype=np.int64)
+    out = np.full((B, lo.shape[0]), ident)
+    ne = np.flatnonzero(lo <= hi)
+    if ne.size:
+        s = lo[ne]
+        e = hi[ne]
+        if s.min() < 0 or e.max() >= T:
+            raise UsageError("window index out of range")
+        cls = _length_class(e - s + 1)
+        at_end = e == T - 1
+        inner = np.flatnonzero(~at_end)
+        if inner.size and at_end.any():
+            # a window that reaches the last sample can grow into the identity padding:
+            # give it the class of the last interior window, so uniform traces need one class
+            ref = cls[inner[-1]]
+            cls = np.where(at_end, np.maximum(cls, ref), cls)
+        for c in np.unique(cls):
+            L = 1 << int(c)
+            sel = np.flatnonzero(cls == c)
+            ss, ee = s[sel], e[sel]
+            ee = np.maximum(ee, ss + L - 1)  # only at-end windows change, into padding
+            m = _van_herk(x, L, op, ident)
+            out[:, ne[sel]] = op(m[:, ss], m[:, ee - L + 1])
+    return out[0] if squeeze else out
+
+
+def sliding_min(x: NDArray, lo: NDArray, hi: NDArray) -> NDArray:
+    """out[:, k] = min x[:, lo_k .. hi_k] (+∞ for an empty window), for monotone windows.
+
+    ``x`` is (B, T) or (T,); cost O(B·T·C), C the number of window-length classes.
+    """
+    return _sliding(x, lo, hi, np.minimum, np.inf)
+
+
+def sliding_max(x: NDArray, lo: NDArray, hi: NDArray) -> NDArray:
+    """out[:, k] = max x[:, lo_k .. hi_k] (−∞ for an empty window), for monotone windows."""
+    return _sliding(x, lo, hi, np.maximum, -np.inf)
+
+
+def until_signal(phi: NDArray, psi: NDArray, lo: NDArray, hi: NDArray) -> NDArray:
+    """ρ_k = max_{j ∈ [lo_k, hi_k]} min(ψ_j, min_{i ∈ [k, j]} φ_i), −∞ for an empty window.
+
+    ``phi``, ``psi`` are (B, T); ``lo_k ≥ k``.  Sparse table over clip maps, O(B·T·log W);
+    see the module docstring.
+    """
+    phi = np.asarray(phi, dtype=np.float64)
+    psi = np.asarray(psi, dtype=np.float64)
+    B, T = phi.shape
+    out = np.full((B, T), -np.inf)
+    ne = np.flatnonzero(lo <= hi)
+    if ne.size == 0:
+        return out
+    s = lo[ne]
+    e = hi[ne]
+    # A_k = min φ[k .. lo_k]
+    A = sliding_min(phi, ne, s)
+    cls = _length_class(e - s + 1)
+    cmax = int(cls.max())
+    pad = 1 << cmax
+    N = T + pad
+    alpha = np.full((B, N), np.inf)
+    beta = np.full((B, N), -np.inf)
+    alpha[:, :T] = phi
+    beta[:, :T] = np.minimum(phi, psi)
+    U = np.empty((B, ne.size))
+    for c in range(cmax + 1):
+        if c > 0:
+            h = 1 << (c - 1)
+            a1, b1 = alpha[:, : N - h], beta[:, : N - h]
+            a2, b2 = alpha[:, h:], beta[:, h:]
+            new_alpha = np.minimum(a1, np.maximum(b1, a2))
+            new_beta = np.maximum(b1, b2)
+            alpha[:, : N - h] = new_alpha
+            beta[:, : N - h] = new_beta
+            # entries at N-h.. are pure identity padding (N - h ≥ T) and stay identity
+        sel = np.flatnonzero(cls == c)
+        if sel.size == 0:
+            continue
+        L = 1 << c
+        i1 = s[sel]
+        i2 = e[sel] - L + 1
+        a1, b1 = alpha[:, i1], beta[:, i1]
+        a2, b2 = alpha[:, i2], beta[:, i2]
+        comp_alpha = np.minimum(a1, np.maximum(b1, a2))
+        comp_beta = np.maximum(b1, b2)
+        U[:, sel] = np.minimum(comp_alpha, comp_beta)
+    out[:, ne] = np.minimum(A, U)
+    return out
+
+
+# --------------------------------------------------------------------------- the formula walk
+
+
+def _getter(signals: SignalSource) -> Callable[[ir.Pred], NDArray]:
+    if callable(signals) and not isinstance(signals, Mapping):
+        return signals
+    if isinstance(signals, Mapping):
+        by_id = {id(k): v for k, v in signals.items()}
+
+        def get(pred: ir.Pred) -> NDArray:
+            if id(pred) in by_id:
+                return by_id[id(pred)]
+            try:
+                return signals[pred]
+            except KeyError:
+                label = f"'{pred.name}'" if pred.name else "an inline comparison"
+                raise UsageError(f"no signal given for the predicate {label}") from None
+
+        return get
+    raise UsageError("signals must be a callable pred -> array or a mapping from Pred to array")
+
+
+def _check_times(times: NDArray) -> NDArray:
+    t = np.asarray(times, dtype=np.float64)
+    if t.ndim != 1 or t.size == 0:
+        raise UsageError(f"times must be a non-empty 1-D array, got shape {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise UsageError("times must be finite")
+    if t.size > 1 and not np.all(np.diff(t) > 0):
+        k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+        raise UsageError(f"times must be strictly increasing (sample {k}: {t[k]!r} after {t[k - 1]!r})")
+    return t
+
+
+def _pred_label(pred: ir.Pred) -> str:
+    return f"'{pred.name}'" if pred.name else "an inline comparison"
+
+
+def robustness(formula: ir.Formula, times: NDArray, signals: SignalSource, *,
+               batch: int | None = None, binding: bool = False) -> Robustness:
+    """ρ(formula) at every sample of a batch of traces (semantics in the module docstring).
+
+    ``times`` is (T,), strictly increasing.  ``signals`` gives each predicate's robustness
+    signal ``h(t_k)`` as an array of shape (B, T) or (T,) (broadcast over the batch): either a
+    callable ``signal_of(pred)`` or a mapping from :class:`~stlc.spec.ir.Pred` to arrays.  A NaN
+    in a predicate signal is a :class:`~stlc.errors.UsageError` naming the predicate and the
+    sample (a NaN has no place in a min/max order; replace it, e.g. by −∞, before calling).
+
+    The batch size ``B`` is ``batch`` if given, else the largest leading dimension among the
+    predicate signals used (for a mapping: among all its arrays, so that a formula that folds to
+    a constant still gets one row per trace), else 1.
+
+    With ``binding=True`` the result also says which predicate sample the value at t = 0 came
+    from (``binding_index``, ``binding_predicate``), traced back through every min/max; this
+    keeps every subformula's signal alive during the call, so it is meant for monitoring, not
+    for large batches.
+    """
+    t = _check_times(times)
+    T = t.size
+    get = _getter(signals)
+    tol = time_tolerance(t)
+
+    # distinct nodes (by identity) in children-first order, with their use counts
+    order: list[ir.Formula] = []
+    uses: dict[int, int] = {}
+    seen: set[int] = set()
+    stack: list[tuple[ir.Formula, bool]] = [(formula, False)]
+    while stack:
+        node, expanded = stack.pop()
+        if expanded:
+            order.append(node)
+            continue
+        if id(node) in seen:
+            continue
+        if not isinstance(node, ir.FORMULA_TYPES):
+            raise UsageError(f"not a formula: {type(node).__name__}")
+        seen.add(id(node))
+        stack.append((node, True))
+        for ch in reversed(ir.formula_children(node)):
+            uses[id(ch)] = uses.get(id(ch), 0) + 1
+            if id(ch) not in seen:
+                stack.append((ch, False))
+
+    # predicate signals first: they fix the batch size
+    pred_sig: dict[int, NDArray] = {}
+    B = 1
+    if batch is not None:
+        if int(batch) < 1:
+            raise UsageError(f"batch must be >= 1, got {batch}")
+        B = int(batch)
+    elif isinstance(signals, Mapping):
+        for arr in signals.values():
+            shape = np.shape(arr)
+            if len(shape) == 2 and shape[0] > 1:
+                B = shape[0]
+                break
+    for node in order:
+        if isinstance(node, ir.Pred):
+            arr = np.asarray(get(node), dtype=np.float64)
+            if arr.ndim == 1:
+                arr = arr[None, :]
+            if arr.ndim != 2 or arr.shape[1] != T:
+                raise UsageError(f"the signal of the predicate {_pred_label(node)} has shape "
+                                 f"{np.shape(arr)}; expected ({T},) or (batch, {T})")
+            nan = np.isnan(arr)
+            if nan.any():
+                bb, kk = (int(v[0]) for v in np.nonzero(nan))
+                raise UsageError(f"the signal of the predicate {_pred_label(node)} is NaN at "
+                                 f"sample {kk} (t = {t[kk]:g}) of trace {bb}",
+                                 hint="NaN has no order; replace it (e.g. by -inf) first")
+            if arr.shape[0] != 1:
+                if B not in (1, arr.shape[0]) or (batch is not None and arr.shape[0] != B):
+                    raise UsageError(f"predicate signals disagree on the batch size: {B} and "
+                                     f"{arr.shape[0]}")
+                B = arr.shape[0]
+            pred_sig[id(node)] = arr
+
+    windows: dict[tuple[float, float], tuple[NDArray, NDArray]] = {}
+
+    def win(a: float, b: float) -> tuple[NDArray, NDArray]:
+        key = (float(a), float(b))
+        if key not in windows:
+            if not (0 <= a <= b):
+                raise UsageError(f"bad interval [{a}, {b}]: need 0 <= a <= b")
+            windows[key] = window_bounds(t, a, b, tol)
+        return windows[key]
+
+    vals: dict[int, NDArray] = {}
+    for node in order:
+        if isinstance(node, ir.TrueF):
+            v = np.full((B, T), np.inf)
+        elif isinstance(node, ir.FalseF):
+            v = np.full((B, T), -np.inf)
+        elif isinstance(node, ir.Pred):
+            v = np.broadcast_to(pred_sig[id(node)], (B, T))
+        elif isinstance(node, ir.Not):
+            v = np.negative(vals[id(node.arg)])
+        elif isinstance(node, (ir.And, ir.Or)):
+            op = np.minimum if isinstance(node, ir.And) else np.maximum
+            if not node.args:  # not produced by the smart constructors, but well defined
+                v = np.full((B, T), np.inf if isinstance(node, ir.And) else -np.inf)
+            else:
+                v = np.array(np.broadcast_to(vals[id(node.args[0])], (B, T)), dtype=np.float64)
+                for ch in node.args[1:]:
+                    op(v, vals[id(ch)], out=v)
+        elif isinstance(node, ir.Always):
+            v = sliding_min(vals[id(node.arg)], *win(node.a, node.b))
+        elif isinstance(node, ir.Eventually):
+            v = sliding_max(vals[id(node.arg)], *win(node.a, node.b))
+        else:  # Until
+            lo, hi = win(node.a, node.b)
+            v = until_signal(np.broadcast_to(vals[id(node.left)], (B, T)),
+                             np.broadcast_to(vals[id(node.right)], (B, T)), lo, hi)
+        vals[id(node)] = np.broadcast_to(v, (B, T))
+        if not binding:
+            for ch in ir.formula_children(node):
+                uses[id(ch)] -= 1
+                if uses[id(ch)] == 0:
+                    vals.pop(id(ch), None)
+
+    sig = np.array(vals[id(formula)], dtype=np.float64)
+    sig.setflags(write=False)
+    value = sig[:, 0].copy()
+    value.setflags(write=False)
+    t_out = t.copy()
+    t_out.setflags(write=False)
+    if not binding:
+        return Robustness(t_out, sig, value)
+    idx = np.full(B, -1, dtype=np.int64)
+    preds: list[ir.Pred | None] = []
+    for bb in range(B):
+        p, k = _trace_back(formula, 0, bb, vals, win)
+        preds.append(p)
+        idx[bb] = k
+    idx.setflags(write=False)
+    return Robustness(t_out, sig, value, idx, tuple(preds))
+
+
+def _trace_back(formula: ir.Formula, k: int, bb: int, vals: dict[int, NDArray],
+                win: Callable[[float, float], tuple[NDArray, NDArray]]) -> tuple[ir.Pred | None, int]:
+    """Follow the min/max that produced ρ(formula, k) down to a predicate sample (iterative).
+
+    Ties go to the first argument / the earliest sample, so the answer is deterministic.
+    """
+    node = formula
+    while True:
+        if isinstance(node, ir.Pred):
+            return node, k
+        if isinstance(node, ir.Not):
+            node = node.arg
+        elif isinstance(node, (ir.And, ir.Or)):
+            if not node.args:
+                return None, -1
+            cand = np.array([vals[id(ch)][bb, k] for ch in node.args])
+            i = int(np.argmin(cand) if isinstance(node, ir.And) else np.argmax(cand))
+            node = node.args[i]
+        elif isinstance(node, (ir.Always, ir.Eventually)):
+            lo, hi = win(node.a, node.b)
+            if lo[k] > hi[k]:
+                return None, -1  # an empty window: the value is the identity ±∞
+            seg = vals[id(node.arg)][bb, lo[k]: hi[k] + 1]
+            j = int(np.argmin(seg) if isinstance(node, ir.Always) else np.argmax(seg))
+            node, k = node.arg, int(lo[k]) + j
+        elif isinstance(node, ir.Until):
+            lo, hi = win(node.a, node.b)
+            if lo[k] > hi[k]:
+                return None, -1
+            phi = vals[id(node.left)][bb, k: hi[k] + 1]
+            psi = vals[id(node.right)][bb, lo[k]: hi[k] + 1]
+            run = np.minimum.accumulate(phi)[lo[k] - k:]
+            j = int(np.argmax(np.minimum(psi, run)))
+            jj = int(lo[k]) + j
+            if psi[j] <= run[j]:
+                node, k = node.right, jj
+            else:
+                node, k = node.left, k + int(np.argmin(phi[: jj - k + 1]))
+        else:  # TrueF / FalseF: no sample binds
+            return None, -1
