@@ -1,0 +1,79 @@
+"""``stlc simulate SPEC [--model M] --delta D [--trials N] [--seed S] [--family F] [--dt DT]
+[--integrator rk4|scipy] [--json FILE|-]``: Monte Carlo validation at a disturbance radius.
+
+Runs N seeded trials from X₀ with ``‖d(t)‖₂ ≤ δ`` (:func:`stlc.validate.validate`), prints the
+summary (satisfied trials, minimum robustness, the Clopper–Pearson 95 % bound on the violation
+probability, the fraction that left the domain) and, with ``--json``, writes
+``{"spec", "model", "validation": {...}}``.  Progress goes to stderr when it is a terminal.
+
+Exit code 0 if every trial satisfies the spec, 1 if any violates it, 2 for an input error.
+"""
+
+from __future__ import annotations
+
+import sys
+
+NAME = "simulate"
+HELP = "Monte Carlo validation: N seeded disturbed runs at radius --delta, scored by robustness"
+
+FAMILIES = ("mixed", "constant", "piecewise", "smooth", "adversarial")
+
+
+def add_arguments(p) -> None:
+    p.add_argument("spec", metavar="SPEC", help="the spec file (.stl)")
+    p.add_argument("--model", metavar="M", help="model name or path (default: the spec's `model` line)")
+    p.add_argument("--delta", metavar="D", type=float,
+                   help="disturbance radius: every run has ‖d(t)‖₂ ≤ D")
+    p.add_argument("--trials", metavar="N", type=int, default=1000, help="number of runs (default 1000)")
+    p.add_argument("--seed", metavar="S", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--family", choices=FAMILIES, default="mixed",
+                   help="disturbance family (default mixed: constant, piecewise, smooth, adversarial in turn)")
+    p.add_argument("--dt", metavar="DT", type=float,
+                   help="time step (default: from the fastest closed-loop eigenvalue, else 0.01)")
+    p.add_argument("--integrator", choices=("rk4", "scipy"), default="rk4",
+                   help="batched RK4 (default) or per-trial solve_ivp")
+    p.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE, or - for stdout")
+
+
+def _fmt(v) -> str:
+    return "n/a" if v is None else f"{v:+.6g}"
+
+
+def run(args) -> int:
+    from ..errors import EXIT_FAIL, EXIT_OK, UsageError
+    from ..io import write_json
+    from ..task import load_task
+    from ..validate import validate
+
+    if args.delta is None:
+        raise UsageError("no disturbance radius given",
+                         hint="pass --delta D, e.g. the certified δ reported by `stlc certify`")
+    task = load_task(args.spec, args.model)
+    progress = None
+    if sys.stderr.isatty():
+        def progress(done: int, total: int) -> None:
+            sys.stderr.write(f"\rstlc simulate: {done}/{total} trials")
+            if done == total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+    res = validate(task, delta=args.delta, trials=args.trials, seed=args.seed, family=args.family,
+                   dt=args.dt, integrator=args.integrator, progress=progress)
+    if args.json:
+        doc = {"spec": str(args.spec), "model": getattr(task.model, "name", None), "validation": res}
+        from ..results import _clean
+        write_json(args.json, _clean(doc), inputs=[args.spec] + ([args.model] if args.model else []))
+    if args.json != "-":
+        n, k = res["trials"], res["satisfied"]
+        print(f"{args.spec}: δ = {res['delta']:g}, {n} trials ({res['family']}), dt = {res['dt']:g}, "
+              f"horizon {res['horizon']:g} s, {res['integrator']}")
+        print(f"  satisfied        {k}/{n}")
+        print(f"  min robustness   {_fmt(res['min_robustness'])}")
+        print(f"  violation ≤      {res['violation_upper95']:.4g}  (one-sided Clopper–Pearson 95 %)")
+        print(f"  left the domain  {100.0 * res['left_domain']:.3g} %")
+        if res["blew_up"]:
+            print(f"  blew up          {res['blew_up']} (counted as violations)")
+        print(f"  inter-sample margin {res['intersample_margin']:.3g} (sampled estimate)")
+        for v in res["violations"][:3]:
+            x0 = ", ".join(f"{a}={b:.4g}" for a, b in v["x0"].items())
+            print(f"  violation: trial {v['trial']} ({v['family']}) ρ = {_fmt(v['robustness'])} from {x0}")
+    return EXIT_OK if res["satisfied"] == res["trials"] else EXIT_FAIL

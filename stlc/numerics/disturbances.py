@@ -1,0 +1,614 @@
+"""Disturbance families for batched simulation: seeded, chunking-independent, and inside the ball.
+
+The disturbance model is the paper's (Akella & Ames, §II): ``ẋ = f_cl(x) + d(t)`` with
+``d(t) ∈ ℝⁿ`` entering every state and ``‖d(t)‖₂ ≤ δ`` for all t.
+
+A *family* is a recipe (``δ``, options, a seed).  ``family.bind(trials, dim, t0, t_end)`` turns
+it into a :class:`BoundDisturbance`, a callable ``d(t, X) -> (N, n)`` for the batch whose rows
+are the global trial indices ``trials``.  Two rules make Monte Carlo reproducible:
+
+* **Seeding.**  Trial ``i``'s draws come from its own generator
+  ``PCG64(SeedSequence(entropy, spawn_key=(*prefix, tag, i, stream)))``, where ``entropy`` and
+  ``prefix`` come from the family's seed, ``tag`` is a fixed integer per family
+  (:data:`FAMILY_TAGS`) and ``stream`` separates directions from magnitudes.  So trial ``i``
+  depends only on ``(seed, i)`` (and on ``dim``, ``t0`` and the horizon where stated): simulating
+  trials 0..N-1 in one batch or in chunks gives bit-identical disturbances.
+* **The ball, exactly.**  Every value returned satisfies ``Σ_j d_j² ≤ δ²`` in exact real
+  arithmetic on the returned floats (not only up to rounding), see :func:`project_to_ball`.
+
+Families: :class:`ConstantDisturbance`, :class:`PiecewiseDisturbance`,
+:class:`SmoothDisturbance`, :class:`AdversarialDisturbance` (state feedback) and
+:class:`MixedDisturbance`; :func:`make_family` builds one by name.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Protocol, Sequence, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import UsageError
+
+__all__ = [
+    "FAMILY_NAMES",
+    "FAMILY_TAGS",
+    "MAGNITUDES",
+    "BoundDisturbance",
+    "DisturbanceFamily",
+    "ConstantDisturbance",
+    "PiecewiseDisturbance",
+    "SmoothDisturbance",
+    "AdversarialDisturbance",
+    "MixedDisturbance",
+    "make_family",
+    "project_to_ball",
+    "ball_target",
+]
+
+FAMILY_NAMES = ("constant", "piecewise", "smooth", "adversarial", "mixed")
+#: Fixed spawn-key tags: part of the reproducibility contract, never renumber.
+FAMILY_TAGS = {"constant": 1, "piecewise": 2, "smooth": 3, "mixed": 4}
+#: ``uniform``: ‖d‖ = δ·U, U ~ U[0, 1] (the issue's "magnitude uniform in [0, δ]");
+#: ``sphere``: ‖d‖ = δ (up to the inward nudge of :func:`project_to_ball`);
+#: ``ball``: uniform in the volume of the ball, ‖d‖ = δ·U^{1/n}.
+MAGNITUDES = ("uniform", "sphere", "ball")
+
+#: A piece boundary t0 + jτ owns samples within 1e-9·τ below it (floating fuzz of k·dt/τ).
+_PIECE_FUZZ = 1e-9
+_DELTA_MIN = 1e-150
+_DELTA_MAX = 1e150
+_EPS = np.finfo(np.float64).eps / 2.0  # unit roundoff u = 2^-53
+
+HFunc = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+
+
+# --------------------------------------------------------------------------------------------
+# the ball
+# --------------------------------------------------------------------------------------------
+
+def ball_target(delta: float, dim: int) -> float:
+    """The radius ``δ' = δ·(1 − 2(n+2)u)`` (u = 2⁻⁵³) that computed norms are pushed under.
+
+    Why it suffices: for floats ``x ∈ ℝⁿ`` (no underflow), the computed sum of squares obeys
+    ``ŝ ≥ (1 − γ_n)·Σx_j²`` with ``γ_n = nu/(1 − nu)`` (Higham, *Accuracy and Stability*, §3.1),
+    and ``ĉ = fl(√ŝ) ≥ (1 − u)√ŝ``.  Hence ``‖x‖₂ ≤ ĉ / ((1 − u)√(1 − γ_n))``, and
+    ``ĉ ≤ δ'`` implies ``‖x‖₂ ≤ δ`` in exact arithmetic, with room for the rounding of
+    ``δ'`` itself.  The nudge is relative 2(n+2)·2⁻⁵³ ≈ 1e-15: invisible in any experiment.
+    """
+    return float(delta) * (1.0 - 2.0 * (dim + 2) * _EPS)
+
+
+def _norms(D: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.sqrt(np.add.reduce(D * D, axis=-1))
+
+
+def project_to_ball(D: NDArray[np.float64], delta: float) -> NDArray[np.float64]:
+    """Return ``D`` (shape ``(..., n)``) with each row scaled into the closed ball of radius δ.
+
+    ``d ← d · δ'/max(‖d‖, δ')`` with ``δ' =`` :func:`ball_target`, then every row whose
+    *computed* norm still exceeds ``δ'`` is nudged toward 0 (``d ← d·(1 − 4u)``, at most 60
+    times, then set to 0, which never happens in practice).  Rounding is monotone, so each
+    nudge cannot increase the computed norm.  Rows inside the ball are returned unchanged, and
+    non-finite rows become 0 (a disturbance that cannot be evaluated is no disturbance).
+
+    Guarantee: ``Σ_j d_j² ≤ δ²`` exactly for every returned row (see :func:`ball_target`),
+    provided ``δ = 0`` or ``1e-150 ≤ δ ≤ 1e150`` (so squares near the boundary do not
+    underflow or overflow; the families check this range).
+    """
+    D = np.array(D, dtype=np.float64, copy=True)
+    if D.ndim == 0:
+        raise UsageError("a disturbance value must have at least one dimension")
+    delta = float(delta)
+    if delta == 0.0:
+        D[...] = 0.0
+        return D
+    bad = ~np.isfinite(D).all(axis=-1)
+    if bad.any():
+        D[bad] = 0.0
+    target = ball_target(delta, D.shape[-1])
+    with np.errstate(over="ignore"):
+        c = _norms(D)
+    over = c > target
+    if over.any():
+        # Scale the offending rows down by computing target/norm in a guarded way: a norm that
+        # overflowed to inf is rescaled first by its largest component.
+        rows = D[over]
+        big = ~np.isfinite(c[over])
+        if big.any():
+            m = np.max(np.abs(rows[big]), axis=-1, keepdims=True)
+            rows[big] = rows[big] / m
+        cr = _norms(rows)
+        rows = rows * (target / cr)[..., None]
+        for _ in range(60):
+            still = _norms(rows) > target
+            if not still.any():
+                break
+            rows[still] = rows[still] * (1.0 - 4.0 * _EPS)
+        else:  # pragma: no cover - unreachable for finite inputs, kept as a hard guarantee
+            rows[_norms(rows) > target] = 0.0
+        D[over] = rows
+    return D
+
+
+# --------------------------------------------------------------------------------------------
+# seeding
+# --------------------------------------------------------------------------------------------
+
+def _seed_parts(seed: object) -> tuple[object, tuple[int, ...]]:
+    """``(entropy, spawn_key prefix)`` of a seed: an int ≥ 0, a SeedSequence or a Generator.
+
+    A Generator is consumed once (one 128-bit draw) to give the entropy, so a family built from
+    the same Generator state is the same family.
+    """
+    if isinstance(seed, (bool, np.bool_)):
+        raise UsageError("a seed must be a non-negative integer, a SeedSequence or a Generator")
+    if isinstance(seed, (int, np.integer)):
+        if int(seed) < 0:
+            raise UsageError(f"a seed must be non-negative, got {int(seed)}")
+        return int(seed), ()
+    if isinstance(seed, np.random.SeedSequence):
+        return seed.entropy, tuple(int(k) for k in seed.spawn_key)
+    if isinstance(seed, np.random.Generator):
+        hi, lo = (int(v) for v in seed.integers(0, 2**63, size=2, dtype=np.int64))
+        return (hi << 64) | lo, ()
+    raise UsageError(
+        f"a seed must be a non-negative integer, a SeedSequence or a Generator, got "
+        f"{type(seed).__name__}",
+        hint="every random draw in stlc is seeded; pass e.g. seed=0",
+    )
+
+
+def _trial_rng(entropy: object, prefix: tuple[int, ...], tag: int, trial: int, stream: int) -> np.random.Generator:
+    ss = np.random.SeedSequence(entropy, spawn_key=(*prefix, tag, int(trial), stream))
+    return np.random.Generator(np.random.PCG64(ss))
+
+
+def _check_delta(delta: float) -> float:
+    try:
+        d = float(delta)
+    except (TypeError, ValueError):
+        raise UsageError(f"δ must be a number, got {delta!r}") from None
+    if not math.isfinite(d) or d < 0.0:
+        raise UsageError(f"δ must be finite and ≥ 0, got {delta!r}")
+    if d != 0.0 and not (_DELTA_MIN <= d <= _DELTA_MAX):
+        raise UsageError(f"δ = {d!r} is outside the supported range [1e-150, 1e150] (or 0)")
+    return d
+
+
+def _check_trials(trials: object) -> NDArray[np.int64]:
+    t = np.asarray(trials)
+    if t.ndim != 1 or (t.size and not np.issubdtype(t.dtype, np.integer)):
+        raise UsageError("trials must be a 1-D array of non-negative integer trial indices")
+    t = t.astype(np.int64)
+    if t.size and t.min() < 0:
+        raise UsageError("trial indices must be non-negative")
+    return t
+
+
+def _check_dim(dim: object) -> int:
+    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or int(dim) < 1:
+        raise UsageError(f"the state dimension must be a positive integer, got {dim!r}")
+    return int(dim)
+
+
+def _check_magnitude(magnitude: str) -> str:
+    if magnitude not in MAGNITUDES:
+        raise UsageError(f"unknown magnitude mode {magnitude!r}",
+                         hint="one of " + ", ".join(MAGNITUDES))
+    return magnitude
+
+
+def _directions(rng: np.random.Generator, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """Uniform unit vectors: normalised standard normals (a zero draw is redrawn)."""
+    G = rng.standard_normal(shape)
+    n = _norms(G)
+    while np.any(n == 0.0):  # probability 0; deterministic redraw keeps the stream defined
+        z = n == 0.0
+        G[z] = rng.standard_normal((int(z.sum()), shape[-1]))
+        n = _norms(G)
+    return G / n[..., None]
+
+
+def _radii(u: NDArray[np.float64], delta: float, magnitude: str, dim: int) -> NDArray[np.float64]:
+    if magnitude == "uniform":
+        return delta * u
+    if magnitude == "sphere":
+        return np.full_like(u, delta)
+    return delta * u ** (1.0 / dim)
+
+
+# --------------------------------------------------------------------------------------------
+# protocol
+# --------------------------------------------------------------------------------------------
+
+@runtime_checkable
+class BoundDisturbance(Protocol):
+    """``d(t, X) -> (N, n)`` for a fixed batch of trials.
+
+    Attributes the integrators read:
+
+    * ``state_feedback``: d depends on X (the scipy path then holds d per sample step);
+    * ``piecewise_constant``: d is constant in t between consecutive :meth:`breakpoints`;
+    * ``breakpoints()``: the times in ``(t0, t_end)`` at which d may jump.
+    """
+
+    state_feedback: bool
+    piecewise_constant: bool
+
+    def breakpoints(self) -> NDArray[np.float64]: ...
+
+    def __call__(self, t: float, X: NDArray[np.float64]) -> NDArray[np.float64]: ...
+
+
+class DisturbanceFamily:
+    """Base class: ``name``, ``delta`` and :meth:`bind`."""
+
+    name: str = ""
+    delta: float = 0.0
+
+    def bind(self, trials: Sequence[int] | NDArray[np.int64], dim: int, t0: float = 0.0,
+             t_end: float = 0.0) -> BoundDisturbance:
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(delta={self.delta!r})"
+
+
+def _check_window(t0: float, t_end: float) -> tuple[float, float]:
+    t0, t_end = float(t0), float(t_end)
+    if not (math.isfinite(t0) and math.isfinite(t_end)) or t_end < t0:
+        raise UsageError(f"bad time window [{t0}, {t_end}]: need finite t0 ≤ t_end")
+    return t0, t_end
+
+
+class _Held:
+    """A bound disturbance given by a table of values, piece j on ``[t0 + jτ, t0 + (j+1)τ)``."""
+
+    state_feedback = False
+    piecewise_constant = True
+
+    def __init__(self, values: NDArray[np.float64], t0: float, tau: float | None, t_end: float) -> None:
+        # values: (N, P, n); P = 1 for a constant disturbance.
+        values.flags.writeable = False
+        self.values = values
+        self.t0 = t0
+        self.tau = tau
+        self.t_end = t_end
+
+    def piece(self, t: float) -> int:
+        if self.tau is None:
+            return 0
+        j = math.floor((float(t) - self.t0) / self.tau + _PIECE_FUZZ)
+        return min(max(j, 0), self.values.shape[1] - 1)
+
+    def breakpoints(self) -> NDArray[np.float64]:
+        if self.tau is None:
+            return np.empty(0)
+        P = self.values.shape[1]
+        b = self.t0 + self.tau * np.arange(1, P)
+        return b[b < self.t_end]
+
+    def __call__(self, t: float, X: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        return self.values[:, self.piece(t), :]
+
+
+# --------------------------------------------------------------------------------------------
+# families
+# --------------------------------------------------------------------------------------------
+
+class ConstantDisturbance(DisturbanceFamily):
+    """``d(t) = r·e`` for all t: ``e`` uniform on the unit sphere, ``r`` by ``magnitude``.
+
+    Draws per trial i: directions from stream 0, the magnitude ``U ~ U[0,1)`` from stream 1.
+    """
+
+    name = "constant"
+
+    def __init__(self, delta: float, *, seed: object, magnitude: str = "uniform") -> None:
+        self.delta = _check_delta(delta)
+        self.magnitude = _check_magnitude(magnitude)
+        self._entropy, self._prefix = _seed_parts(seed)
+
+    def bind(self, trials, dim, t0=0.0, t_end=0.0) -> _Held:
+        trials = _check_trials(trials)
+        dim = _check_dim(dim)
+        t0, t_end = _check_window(t0, t_end)
+        tag = FAMILY_TAGS["constant"]
+        V = np.empty((trials.size, 1, dim))
+        for r, i in enumerate(trials):
+            e = _directions(_trial_rng(self._entropy, self._prefix, tag, i, 0), (1, dim))
+            u = _trial_rng(self._entropy, self._prefix, tag, i, 1).random(1)
+            V[r] = e * _radii(u, self.delta, self.magnitude, dim)[:, None]
+        return _Held(project_to_ball(V, self.delta), t0, None, t_end)
+
+
+class PiecewiseDisturbance(DisturbanceFamily):
+    """Piecewise constant: ``d(t) = r_j e_j`` on ``[t0 + jτ, t0 + (j+1)τ)``, τ = 0.1 s default.
+
+    Piece j of trial i is the j-th draw of trial i's streams (directions: stream 0, magnitudes:
+    stream 1), so it does not depend on the horizon either.  A sample time within ``1e-9·τ``
+    below a boundary belongs to the next piece (so ``t_k = k·dt`` with ``τ/dt`` an integer
+    switches exactly at the sample ``k = jτ/dt``).
+    """
+
+    name = "piecewise"
+
+    def __init__(self, delta: float, *, seed: object, tau: float = 0.1, magnitude: str = "uniform") -> None:
+        self.delta = _check_delta(delta)
+        tau = float(tau)
+        if not math.isfinite(tau) or tau <= 0.0:
+            raise UsageError(f"the piece length τ must be positive, got {tau!r}")
+        self.tau = tau
+        self.magnitude = _check_magnitude(magnitude)
+        self._entropy, self._prefix = _seed_parts(seed)
+
+    def bind(self, trials, dim, t0=0.0, t_end=0.0) -> _Held:
+        trials = _check_trials(trials)
+        dim = _check_dim(dim)
+        t0, t_end = _check_window(t0, t_end)
+        P = math.floor((t_end - t0) / self.tau + _PIECE_FUZZ) + 1
+        tag = FAMILY_TAGS["piecewise"]
+        V = np.empty((trials.size, P, dim))
+        for r, i in enumerate(trials):
+            e = _directions(_trial_rng(self._entropy, self._prefix, tag, i, 0), (P, dim))
+            u = _trial_rng(self._entropy, self._prefix, tag, i, 1).random(P)
+            V[r] = e * _radii(u, self.delta, self.magnitude, dim)[:, None]
+        return _Held(project_to_ball(V, self.delta), t0, self.tau, t_end)
+
+
+class _Smooth:
+    state_feedback = False
+    piecewise_constant = False
+
+    def __init__(self, freq, amp, phase, scale, t0, delta) -> None:
+        # freq (N, M), amp (N, M, n), phase (N, M, n), scale (N,)
+        self.w = 2.0 * np.pi * freq[:, :, None]
+        self.amp = amp * scale[:, None, None]
+        self.phase = phase
+        self.t0 = t0
+        self.delta = delta
+
+    def raw(self, t: float) -> NDArray[np.float64]:
+        s = np.sin(self.w * (float(t) - self.t0) + self.phase)
+        return np.add.reduce(self.amp * s, axis=1)
+
+    def breakpoints(self) -> NDArray[np.float64]:
+        return np.empty(0)
+
+    def __call__(self, t: float, X: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        return project_to_ball(self.raw(t), self.delta)
+
+
+class SmoothDisturbance(DisturbanceFamily):
+    """Band-limited: ``d(t) = c · Σ_{m=1}^{M} a_m ⊙ sin(2π f_m (t − t0) + φ_m)``.
+
+    Per trial: ``f_m ~ U(0, f_max]`` (stream 0), ``a_m`` standard normal in ℝⁿ (stream 1),
+    ``φ_m ~ U[0, 2π)ⁿ`` (stream 2), magnitude ``U`` (stream 3).  Every component is a sum of
+    M sinusoids of frequency ≤ ``f_max`` Hz.
+
+    Normalisation ``c = r / B`` with ``r`` the magnitude (as in :class:`ConstantDisturbance`):
+
+    * ``normalise="bound"``: ``B = Σ_m ‖a_m‖₂``.  Since ``‖a_m ⊙ s‖₂ ≤ ‖a_m‖₂`` for
+      ``|s_j| ≤ 1``, the triangle inequality gives ``‖d(t)‖₂ ≤ r`` for all t, analytically.
+      Smooth, but the peak stays below r.
+    * ``normalise="peak"`` (default): ``B =`` the maximum of ``‖Σ a_m ⊙ sin(…)‖₂`` over a grid
+      of ``[t0, t_end]`` with 20 points per period of ``f_max``, so the peak is ≈ r.  Between
+      grid points the signal may exceed r by a little; the pointwise projection onto the ball
+      (applied to every value in both modes) clips it, so ``‖d(t)‖ ≤ δ`` still holds exactly.
+      The draws then also depend on the horizon ``[t0, t_end]``, never on the chunking.
+    """
+
+    name = "smooth"
+
+    def __init__(self, delta: float, *, seed: object, f_max: float = 2.0, n_terms: int = 6,
+                 magnitude: str = "uniform", normalise: str = "peak") -> None:
+        self.delta = _check_delta(delta)
+        f_max = float(f_max)
+        if not math.isfinite(f_max) or f_max <= 0.0:
+            raise UsageError(f"the band limit f_max must be positive, got {f_max!r}")
+        if isinstance(n_terms, bool) or not isinstance(n_terms, (int, np.integer)) or n_terms < 1:
+            raise UsageError(f"n_terms must be a positive integer, got {n_terms!r}")
+        if normalise not in ("peak", "bound"):
+            raise UsageError(f"unknown normalisation {normalise!r}", hint="one of peak, bound")
+        self.f_max = f_max
+        self.n_terms = int(n_terms)
+        self.magnitude = _check_magnitude(magnitude)
+        self.normalise = normalise
+        self._entropy, self._prefix = _seed_parts(seed)
+
+    def bind(self, trials, dim, t0=0.0, t_end=0.0) -> _Smooth:
+        trials = _check_trials(trials)
+        dim = _check_dim(dim)
+        t0, t_end = _check_window(t0, t_end)
+        M, N = self.n_terms, trials.size
+        tag = FAMILY_TAGS["smooth"]
+        freq = np.empty((N, M))
+        amp = np.empty((N, M, dim))
+        phase = np.empty((N, M, dim))
+        u = np.empty(N)
+        for r, i in enumerate(trials):
+            g = [_trial_rng(self._entropy, self._prefix, tag, i, s) for s in range(4)]
+            freq[r] = self.f_max * (1.0 - g[0].random(M))  # in (0, f_max]
+            amp[r] = g[1].standard_normal((M, dim))
+            phase[r] = 2.0 * np.pi * g[2].random((M, dim))
+            u[r] = g[3].random()
+        radius = _radii(u, self.delta, self.magnitude, dim)
+        unit = _Smooth(freq, amp, phase, np.ones(N), t0, self.delta)
+        if self.normalise == "bound":
+            B = np.add.reduce(_norms(amp), axis=1)
+        else:
+            n_grid = max(2, math.ceil((t_end - t0) * 20.0 * self.f_max) + 1)
+            grid = np.linspace(t0, t_end, n_grid) if t_end > t0 else np.array([t0])
+            B = np.zeros(N)
+            for t in grid:
+                B = np.maximum(B, _norms(unit.raw(t)))
+        B = np.where(B > 0.0, B, 1.0)
+        return _Smooth(freq, amp, phase, radius / B, t0, self.delta)
+
+
+class _Adversarial:
+    state_feedback = True
+    piecewise_constant = False
+
+    def __init__(self, fam: "AdversarialDisturbance", dim: int) -> None:
+        self.fam = fam
+        self.dim = dim
+
+    def breakpoints(self) -> NDArray[np.float64]:
+        return np.empty(0)
+
+    def __call__(self, t: float, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        X = np.asarray(X, dtype=np.float64)
+        N = X.shape[0]
+        preds = self.fam.predicates
+        with np.errstate(all="ignore"):
+            H = np.empty((N, len(preds)))
+            for j, (h, _) in enumerate(preds):
+                H[:, j] = np.asarray(h(X), dtype=np.float64).reshape(N)
+            H = np.where(np.isnan(H), np.inf, H)
+            which = np.argmin(H, axis=1)
+            G = np.zeros((N, self.dim))
+            for j in np.unique(which):
+                rows = which == j
+                G[rows] = np.asarray(preds[int(j)][1](X[rows]), dtype=np.float64).reshape(-1, self.dim)
+            n = _norms(G)
+            ok = np.isfinite(n) & (n > 0.0)
+            D = np.zeros((N, self.dim))
+            D[ok] = -self.fam.delta * (G[ok] / n[ok, None])
+        return project_to_ball(D, self.fam.delta)
+
+
+class AdversarialDisturbance(DisturbanceFamily):
+    """Greedy state feedback: ``d(x) = −δ ∇h_{j*}(x)/‖∇h_{j*}(x)‖₂``, ``j* = argmin_j h_j(x)``.
+
+    It pushes the currently binding predicate down at the full rate δ (the first-order
+    worst case for ``ḣ = ∇h·(f_cl + d)`` over ``‖d‖ ≤ δ``).  Ties go to the lowest index; a
+    NaN value of h never wins.  Where ``∇h_{j*} = 0`` (or is not finite) there is no descent
+    direction to first order, and ``d = 0`` is returned: the choice that adds nothing the
+    predicate can feel, rather than an arbitrary direction.  No randomness: trials are ignored.
+
+    ``predicates``: a sequence of ``(h, grad_h)``, ``h(X) -> (N,)``, ``grad_h(X) -> (N, n)``.
+    """
+
+    name = "adversarial"
+
+    def __init__(self, delta: float, predicates: Sequence[tuple[HFunc, HFunc]]) -> None:
+        self.delta = _check_delta(delta)
+        preds = list(predicates)
+        if not preds:
+            raise UsageError("the adversarial disturbance needs at least one predicate (h, grad_h)")
+        for p in preds:
+            if not (isinstance(p, tuple) and len(p) == 2 and callable(p[0]) and callable(p[1])):
+                raise UsageError("each predicate must be a pair (h, grad_h) of callables")
+        self.predicates = preds
+
+    def bind(self, trials, dim, t0=0.0, t_end=0.0) -> _Adversarial:
+        _check_trials(trials)
+        _check_window(t0, t_end)
+        return _Adversarial(self, _check_dim(dim))
+
+
+class _Mixed:
+    def __init__(self, groups: list[tuple[NDArray[np.intp], BoundDisturbance]], N: int, dim: int) -> None:
+        self.groups = groups
+        self.N = N
+        self.dim = dim
+        self.state_feedback = any(b.state_feedback for _, b in groups)
+        self.piecewise_constant = all(b.piecewise_constant for _, b in groups)
+
+    def breakpoints(self) -> NDArray[np.float64]:
+        parts = [b.breakpoints() for _, b in self.groups]
+        return np.unique(np.concatenate(parts)) if parts else np.empty(0)
+
+    def __call__(self, t: float, X: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        D = np.zeros((self.N, self.dim))
+        for rows, b in self.groups:
+            D[rows] = b(t, None if X is None else X[rows])
+        return D
+
+
+class MixedDisturbance(DisturbanceFamily):
+    """Trial i uses family ``i mod k`` (``assignment="cycle"``) or a seeded uniform choice
+    (``assignment="random"``: stream 0 of trial i under tag 4).  Each sub-family is bound to
+    exactly the global trial indices it receives, so row i equals what that family alone gives
+    for trial i.  ``delta`` is the largest sub-family δ.
+    """
+
+    name = "mixed"
+
+    def __init__(self, families: Sequence[DisturbanceFamily], *, assignment: str = "cycle",
+                 seed: object | None = None) -> None:
+        fams = list(families)
+        if not fams or not all(isinstance(f, DisturbanceFamily) for f in fams):
+            raise UsageError("a mixed disturbance needs a non-empty list of disturbance families")
+        if assignment not in ("cycle", "random"):
+            raise UsageError(f"unknown assignment {assignment!r}", hint="one of cycle, random")
+        if assignment == "random" and seed is None:
+            raise UsageError("assignment='random' needs a seed")
+        self.families = fams
+        self.assignment = assignment
+        self.delta = max(f.delta for f in fams)
+        self._seed = None if seed is None else _seed_parts(seed)
+
+    def assign(self, trials) -> NDArray[np.int64]:
+        """The family index of each trial."""
+        trials = _check_trials(trials)
+        k = len(self.families)
+        if self.assignment == "cycle":
+            return trials % k
+        entropy, prefix = self._seed  # type: ignore[misc]
+        return np.array([_trial_rng(entropy, prefix, FAMILY_TAGS["mixed"], i, 0).integers(k)
+                         for i in trials], dtype=np.int64)
+
+    def bind(self, trials, dim, t0=0.0, t_end=0.0) -> _Mixed:
+        trials = _check_trials(trials)
+        dim = _check_dim(dim)
+        which = self.assign(trials)
+        groups = []
+        for j, fam in enumerate(self.families):
+            rows = np.flatnonzero(which == j)
+            if rows.size:
+                groups.append((rows, fam.bind(trials[rows], dim, t0, t_end)))
+        return _Mixed(groups, trials.size, dim)
+
+
+def make_family(name: str, delta: float, *, seed: object = None,
+                predicates: Sequence[tuple[HFunc, HFunc]] | None = None, **options) -> DisturbanceFamily:
+    """Build a family by name (one of :data:`FAMILY_NAMES`).
+
+    ``mixed`` combines ``constant``, ``piecewise``, ``smooth`` and, when ``predicates`` are
+    given, ``adversarial``, all at the same δ and from the same seed (the family tags keep their
+    draws independent), with ``assignment`` (default ``cycle``) from ``options``.
+    """
+    if name not in FAMILY_NAMES:
+        from ..errors import did_you_mean
+        raise UsageError(f"unknown disturbance family {name!r}",
+                         hint=did_you_mean(str(name), FAMILY_NAMES, what="families"))
+    if name == "adversarial":
+        if predicates is None:
+            raise UsageError("the adversarial family needs predicates (h, grad_h)")
+        return AdversarialDisturbance(delta, predicates)
+    if seed is None:
+        raise UsageError(f"the {name} disturbance family needs a seed")
+    simple = {"constant": ConstantDisturbance, "piecewise": PiecewiseDisturbance,
+              "smooth": SmoothDisturbance}
+    if name in simple:
+        cls = simple[name]
+        import inspect
+        allowed = set(inspect.signature(cls.__init__).parameters) - {"self", "delta", "seed"}
+        unknown = sorted(set(options) - allowed)
+        if unknown:
+            raise UsageError(f"unknown options for the {name} family: " + ", ".join(unknown),
+                             hint="known options: " + ", ".join(sorted(allowed)))
+        return cls(delta, seed=seed, **options)
+    assignment = options.pop("assignment", "cycle")
+    if options:
+        raise UsageError("unknown options for the mixed family: " + ", ".join(sorted(options)))
+    fams: list[DisturbanceFamily] = [ConstantDisturbance(delta, seed=seed),
+                                     PiecewiseDisturbance(delta, seed=seed),
+                                     SmoothDisturbance(delta, seed=seed)]
+    if predicates is not None:
+        fams.append(AdversarialDisturbance(delta, predicates))
+    return MixedDisturbance(fams, assignment=assignment, seed=seed)

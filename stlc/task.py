@@ -1,0 +1,131 @@
+"""A resolved task: the spec, the model, the compiled kernels, the domain and the initial set.
+
+This is the common front end of every stage (``stlc simulate``, ``falsify``, ``certify``,
+``check``): parse the spec against the model's names, compile the kernels, and build the sets
+
+* the *domain* X: the model's state box narrowed by the spec's ``domain`` lines;
+* the *initial set* X₀ = box ∩ {g_j(x) ≥ 0}: the spec's ``initial`` box lines (states without a
+  line keep the domain's range) and its ``initial`` constraints.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import SpecError
+from .spec import ir
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box ``lo ≤ x ≤ hi`` over the states, in model order."""
+
+    names: tuple[str, ...]
+    lo: NDArray[np.float64]
+    hi: NDArray[np.float64]
+
+    def contains(self, X: NDArray) -> NDArray[np.bool_]:
+        return np.all((X >= self.lo) & (X <= self.hi), axis=-1)
+
+    def as_dict(self) -> dict[str, tuple[float, float]]:
+        return {n: (float(a), float(b)) for n, a, b in zip(self.names, self.lo, self.hi)}
+
+    @property
+    def width(self) -> NDArray[np.float64]:
+        return self.hi - self.lo
+
+
+@dataclass(frozen=True)
+class InitialSet:
+    """X₀ = box ∩ {g_j(x) ≥ 0 (or > 0) for every constraint j}."""
+
+    box: Box
+    constraints: tuple[Callable[[NDArray], NDArray], ...] = ()
+    strict: tuple[bool, ...] = ()
+    texts: tuple[str, ...] = ()
+
+    def contains(self, X: NDArray) -> NDArray[np.bool_]:
+        X = np.atleast_2d(X)
+        ok = self.box.contains(X)
+        for g, s in zip(self.constraints, self.strict):
+            v = g(X)
+            ok &= (v > 0) if s else (v >= 0)
+        return ok
+
+    def describe(self) -> dict[str, Any]:
+        return {"box": {k: list(v) for k, v in self.box.as_dict().items()},
+                "constraints": list(self.texts)}
+
+
+@dataclass(frozen=True)
+class Task:
+    spec: ir.Spec
+    model: Any
+    kernels: Any
+    domain: Box
+    initial: InitialSet
+    source: str = "<string>"
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.domain.names
+
+
+def build_sets(spec: ir.Spec, model, kernels) -> tuple[Box, InitialSet]:
+    from .spec import print_expr
+
+    names = tuple(model.state_names)
+    lo = np.array([float(s.lo) for s in model.states])
+    hi = np.array([float(s.hi) for s in model.states])
+    for name, (a, b) in spec.domain:
+        i = names.index(name)
+        if a < lo[i] or b > hi[i]:
+            raise SpecError(f"domain {name} in [{a:g}, {b:g}] is not inside the model's box "
+                            f"[{lo[i]:g}, {hi[i]:g}]", where=spec.source,
+                            hint="a `domain` line may only narrow the model's state box")
+        lo[i], hi[i] = a, b
+    domain = Box(names, lo, hi)
+    ilo, ihi = lo.copy(), hi.copy()
+    for name, (a, b) in spec.initial_box:
+        i = names.index(name)
+        if a < lo[i] or b > hi[i]:
+            raise SpecError(f"initial {name} in [{a:g}, {b:g}] is not inside the domain "
+                            f"[{lo[i]:g}, {hi[i]:g}]", where=spec.source,
+                            hint="the initial set must lie in the domain X")
+        ilo[i], ihi[i] = a, b
+    cons = tuple(k.g for k in kernels.initial)
+    strict = tuple(k.constraint.strict for k in kernels.initial)
+    texts = tuple(f"{print_expr(k.constraint.expr)} {'>' if k.constraint.strict else '>='} 0"
+                  for k in kernels.initial)
+    return domain, InitialSet(Box(names, ilo, ihi), cons, strict, texts)
+
+
+def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None) -> Task:
+    """Parse ``spec`` (path, text or IR) against ``model`` (name, path, Model, or the spec's
+    own ``model`` line), compile the kernels and build the sets."""
+    from .api import resolve_spec
+    from .errors import UsageError
+    from .symbolic import compile_kernels
+
+    if isinstance(spec, ir.Spec):
+        if model is None and spec.model is None:
+            raise UsageError("no model: the spec has no `model` line and none was given",
+                             hint="pass --model NAME or add `model NAME` to the spec")
+        from .model.registry import load_model
+        model_obj = load_model(model if model is not None else spec.model)
+        spec_ir, source = spec, spec.source
+    else:
+        spec_ir, model_obj = resolve_spec(spec, model)
+        source = spec_ir.source
+        if model_obj is None:
+            raise UsageError("no model: the spec has no `model` line and none was given",
+                             where=source, hint="pass --model NAME or add `model NAME` to the spec")
+    kernels = compile_kernels(model_obj, spec_ir)
+    domain, initial = build_sets(spec_ir, model_obj, kernels)
+    return Task(spec_ir, model_obj, kernels, domain, initial, source)
