@@ -1,0 +1,815 @@
+"""Certificate JSON → a plain view model (dicts, lists, strings): every string and number of a
+report is formatted here, and the templates only lay them out (the coverage.py habit).
+
+A report is a pure function of a certificate: :func:`build_view` reads only the
+``stlc.certificate/1`` document (see :mod:`stlc.results`), never the clock, the environment or
+the pipeline.  Every optional part may be missing or ``null``; the view then carries a short
+``"not available: <why>"`` note instead of failing.
+
+Stdlib only (no jinja2, no matplotlib): figures appear here as *requests* (a title, a caption,
+the raw data and the plot function's name), which :mod:`stlc.report.html` hands to
+:mod:`stlc.report.figures`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+from typing import Any, Mapping, Sequence
+
+from ..errors import UsageError
+from ..results import SCHEMA, STATUSES, VERDICTS
+
+DASH = "—"
+
+# ---------------------------------------------------------------------------------------------
+# loading and checking a certificate document
+
+
+def load_certificate(path: str | os.PathLike) -> dict:
+    """Read a certificate JSON file; a missing file, bad JSON or a non-certificate is a
+    :class:`~stlc.errors.UsageError` (exit 2) that names the file (and the key path)."""
+    name = os.fspath(path)
+    try:
+        with open(name, encoding="utf-8") as fh:
+            text = fh.read()
+    except FileNotFoundError:
+        raise UsageError(f"certificate file '{name}' does not exist",
+                         hint="pass the JSON written by `stlc check SPEC --json FILE`") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"cannot read certificate file '{name}': {exc}") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"'{name}' is not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})",
+                         hint="pass the JSON written by `stlc check SPEC --json FILE`") from None
+    check_certificate(doc, source=name)
+    return doc
+
+
+def _num_or_null(x: Any) -> bool:
+    return x is None or (isinstance(x, (int, float)) and not isinstance(x, bool))
+
+
+def check_certificate(doc: Any, *, source: str = "<certificate>") -> None:
+    """Check the parts of a ``stlc.certificate/1`` document that every report needs.
+
+    Raises :class:`~stlc.errors.UsageError` naming ``source`` and the key path.  Optional parts
+    (validation, falsification, figure data, settings, ...) are not checked here: a malformed
+    optional part is rendered as "not available".
+    """
+    hint = "pass the JSON written by `stlc check SPEC --json FILE`"
+
+    def bad(key: str, msg: str) -> UsageError:
+        return UsageError(f"not a stlc certificate: {msg}", where=f"{source}: {key}" if key else source,
+                          hint=hint)
+
+    if not isinstance(doc, Mapping):
+        raise bad("", f"expected a JSON object, got {type(doc).__name__}")
+    if doc.get("schema") != SCHEMA:
+        raise bad("schema", f"expected \"{SCHEMA}\", got {json.dumps(doc.get('schema'))}")
+    if doc.get("verdict") not in VERDICTS:
+        raise bad("verdict", f"expected one of {', '.join(VERDICTS)}, got {json.dumps(doc.get('verdict'))}")
+    for key in ("delta", "paper_delta"):
+        if not _num_or_null(doc.get(key)):
+            raise bad(key, f"expected a number or null, got {json.dumps(doc.get(key))}")
+    if not isinstance(doc.get("spec"), str):
+        raise bad("spec", "expected the canonical spec text (a string)")
+    for key in ("model", "certified_set"):
+        if not isinstance(doc.get(key), Mapping):
+            raise bad(key, "expected an object")
+    conj = doc.get("conjuncts")
+    if not isinstance(conj, list):
+        raise bad("conjuncts", "expected a list")
+    for i, c in enumerate(conj):
+        where = f"conjuncts[{i}]"
+        if not isinstance(c, Mapping):
+            raise bad(where, "expected an object")
+        for key in ("formula", "fragment"):
+            if not isinstance(c.get(key), str):
+                raise bad(f"{where}.{key}", "expected a string")
+        for key in ("paper", "certified"):
+            if not _num_or_null(c.get(key)):
+                raise bad(f"{where}.{key}", "expected a number or null")
+        assumptions = c.get("assumptions", [])
+        if not isinstance(assumptions, list):
+            raise bad(f"{where}.assumptions", "expected a list")
+        for j, a in enumerate(assumptions):
+            if not isinstance(a, Mapping) or not isinstance(a.get("name"), str):
+                raise bad(f"{where}.assumptions[{j}]", "expected an object with a name")
+            if a.get("status") not in STATUSES:
+                raise bad(f"{where}.assumptions[{j}].status",
+                          f"expected one of {', '.join(STATUSES)}, got {json.dumps(a.get('status'))}")
+
+
+def as_document(cert: Any) -> dict:
+    """A :class:`~stlc.results.Certificate` or its JSON dict → the JSON dict (checked)."""
+    if hasattr(cert, "to_json") and callable(cert.to_json):
+        cert = cert.to_json()
+    check_certificate(cert)
+    return cert  # type: ignore[return-value]
+
+
+# ---------------------------------------------------------------------------------------------
+# numbers
+
+_SUP = str.maketrans("0123456789-+", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻⁺")
+_SUB = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+
+
+def is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def num(x: Any, sig: int = 4, *, plain: bool = False, missing: str = DASH) -> str:
+    """A number for people: ``sig`` significant digits, ``2.14 × 10⁻³`` style outside
+    [10⁻³, 10⁵) (``2.14e-03`` with ``plain=True``), ``missing`` for None or non-numbers."""
+    if isinstance(x, bool) or x is None:
+        return missing if x is None else ("yes" if x else "no")
+    if isinstance(x, int):
+        return str(x)
+    if not isinstance(x, float):
+        return missing
+    if math.isnan(x):
+        return "nan"
+    if math.isinf(x):
+        return "∞" if x > 0 else "−∞"
+    if x == 0:
+        return "0"
+    ax = abs(x)
+    if 1e-3 <= ax < 1e5:
+        s = f"{x:.{sig}g}"
+        return s if plain else s.replace("-", "−")
+    mant, exp = f"{x:.{sig - 1}e}".split("e")
+    mant = mant.rstrip("0").rstrip(".") if "." in mant else mant
+    e = int(exp)
+    if plain:
+        return f"{mant}e{e:+03d}"
+    return f"{mant.replace('-', '−')} × 10{str(e).translate(_SUP)}"
+
+
+def seconds(x: Any) -> str:
+    """A duration: ``850 ms``, ``3.84 s``, ``2 min 05 s``."""
+    if not is_number(x):
+        return DASH
+    x = float(x)
+    if x < 0.001:
+        return "< 1 ms"
+    if x < 1:
+        return f"{x * 1000:.0f} ms"
+    if x < 120:
+        return f"{x:.3g} s" if x < 10 else f"{x:.1f} s"
+    m, s = divmod(int(round(x)), 60)
+    return f"{m} min {s:02d} s"
+
+
+def percent(x: Any, digits: int = 2) -> str:
+    if not is_number(x):
+        return DASH
+    return f"{100 * float(x):.{digits}f} %"
+
+
+def interval(pair: Any, *, plain: bool = False) -> str:
+    if isinstance(pair, Sequence) and not isinstance(pair, str) and len(pair) == 2:
+        return f"[{num(pair[0], plain=plain)}, {num(pair[1], plain=plain)}]"
+    return fmt_any(pair, plain=plain)
+
+
+def fmt_any(x: Any, *, plain: bool = False) -> str:
+    """Any JSON value as one line of text (numbers through :func:`num`)."""
+    if x is None:
+        return DASH
+    if isinstance(x, str):
+        return x
+    if isinstance(x, (bool, int, float)):
+        return num(x, 6, plain=plain)
+    if isinstance(x, Mapping):
+        return ", ".join(f"{k} = {fmt_any(v, plain=plain)}" for k, v in x.items())
+    if isinstance(x, Sequence):
+        return "[" + ", ".join(fmt_any(v, plain=plain) for v in x) + "]"
+    return str(x)
+
+
+# ---------------------------------------------------------------------------------------------
+# math notation: canonical spec text → Unicode tokens
+
+_GREEK = {
+    "alpha": "α", "beta": "β", "gamma": "γ", "delta": "δ", "epsilon": "ε", "zeta": "ζ", "eta": "η",
+    "theta": "θ", "iota": "ι", "kappa": "κ", "lambda": "λ", "mu": "μ", "nu": "ν", "xi": "ξ",
+    "rho": "ρ", "sigma": "σ", "tau": "τ", "phi": "φ", "chi": "χ", "psi": "ψ", "omega": "ω",
+    "Gamma": "Γ", "Delta": "Δ", "Theta": "Θ", "Lambda": "Λ", "Sigma": "Σ", "Phi": "Φ", "Psi": "Ψ",
+    "Omega": "Ω",
+}
+_OPS = {">=": "≥", "<=": "≤", "!=": "≠", "==": "=", "&": "∧", "|": "∨", "!": "¬", "->": "→",
+        "<->": "↔", "*": "·", "-": "−", "**": "^"}
+_FUNCS = {"sqrt": "√", "pi": "π"}
+_TOKEN = re.compile(r"(?P<num>\d+(?:\.\d*)?(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)"
+                    r"|(?P<name>[A-Za-z_][A-Za-z_0-9]*)"
+                    r"|(?P<op><->|->|>=|<=|==|!=|\*\*|[-+*/^&|!<>=(),\[\]:;{}])"
+                    r"|(?P<ws>\s+)|(?P<other>.)")
+_TEMPORAL = {"G", "F", "U", "R", "W"}
+_NAME_PARTS = re.compile(r"^(d?)([A-Za-z]+?)_?(\d*)$")
+
+
+def math_name(name: str) -> tuple[str, str]:
+    """A variable name in math notation: ``mu1`` → (μ, 1), ``dtheta`` → (dθ, ''),
+    ``theta`` → (θ, ''); other names unchanged.  Returns (base, subscript)."""
+    m = _NAME_PARTS.match(name)
+    if m and m.group(2) in _GREEK:
+        # a combining dot over a Greek letter renders badly in common fonts: dtheta → dθ
+        return ("d" if m.group(1) else "") + _GREEK[m.group(2)], m.group(3)
+    return name, ""
+
+
+def _tok(text: str, kind: str = "") -> dict:
+    return {"t": text, "sub": kind == "sub", "sup": kind == "sup"}
+
+
+def _power_digits(toks: list[tuple[str | None, str]], i: int) -> int | None:
+    """Index of the integer exponent after the power operator at ``i`` (spaces skipped)."""
+    j = i + 1
+    while j < len(toks) and toks[j][0] == "ws":
+        j += 1
+    if j < len(toks) and toks[j][0] == "num" and toks[j][1].isdigit() and len(toks[j][1]) <= 3:
+        return j
+    return None
+
+
+def math_tokens(text: str) -> list[dict]:
+    """Canonical formula/expression text → tokens ``{"t", "sub", "sup"}`` in Unicode math:
+    ``G[0, 2] mu2 & !p`` → G₍[0,2]₎ μ₂ ∧ ¬p (interval and indices as subscripts, integer
+    powers as superscripts).  A display aid only: the canonical text stays the reference."""
+    out: list[dict] = []
+    toks = [(m.lastgroup, m.group()) for m in _TOKEN.finditer(text)]
+    i = 0
+    while i < len(toks):
+        kind, s = toks[i]
+        if kind == "name" and s in _TEMPORAL and i + 1 < len(toks) and toks[i + 1][1] == "[":
+            j = i + 1
+            depth = 0
+            inner: list[str] = []
+            while j < len(toks):
+                if toks[j][1] == "[":
+                    depth += 1
+                elif toks[j][1] == "]":
+                    depth -= 1
+                inner.append(toks[j][1])
+                j += 1
+                if depth == 0:
+                    break
+            sub = "".join(x for x in inner if not x.isspace()).replace(",", ", ").replace("-", "−")
+            out.append(_tok(s))
+            out.append(_tok(sub, "sub"))
+            i = j
+            continue
+        if kind == "name":
+            if s in _FUNCS:
+                out.append(_tok(_FUNCS[s]))
+            else:
+                base, sub = math_name(s)
+                out.append(_tok(base))
+                if sub:
+                    out.append(_tok(sub, "sub"))
+        elif kind == "op" and s in ("^", "**") and _power_digits(toks, i) is not None:
+            j = _power_digits(toks, i)
+            while out and out[-1]["t"].isspace():
+                out.pop()
+            out.append(_tok(toks[j][1], "sup"))
+            i = j + 1
+            continue
+        elif kind == "op":
+            out.append(_tok(_OPS.get(s, s)))
+        else:
+            out.append(_tok(s))
+        i += 1
+    # merge neighbours of the same kind: fewer spans, same text
+    merged: list[dict] = []
+    for t in out:
+        if merged and merged[-1]["sub"] == t["sub"] and merged[-1]["sup"] == t["sup"]:
+            merged[-1] = _tok(merged[-1]["t"] + t["t"], "sub" if t["sub"] else "sup" if t["sup"] else "")
+        else:
+            merged.append(t)
+    return merged
+
+
+def math_plain(text: str) -> str:
+    """:func:`math_tokens` flattened to one Unicode line (subscripts as ``_[...]``,
+    digit subscripts as ₀₁₂, powers as ²)."""
+    parts = []
+    for t in math_tokens(text):
+        if t["sub"]:
+            parts.append(t["t"].translate(_SUB) if t["t"].isdigit() else "_" + t["t"])
+        elif t["sup"]:
+            parts.append(t["t"].translate(_SUP))
+        else:
+            parts.append(t["t"])
+    return "".join(parts)
+
+
+def _derivative(name: str) -> list[dict]:
+    """The left side of a state equation: ẋ for a one-letter Latin name, else d(·)/dt."""
+    base, sub = math_name(name)
+    if len(base) == 1 and base.isascii():
+        return [_tok(base + "\u0307")] + ([_tok(sub, "sub")] if sub else [])
+    inner = [_tok(base)] + ([_tok(sub, "sub")] if sub else [])
+    if len(base) == 1 and not sub:
+        return [_tok("d")] + inner + [_tok("/dt")]
+    return [_tok("d(")] + inner + [_tok(")/dt")]
+
+
+def spec_math(spec: str) -> list[dict]:
+    """The statements of a canonical spec that carry math (predicates, lets, the spec, the
+    requirement) as lines of tokens: ``{"label": ..., "tokens": [...]}``."""
+    lines = []
+    for raw in spec.splitlines():
+        line = raw.strip()
+        m = re.match(r"^(predicate|let)\s+([A-Za-z_][A-Za-z_0-9]*)\s*=\s*(.*)$", line)
+        if m:
+            lines.append({"label": m.group(1), "tokens": math_tokens(m.group(2)) + [_tok(" ≔ ")]
+                          + math_tokens(m.group(3))})
+            continue
+        m = re.match(r"^spec\s*=\s*(.*)$", line)
+        if m:
+            lines.append({"label": "spec", "tokens": [_tok("ψ = ")] + math_tokens(m.group(1))})
+            continue
+        m = re.match(r"^require\s+(.*)$", line)
+        if m:
+            lines.append({"label": "require", "tokens": math_tokens(m.group(1))})
+    return lines
+
+
+# ---------------------------------------------------------------------------------------------
+# small accessors that tolerate missing or malformed optional parts
+
+
+def _map(x: Any) -> Mapping:
+    return x if isinstance(x, Mapping) else {}
+
+
+def _list(x: Any) -> list:
+    return list(x) if isinstance(x, (list, tuple)) else []
+
+
+def _str(x: Any) -> str | None:
+    return x if isinstance(x, str) and x.strip() else None
+
+
+def _matrix(m: Any) -> list[list[str]] | None:
+    rows = _list(m)
+    if not rows:
+        return None
+    if all(is_number(v) for v in rows):  # a single row given flat
+        rows = [rows]
+    out = []
+    for r in rows:
+        if not isinstance(r, (list, tuple)):
+            return None
+        out.append([num(v, 5) for v in r])
+    return out
+
+
+def eigenvalues_text(eigs: Any, *, plain: bool = False) -> list[str]:
+    """``[[re, im], ...]`` → ``["−4.893", "−2.203 ± 0.4225i", ...]`` (conjugate pairs merged)."""
+    vals = []
+    for e in _list(eigs):
+        if isinstance(e, (list, tuple)) and len(e) == 2 and all(is_number(v) for v in e):
+            vals.append((float(e[0]), float(e[1])))
+        elif is_number(e):
+            vals.append((float(e), 0.0))
+    out, used = [], [False] * len(vals)
+    for i, (re_, im) in enumerate(vals):
+        if used[i]:
+            continue
+        used[i] = True
+        if abs(im) <= 1e-12 * max(1.0, abs(re_)):
+            out.append(num(re_, 4, plain=plain))
+            continue
+        for j in range(i + 1, len(vals)):
+            if not used[j] and math.isclose(vals[j][0], re_, rel_tol=1e-9, abs_tol=1e-12) \
+                    and math.isclose(vals[j][1], -im, rel_tol=1e-9, abs_tol=1e-12):
+                used[j] = True
+                out.append(f"{num(re_, 4, plain=plain)} ± {num(abs(im), 4, plain=plain)}i")
+                break
+        else:
+            sign = "+" if im >= 0 else ("-" if plain else "−")
+            out.append(f"{num(re_, 4, plain=plain)} {sign} {num(abs(im), 4, plain=plain)}i")
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the parts of the view
+
+_VERDICT = {
+    "certified": ("CERTIFIED", "ok"),
+    "not_certified": ("NOT CERTIFIED", "warn"),
+    "unsound": ("UNSOUND", "bad"),
+}
+_FRAGMENT = {
+    "delta0": ("δ⁰", "G[0,b] ω: invariance of the safe set (Theorem 1)"),
+    "delta1": ("δ¹", "a general conjunct through Δ, L_ρ and L_f (Theorem 2)"),
+    "monitor-only": ("monitor only", "no theorem applies: monitored, not certified"),
+}
+_STATUS = {"verified": ("verified", "ok"), "assumed": ("assumed", "warn"), "violated": ("violated", "bad")}
+_PARAMS = (("Delta", "Δ (min robustness on the initial set)"), ("L_f", "L_f (Lipschitz constant of f_cl)"),
+           ("L_rho", "L_ρ (Lipschitz constant of ρ)"), ("b", "b (horizon, s)"), ("alpha", "α (class-K∞ function)"))
+
+
+def binding_assumption(c: Mapping) -> str:
+    """The assumption that decides a conjunct's value, for the summaries: the first violated
+    one, else the first merely assumed one, else ``details.binding`` if recorded."""
+    assumptions = [a for a in _list(c.get("assumptions")) if isinstance(a, Mapping)]
+    for status in ("violated", "assumed"):
+        for a in assumptions:
+            if a.get("status") == status:
+                return f"{a.get('name')} ({status})"
+    binding = _str(_map(c.get("details")).get("binding"))
+    if binding:
+        return binding
+    if assumptions:
+        return f"none: all {len(assumptions)} verified"
+    return DASH
+
+
+def conjunct_value(c: Mapping, *, plain: bool = False) -> str:
+    if c.get("unbounded"):
+        return "unbounded (every δ)"
+    if is_number(c.get("certified")):
+        return num(c["certified"], plain=plain)
+    return "not certified"
+
+
+def _conjunct_view(i: int, c: Mapping) -> dict:
+    frag = str(c.get("fragment"))
+    frag_label, frag_text = _FRAGMENT.get(frag, (frag, ""))
+    bounds = []
+    method = _str(c.get("method"))
+    for k, v in _map(c.get("bounds")).items():
+        chosen = bool(method and (k == method or (is_number(v) and is_number(c.get("certified"))
+                                                  and v == c.get("certified") and k != "paper")))
+        bounds.append({"name": str(k), "value": num(v) if v is not None else "not available",
+                       "chosen": chosen})
+    params = []
+    for key, label in _PARAMS:
+        v = c.get(key)
+        if v is not None:
+            params.append({"name": label, "value": num(v, 5) if not isinstance(v, str) else v})
+    argmin = _map(c.get("argmin"))
+    assumptions = []
+    counts = {s: 0 for s in STATUSES}
+    for a in _list(c.get("assumptions")):
+        if not isinstance(a, Mapping):
+            continue
+        st = str(a.get("status"))
+        label, css = _STATUS.get(st, (st, "warn"))
+        counts[st] = counts.get(st, 0) + 1
+        assumptions.append({"name": str(a.get("name")), "status": label, "css": css,
+                            "detail": str(a.get("detail") or "")})
+    certified = c.get("certified")
+    if c.get("unbounded"):
+        value_css = "ok"
+    elif is_number(certified):
+        value_css = "ok" if not counts.get("violated") else "bad"
+    else:
+        value_css = "bad"
+    formula = str(c.get("formula"))
+    return {
+        "index": i,
+        "anchor": f"conjunct-{i}",
+        "formula": formula,
+        "math": math_tokens(formula),
+        "fragment": frag,
+        "fragment_label": frag_label,
+        "fragment_text": frag_text,
+        "theorem": _str(c.get("theorem")) or DASH,
+        "paper": num(c.get("paper"), missing="not available"),
+        "certified": conjunct_value(c),
+        "value_css": value_css,
+        "reason": _str(c.get("reason")) or "",
+        "method": method or DASH,
+        "bounds": bounds,
+        "params": params,
+        "argmin": ", ".join(f"{k} = {num(v, 5)}" for k, v in argmin.items()) if argmin else "",
+        "assumptions": assumptions,
+        "counts": ", ".join(f"{n} {s}" for s, n in counts.items() if n) or "none recorded",
+        "binding": binding_assumption(c),
+    }
+
+
+def _verdict_view(doc: Mapping) -> dict:
+    verdict = str(doc["verdict"])
+    label, css = _VERDICT[verdict]
+    delta = doc.get("delta")
+    if doc.get("unbounded"):
+        delta_text = "unbounded: the task holds for every δ"
+    elif is_number(delta):
+        delta_text = num(delta)
+    else:
+        delta_text = "none"
+    if verdict == "certified":
+        headline = ("certified for every disturbance bound δ" if doc.get("unbounded")
+                    else f"certified: ‖d(t)‖₂ ≤ δᵀ = {num(delta)} keeps the task satisfied")
+    elif verdict == "unsound":
+        headline = "UNSOUND: a disturbance inside the certified bound violates the task"
+    else:
+        headline = "not certified"
+    fals = _map(doc.get("falsification"))
+    val = _map(doc.get("validation"))
+    rows = [
+        {"name": "certified δᵀ (Theorem 3)", "value": delta_text, "css": css},
+        {"name": "paper's formulas, assumptions at face value", "value": num(doc.get("paper_delta"),
+                                                                             missing="not available"), "css": ""},
+        {"name": "falsified upper bound δ_upper", "value":
+            (num(fals.get("delta_upper")) if is_number(fals.get("delta_upper"))
+             else "none found" + (f" up to the cap {num(fals.get('cap'))}" if is_number(fals.get("cap")) else "")
+             ) if fals else "not available: falsification was not run", "css": ""},
+    ]
+    if val:
+        rows.append({"name": "Monte Carlo at δ = " + num(val.get("delta")), "value": validation_line(val),
+                     "css": "ok" if val.get("trials") == val.get("satisfied") else "bad"})
+    req = doc.get("require")
+    if is_number(req):
+        met = doc.get("meets_requirement")
+        rows.append({"name": f"requirement δ ≥ {num(req)}",
+                     "value": "met" if met is True else "not met" if met is False else "undecided",
+                     "css": "ok" if met is True else "bad" if met is False else "warn"})
+    cset = _map(doc.get("certified_set"))
+    shown = [doc.get("delta"), doc.get("paper_delta"), fals.get("delta_upper"), val.get("delta")]
+    interval_why = "" if any(is_number(x) and x > 0 for x in shown) else (
+        "not available: no positive δ was certified, computed or falsified")
+    return {
+        "code": verdict, "label": label, "css": css, "headline": headline,
+        "reason": _str(doc.get("reason")) or "",
+        "delta": delta_text, "rows": rows,
+        "certified_on": _str(cset.get("description")) or "",
+        "interval": {"certified": delta if is_number(delta) else None,
+                     "paper": doc.get("paper_delta") if is_number(doc.get("paper_delta")) else None,
+                     "upper": fals.get("delta_upper") if is_number(fals.get("delta_upper")) else None,
+                     "cap": fals.get("cap") if is_number(fals.get("cap")) else None,
+                     "validated": val.get("delta") if is_number(val.get("delta")) else None,
+                     "verdict": verdict},
+        "interval_why": interval_why,
+    }
+
+
+def validation_line(val: Mapping, *, plain: bool = False) -> str:
+    """``1000/1000 trials satisfied at δ = …; min ρ = …; P(violation) ≤ … (95 %)``."""
+    trials, sat = val.get("trials"), val.get("satisfied")
+    parts = [f"{num(sat)}/{num(trials)} trials satisfied"]
+    if is_number(val.get("delta")):
+        parts[0] += f" at δ = {num(val['delta'], plain=plain)}"
+    if is_number(val.get("min_robustness")):
+        parts.append(f"min ρ = {num(val['min_robustness'], plain=plain)}")
+    if is_number(val.get("violation_upper95")):
+        parts.append(f"P(violation) ≤ {percent(val['violation_upper95'])} (95 %)")
+    if is_number(val.get("left_domain")) and val["left_domain"]:
+        parts.append(f"{num(val['left_domain'])} left the domain")
+    return "; ".join(parts)
+
+
+def falsification_line(fals: Mapping, *, plain: bool = False) -> str:
+    ce = fals.get("counterexample")
+    how = ", ".join(x for x in (_str(fals.get("method")),
+                                f"{num(fals.get('evaluations'))} evaluations" if is_number(fals.get("evaluations")) else None,
+                                f"budget {seconds(fals.get('budget_s'))}" if is_number(fals.get("budget_s")) else None)
+                    if x)
+    how = f" ({how})" if how else ""
+    if isinstance(ce, Mapping):
+        d = ce.get("delta", fals.get("delta_upper"))
+        return (f"smallest violating ‖d‖ found = {num(d, plain=plain)}, robustness "
+                f"{num(ce.get('robustness'), plain=plain)}{how}")
+    cap = fals.get("cap")
+    return (f"no violating disturbance found" + (f" with ‖d‖ ≤ {num(cap, plain=plain)}" if is_number(cap) else "")
+            + how)
+
+
+def _validation_view(doc: Mapping) -> dict:
+    val = doc.get("validation")
+    if not isinstance(val, Mapping):
+        return {"available": False, "why": "not available: Monte Carlo validation was not run "
+                                           "(--trials 0) or this certificate predates it", "rows": [], "line": ""}
+    trials, sat = val.get("trials"), val.get("satisfied")
+    ok = is_number(trials) and trials == sat
+    rows = [
+        {"name": "trials", "value": num(trials)},
+        {"name": "satisfied", "value": f"{num(sat)} / {num(trials)}"
+                                       + (f" ({percent(sat / trials, 1)})" if is_number(trials) and trials and is_number(sat) else "")},
+        {"name": "disturbance bound δ", "value": num(val.get("delta"))},
+        {"name": "minimum robustness", "value": num(val.get("min_robustness"))},
+        {"name": "violation probability, 95 % upper bound (Clopper–Pearson)", "value": percent(val.get("violation_upper95"))},
+        {"name": "trajectories that left the domain X", "value": num(val.get("left_domain"))},
+    ]
+    dist = _map(val.get("disturbances"))
+    if dist:
+        rows.append({"name": "disturbance families", "value": ", ".join(f"{k}: {num(v)}" for k, v in dist.items())})
+    return {"available": True, "why": "", "rows": rows, "css": "ok" if ok else "bad", "line": validation_line(val)}
+
+
+def _falsification_view(doc: Mapping) -> dict:
+    fals = doc.get("falsification")
+    if not isinstance(fals, Mapping):
+        return {"available": False, "why": "not available: falsification was not run (--no-falsify)",
+                "rows": [], "line": "", "counterexample": None}
+    rows = [
+        {"name": "falsified upper bound δ_upper", "value": num(fals.get("delta_upper"), missing="none found")},
+        {"name": "search cap on ‖d‖", "value": num(fals.get("cap"))},
+        {"name": "method", "value": _str(fals.get("method")) or DASH},
+        {"name": "evaluations", "value": num(fals.get("evaluations"))},
+        {"name": "time budget", "value": seconds(fals.get("budget_s"))},
+    ]
+    ce = fals.get("counterexample")
+    cview = None
+    if isinstance(ce, Mapping):
+        cview = {"delta": num(ce.get("delta")), "robustness": num(ce.get("robustness")),
+                 "method": _str(ce.get("method")) or DASH,
+                 "x0": ", ".join(f"{k} = {num(v, 5)}" for k, v in _map(ce.get("x0")).items()) or DASH}
+    return {"available": True, "why": "", "rows": rows, "line": falsification_line(fals), "counterexample": cview}
+
+
+def _model_view(doc: Mapping) -> dict:
+    model = _map(doc.get("model"))
+    states = [{"name": str(s.get("name")), "math": math_tokens(str(s.get("name"))),
+               "min": num(s.get("min")), "max": num(s.get("max"))}
+              for s in _list(model.get("states")) if isinstance(s, Mapping)]
+    inputs = []
+    for u in _list(model.get("inputs")):
+        if isinstance(u, Mapping):
+            lo, hi = u.get("min"), u.get("max")
+            rng = ("saturated to " + interval([lo, hi])) if (lo is not None or hi is not None) else "not saturated"
+            inputs.append({"name": str(u.get("name")), "range": rng})
+    equations = [{"lhs": _derivative(str(k)), "rhs": math_tokens(str(v)), "text": f"d{k}/dt = {v}"}
+                 for k, v in _map(model.get("equations")).items()]
+    ctl = _map(model.get("controller"))
+    controller = None
+    if ctl:
+        controller = {"type": _str(ctl.get("type")) or DASH, "K": _matrix(ctl.get("K")),
+                      "eigenvalues": eigenvalues_text(ctl.get("eigenvalues")), "P": _matrix(ctl.get("P"))}
+    return {"name": _str(model.get("name")) or "unnamed model", "description": _str(model.get("description")) or "",
+            "source": _str(model.get("source")) or "", "states": states, "inputs": inputs,
+            "equations": equations, "controller": controller,
+            "why_equations": "" if equations else "not available: the certificate records no equations"}
+
+
+def _box_rows(box: Any) -> list[dict]:
+    return [{"name": str(k), "math": math_tokens(str(k)), "value": interval(v)} for k, v in _map(box).items()]
+
+
+def _sets_view(doc: Mapping) -> dict:
+    cs = _map(doc.get("certified_set"))
+    domain = _box_rows(cs.get("domain"))
+    if not domain:  # fall back on the model's state box, which is the default domain
+        domain = [{"name": r["name"], "math": r["math"], "value": f"[{r['min']}, {r['max']}]"}
+                  for r in _model_view(doc)["states"]]
+    initial = _box_rows(cs.get("initial_box"))
+    region = [{"name": str(k), "value": fmt_any(v)} for k, v in _map(cs.get("region")).items()]
+    return {"description": _str(cs.get("description")) or "not available: the certificate does not describe the set",
+            "domain": domain, "initial": initial,
+            "initial_note": "" if initial else "the whole domain X (no initial box recorded)",
+            "constraints": [str(c) for c in _list(cs.get("initial_constraints"))],
+            "region": region}
+
+
+def _repro_view(doc: Mapping) -> dict:
+    settings = _map(doc.get("settings"))
+    timings = _map(doc.get("timings"))
+    total = sum(float(v) for v in timings.values() if is_number(v))
+    trows = [{"stage": str(k), "time": seconds(v),
+              "share": percent(float(v) / total, 0) if is_number(v) and total > 0 else DASH}
+             for k, v in timings.items()]
+    kernel = _map(doc.get("kernel"))
+    seed = doc.get("seed", settings.get("seed"))
+    return {
+        "command": _str(doc.get("command")) or "",
+        "seed": num(seed) if seed is not None else "not recorded",
+        "settings": [{"name": str(k), "value": fmt_any(v)} for k, v in settings.items()],
+        "versions": [{"name": str(k), "value": fmt_any(v)} for k, v in _map(doc.get("versions")).items()],
+        "timings": trows, "total": seconds(total) if trows else DASH,
+        "kernel_sha": _str(kernel.get("sha256")) or "",
+        "kernel_source": _str(kernel.get("source")) or "",
+        "kernel_lines": len((_str(kernel.get("source")) or "").splitlines()),
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# figure requests
+
+
+_NARROW = ("delta0_gamma_plot", "robustness_map_plot")
+
+
+def _fig(key: str, title: str, caption: str, plot: str, data: Any, why: str = "") -> dict:
+    return {"key": key, "anchor": f"fig-{key}", "title": title, "caption": caption, "plot": plot,
+            "data": data if not why else None, "why": why, "svg": "",
+            "css": "fig narrow" if plot in _NARROW else "fig wide"}
+
+
+def figure_requests(doc: Mapping) -> list[dict]:
+    """The report's figures, in order, each ``{key, anchor, title, caption, plot, data, why}``.
+    ``why`` is the "not available" note when the data is missing (``data`` is then None)."""
+    figs: list[dict] = []
+    val = doc.get("validation")
+    val = val if isinstance(val, Mapping) else None
+    hist = _map(val.get("histogram")) if val else {}
+    figs.append(_fig(
+        "histogram", "Monte Carlo robustness",
+        (f"Robustness ρ(ψ, x, 0) of {num(val.get('trials'))} disturbed trials with ‖d‖ ≤ {num(val.get('delta'))}; "
+         "every trial right of the red zero line satisfies the task (the paper's Fig. 3).") if val else "",
+        "histogram_plot", val,
+        "" if hist.get("counts") else ("not available: Monte Carlo validation was not run" if not val
+                                       else "not available: the validation recorded no histogram")))
+    trajs = _list(val.get("trajectories")) if val else []
+    figs.append(_fig(
+        "trajectories", "Nominal and disturbed trajectories",
+        "States of the nominal run and of the worst and a typical disturbed trial, and the predicate "
+        "functions h(x(t)) with their threshold h = 0 (the paper's Fig. 4).",
+        "trajectories_plot", val,
+        "" if trajs else ("not available: Monte Carlo validation was not run" if not val
+                          else "not available: the validation recorded no trajectories")))
+    conj = [c for c in _list(doc.get("conjuncts")) if isinstance(c, Mapping)]
+    d0 = [(i, c) for i, c in enumerate(conj) if c.get("fragment") == "delta0"]
+    d1 = [(i, c) for i, c in enumerate(conj) if c.get("fragment") == "delta1"]
+    if not d0:
+        figs.append(_fig("landscape", "δ⁰ landscape", "", "landscape_plot", None,
+                         "not available: no conjunct is in the δ⁰ fragment"))
+        figs.append(_fig("delta0-gamma", "δ⁰(γ)", "", "delta0_gamma_plot", None,
+                         "not available: no conjunct is in the δ⁰ fragment"))
+    for i, c in d0:
+        land = _list(_map(c.get("details")).get("landscape"))
+        figs.append(_fig(
+            f"landscape-{i}", f"δ⁰ landscape of conjunct {i}: {c.get('formula')}",
+            "The inner objective of the δ⁰ problem (Theorem 1) on 2-D slices of the domain through the "
+            "argmin (★); the black curve is the boundary h = 0 of the safe set, blank cells lie outside it.",
+            "landscape_plot", land, "" if land else "not available: the certificate records no landscape slices"))
+    for i, c in d0:
+        curve = _list(c.get("delta0_by_gamma"))
+        figs.append(_fig(
+            f"delta0-gamma-{i}", f"δ⁰(γ) of conjunct {i}: {c.get('formula')}",
+            "The δ⁰ bound for α(h) = γ h as a function of γ; gaps mark γ where the problem had no value.",
+            "delta0_gamma_plot", curve, "" if curve else "not available: the certificate records no δ⁰(γ) curve"))
+    if not d1:
+        figs.append(_fig("robustness-map", "Nominal robustness map", "", "robustness_map_plot", None,
+                         "not available: no conjunct is in the δ¹ fragment"))
+    for i, c in d1:
+        rmap = _map(_map(c.get("details")).get("robustness_map"))
+        figs.append(_fig(
+            f"robustness-map-{i}", f"Nominal robustness of conjunct {i}: {c.get('formula')}",
+            "Robustness of the undisturbed closed loop over a 2-D slice of the initial set; its minimum "
+            "is the Δ of Theorem 2, and the white curve (if any) is ρ = 0.",
+            "robustness_map_plot", rmap, "" if rmap.get("values") else "not available: the certificate records no robustness map"))
+    fals = doc.get("falsification")
+    ce = _map(fals).get("counterexample") if isinstance(fals, Mapping) else None
+    figs.append(_fig(
+        "counterexample", "Falsification counterexample",
+        "The smallest violating disturbance found: the states from x₀ and the disturbance norm ‖d(t)‖ against the certified δᵀ.",
+        "counterexample_plot", {"falsification": fals, "certified": doc.get("delta"),
+                                "state_names": [s.get("name") for s in _list(_map(doc.get("model")).get("states"))
+                                                if isinstance(s, Mapping)]},
+        "" if isinstance(ce, Mapping) else ("not available: falsification was not run" if not isinstance(fals, Mapping)
+                                            else "not available: no violating disturbance was found (the certificate was not contradicted)")))
+    return figs
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def _title(doc: Mapping) -> str:
+    spec_line = ""
+    for line in str(doc.get("spec", "")).splitlines():
+        if line.strip().startswith("spec"):
+            spec_line = line.split("=", 1)[-1].strip()
+    model = _str(_map(doc.get("model")).get("name")) or "model"
+    return f"stlc certificate: {model}" + (f": {spec_line}" if spec_line else "")
+
+
+def build_view(cert: Any, *, source_name: str | None = None) -> dict:
+    """The whole view model of a report.  ``cert`` is a certificate JSON dict (or a
+    :class:`~stlc.results.Certificate`); ``source_name`` is the file it came from, if any."""
+    doc = as_document(cert)
+    versions = _map(doc.get("versions"))
+    settings = _map(doc.get("settings"))
+    spec_file = _str(settings.get("spec_file")) or _str(settings.get("spec_path")) or ""
+    conj = [_conjunct_view(i, c) for i, c in enumerate(doc["conjuncts"])]
+    return {
+        "title": _title(doc),
+        "schema": SCHEMA,
+        "stlc_version": fmt_any(versions.get("stlc")) if versions.get("stlc") else "",
+        "source_name": source_name or "",
+        "spec_file": spec_file,
+        "verdict": _verdict_view(doc),
+        "spec": {"canonical": str(doc["spec"]).rstrip("\n"), "math": spec_math(str(doc["spec"]))},
+        "model": _model_view(doc),
+        "sets": _sets_view(doc),
+        "conjuncts": conj,
+        "conjuncts_why": "" if conj else "not available: the certificate lists no conjuncts",
+        "validation": _validation_view(doc),
+        "falsification": _falsification_view(doc),
+        "figures": figure_requests(doc),
+        "repro": _repro_view(doc),
+    }
+
+
+__all__ = ["build_view", "load_certificate", "check_certificate", "as_document", "figure_requests",
+           "num", "seconds", "percent", "math_tokens", "math_plain", "math_name", "spec_math",
+           "binding_assumption", "conjunct_value", "validation_line", "falsification_line",
+           "eigenvalues_text"]
