@@ -18,8 +18,8 @@ Baselines, timed on the same inputs in the same run:
   ours is closed ``[t, t']``; ``φ U ψ`` (closed) equals ``φ U (φ ∧ ψ)`` (half-open), so RTAMT is
   given that formula.  Values are asserted equal wherever both are finite.
 
-Predicate signals are smooth random waveforms from a seeded generator.  Times are the best of a
-few repeats.  Not part of the test suite.
+Predicate signals are smooth random waveforms from a seeded generator.  Times are the median
+of a few repeats.  Not part of the test suite.
 """
 
 from __future__ import annotations
@@ -103,40 +103,54 @@ def compare(ours: np.ndarray, theirs: np.ndarray, what: str) -> int:
     return int(both.sum())
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="smaller sizes (a smoke run)")
-    args = ap.parse_args(argv)
+def median_of(fn, repeats: int) -> tuple[float, object]:
+    """Median wall time of ``repeats`` calls (these machines are noisy) and the last result."""
+    ts, result = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts)), result
+
+
+def run(quick: bool = False) -> dict:
+    """Measure every case; ``rows`` are dicts (case, samples, stlc_s, baseline, baseline_s,
+    ratio = baseline_s / stlc_s, baseline_measured), ``checks`` the equality checks that passed."""
     rng = np.random.default_rng(20240611)
-    quick = args.quick
     sizes = (10**4, 10**5) if quick else (10**5, 10**6)
-    batch = (100, 2000) if quick else (1000, 2000)
-    rows: list[tuple[str, str, float, str, float | None]] = []
+    batch = (100, 500) if quick else (1000, 2000)
+    rows: list[dict] = []
     checks: list[str] = []
 
     from reference import robustness_ref as ref
 
     rt = rtamt_monitor()
 
+    def row(case, n, ours, base, theirs, measured=True):
+        rows.append({"case": case, "samples": int(n), "stlc_s": ours, "baseline": base,
+                     "baseline_s": theirs, "ratio": None if theirs is None else theirs / ours,
+                     "baseline_measured": measured})
+
     # naive reference on a prefix
     n_ref = 200
     sig = waveforms(rng, 1, n_ref)
     times = np.arange(n_ref) * DT
-    t_fast, r_fast = best_of(lambda: robustness(FORMULA, times, sig), 5)
-    t_ref, r_ref = best_of(lambda: np.array(ref.signal(FORMULA, list(times), lambda p, j: sig[p][j])), 1)
+    t_fast, r_fast = median_of(lambda: robustness(FORMULA, times, sig), 5)
+    t_ref, r_ref = median_of(lambda: np.array(ref.signal(FORMULA, list(times), lambda p, j: sig[p][j])),
+                             1 if quick else 3)
     checks.append(f"reference, {n_ref} samples: {compare(r_fast.signal[0], r_ref, 'reference')} samples equal")
-    rows.append((f"1 × {n_ref} (naive reference)", f"{n_ref}", t_fast, "naive ref", t_ref))
+    row(f"1 × {n_ref} (naive reference)", n_ref, t_fast, "naive ref", t_ref)
 
-    # RTAMT is O(T·W) in Python (about 7 ms per sample here), so it runs on two traces of the
-    # batch (2000 samples each, the very inputs stlc scores) and its time per sample is scaled
-    # to each case; it is linear in T for fixed windows.
+    # RTAMT is O(T·W) in Python (milliseconds per sample), so it runs on a few traces of the
+    # batch (the very inputs stlc scores) and its time per sample is scaled to each case; it is
+    # linear in T for fixed windows.
     B, T = batch
     bsig = waveforms(rng, B, T)
     btimes = np.arange(T) * DT
-    t_batch, r_batch = best_of(lambda: robustness(FORMULA, btimes, bsig), 2)
+    t_batch, r_batch = median_of(lambda: robustness(FORMULA, btimes, bsig), 3)
     rt_per_sample = None
+    sub = 1 if quick else 2
     if rt is not None:
-        sub = 2
         t0 = time.perf_counter()
         for b in range(sub):
             v_rt = rt(btimes, bsig[P0][b], bsig[P1][b])
@@ -145,8 +159,8 @@ def main(argv: list[str] | None = None) -> int:
         t_rt_sub = time.perf_counter() - t0
         rt_per_sample = t_rt_sub / (sub * T)
         one = {p: bsig[p][:sub] for p in (P0, P1)}
-        t_one, _ = best_of(lambda: robustness(FORMULA, btimes, one), 5)
-        rows.append((f"{sub} × {T} (RTAMT measured)", f"{sub * T:.0e}", t_one, "RTAMT", t_rt_sub))
+        t_one, _ = median_of(lambda: robustness(FORMULA, btimes, one), 5)
+        row(f"{sub} × {T} (RTAMT measured)", sub * T, t_one, "RTAMT", t_rt_sub)
 
     def scaled(n: int) -> float | None:
         return None if rt_per_sample is None else rt_per_sample * n
@@ -154,25 +168,34 @@ def main(argv: list[str] | None = None) -> int:
     for T1 in sizes:
         sig = waveforms(rng, 1, T1)
         times = np.arange(T1) * DT
-        reps = 3 if T1 <= 10**5 else 2
-        t_ours, r = best_of(lambda: robustness(FORMULA, times, sig), reps)
-        rows.append((f"1 × {T1:.0e}", f"{T1:.0e}", t_ours, "RTAMT*" if rt else "-", scaled(T1)))
-    rows.append((f"{B} × {T}", f"{B * T:.0e}", t_batch, "RTAMT*" if rt else "-", scaled(B * T)))
+        reps = 3
+        t_ours, r = median_of(lambda: robustness(FORMULA, times, sig), reps)
+        row(f"1 × {T1:.0e}", T1, t_ours, "RTAMT*" if rt else "-", scaled(T1), False)
+    row(f"{B} × {T}", B * T, t_batch, "RTAMT*" if rt else "-", scaled(B * T), False)
+    return {"rows": rows, "checks": checks, "rtamt": rt is not None,
+            "rtamt_s_per_sample": rt_per_sample, "rtamt_traces": sub, "trace_samples": T,
+            "formula": RTAMT_TEXT.replace("(p1 and p0)", "p0  [closed U]")}
 
-    print(f"formula: {RTAMT_TEXT.replace('(p1 and p0)', 'p0  [closed U]')}")
-    print(f"sampling step {DT} s; rtamt: {'available' if rt is not None else 'not installed'}\n")
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="smaller sizes (a smoke run)")
+    args = ap.parse_args(argv)
+    res = run(args.quick)
+    print(f"formula: {res['formula']}")
+    print(f"sampling step {DT} s; rtamt: {'available' if res['rtamt'] else 'not installed'}\n")
     head = f"{'case':<30} {'samples':>8} {'stlc [s]':>10} {'baseline':>10} {'base [s]':>10} {'ratio':>9}"
     print(head)
     print("-" * len(head))
-    for name, n, ours, base, theirs in rows:
-        ratio = f"{theirs / ours:8.1f}x" if theirs is not None else "-"
-        th = f"{theirs:10.3f}" if theirs is not None else f"{'-':>10}"
-        print(f"{name:<30} {n:>8} {ours:10.4f} {base:>10} {th} {ratio:>9}")
+    for r in res["rows"]:
+        ratio = f"{r['ratio']:8.1f}x" if r["ratio"] is not None else "-"
+        th = f"{r['baseline_s']:10.3f}" if r["baseline_s"] is not None else f"{'-':>10}"
+        print(f"{r['case']:<30} {r['samples']:>8.0e} {r['stlc_s']:10.4f} {r['baseline']:>10} {th} {ratio:>9}")
     print()
-    if rt is not None:
-        print(f"RTAMT*: measured on {2} traces x {batch[1]} samples "
-              f"({rt_per_sample * 1e3:.2f} ms per sample), scaled linearly to the case size")
-    for c in checks:
+    if res["rtamt"]:
+        print(f"RTAMT*: measured on {res['rtamt_traces']} traces x {res['trace_samples']} samples "
+              f"({res['rtamt_s_per_sample'] * 1e3:.2f} ms per sample), scaled linearly to the case size")
+    for c in res["checks"]:
         print("check:", c)
     return 0
 

@@ -148,6 +148,44 @@ def run(args: argparse.Namespace) -> None:
                   f"robustness {rho:.2e}")
 
 
+def measure(trials: int = 1000, ref_trials: int = 40, repeats: int = 3, delta: float = 0.5,
+            seed: int = 0, rtol: float = 1e-6, atol: float = 1e-9,
+            rhs_kinds: tuple[str, ...] = ("scalar", "numpy")) -> list[dict]:
+    """The comparison of :func:`run` as data, for ``python -m benchmarks``: one dict per
+    (family, RHS) with the median times (the baseline extrapolated from ``ref_trials``), the
+    median ratio and the agreement; raises if the robustness differs by 1e-4 or more."""
+    rng = np.random.default_rng(seed)
+    x0 = rng.uniform(-0.1, 0.1, (trials, 4))
+    t_final, dt = 2.0, 1e-3
+    families = {"constant": ConstantDisturbance(delta, seed=seed),
+                "piecewise": PiecewiseDisturbance(delta, seed=seed, tau=0.1)}
+    M = min(ref_trials, trials)
+    rows = []
+    for name, fam in families.items():
+        t_rk4: list[float] = []
+        t_ref: dict[str, list[float]] = {k: [] for k in rhs_kinds}
+        refs: dict[str, np.ndarray] = {}
+        for _ in range(repeats):
+            t = time.perf_counter()
+            res = simulate(f_segway, x0, t_final, dt, disturbance=fam)
+            t_rk4.append(time.perf_counter() - t)
+            bound = fam.bind(np.arange(M), 4, 0.0, float(res.times[-1]))
+            cuts = np.r_[0.0, bound.breakpoints(), res.times[-1]]
+            for kind in rhs_kinds:
+                t = time.perf_counter()
+                refs[kind] = baseline(x0[:M], res.times, bound, cuts, rtol, atol, kind)
+                t_ref[kind].append((time.perf_counter() - t) * trials / M)
+        for kind in rhs_kinds:
+            drho = float(np.max(np.abs(robustness(res.states[:M]) - robustness(refs[kind]))))
+            if not drho < 1e-4:
+                raise AssertionError(f"{name}/{kind}: RK4 and solve_ivp disagree, |Δρ| = {drho}")
+            rows.append({"family": name, "rhs": kind, "trials": trials, "ref_trials": M,
+                         "t_stlc_s": statistics.median(t_rk4), "t_ref_s": statistics.median(t_ref[kind]),
+                         "ratio": statistics.median(t_ref[kind]) / statistics.median(t_rk4),
+                         "max_abs_drho": drho, "runs_stlc": t_rk4, "runs_ref": t_ref[kind]})
+    return rows
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--trials", type=int, default=1000)

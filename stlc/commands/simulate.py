@@ -1,10 +1,16 @@
 """``stlc simulate SPEC [--model M] --delta D [--trials N] [--seed S] [--family F] [--dt DT]
-[--integrator rk4|scipy] [--json FILE|-]``: Monte Carlo validation at a disturbance radius.
+[--integrator rk4|scipy] [--workers N] [--scheduler ADDR|local] [--json FILE|-]``: Monte Carlo
+validation at a disturbance radius.
 
 Runs N seeded trials from X₀ with ``‖d(t)‖₂ ≤ δ`` (:func:`stlc.validate.validate`), prints the
 summary (satisfied trials, minimum robustness, the Clopper–Pearson 95 % bound on the violation
 probability, the fraction that left the domain) and, with ``--json``, writes
 ``{"spec", "model", "validation": {...}}``.  Progress goes to stderr when it is a terminal.
+
+``--workers N`` simulates the chunks of trials in N worker processes, ``--scheduler
+tcp://host:port`` on a Dask cluster (``--scheduler local``: a LocalCluster of ``--workers``
+workers, at least 2; ``--scheduler`` needs ``pip install "stlc[dask]"``).  The results are the same, bit
+for bit, as the serial run's (:mod:`stlc.parallel`).
 
 Exit code 0 if every trial satisfies the spec, 1 if any violates it, 2 for an input error.
 """
@@ -32,6 +38,11 @@ def add_arguments(p) -> None:
                    help="time step (default: from the fastest closed-loop eigenvalue, else 0.01)")
     p.add_argument("--integrator", choices=("rk4", "scipy"), default="rk4",
                    help="batched RK4 (default) or per-trial solve_ivp")
+    p.add_argument("--workers", metavar="N", type=int, default=1,
+                   help="worker processes for the trials (default 1: this process); same results")
+    p.add_argument("--scheduler", metavar="ADDR",
+                   help="run the trials on a Dask cluster at ADDR (tcp://host:port), or `local` "
+                        "for a LocalCluster of --workers workers (needs stlc[dask])")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE, or - for stdout")
 
 
@@ -42,6 +53,7 @@ def _fmt(v) -> str:
 def run(args) -> int:
     from ..errors import EXIT_FAIL, EXIT_OK, UsageError
     from ..io import write_json
+    from ..parallel import get_executor
     from ..task import load_task
     from ..validate import validate
 
@@ -56,8 +68,10 @@ def run(args) -> int:
             if done == total:
                 sys.stderr.write("\n")
             sys.stderr.flush()
-    res = validate(task, delta=args.delta, trials=args.trials, seed=args.seed, family=args.family,
-                   dt=args.dt, integrator=args.integrator, progress=progress)
+    with get_executor(args.workers, args.scheduler) as executor:
+        res = validate(task, delta=args.delta, trials=args.trials, seed=args.seed,
+                       family=args.family, dt=args.dt, integrator=args.integrator,
+                       progress=progress, executor=executor)
     if args.json:
         doc = {"spec": str(args.spec), "model": getattr(task.model, "name", None), "validation": res}
         from ..results import _clean

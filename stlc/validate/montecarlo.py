@@ -27,12 +27,19 @@ with full recording, which for the same reason reproduces the chunked run exactl
 
 from __future__ import annotations
 
+import hashlib
 import math
+import pickle
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any, Callable
 
 import numpy as np
 
 from ..errors import UsageError
+from ..parallel import is_serial, map_chunks
 from ._common import Scorer, downsample_index, grad_norms, pick_dt, set_view, x0_dict
 
 __all__ = ["validate", "FAMILIES"]
@@ -72,16 +79,123 @@ def _sim(integrator: str):
     raise UsageError(f"unknown integrator {integrator!r}", hint="one of rk4, scipy")
 
 
+@dataclass(frozen=True)
+class _Context:
+    """What simulating and scoring one chunk needs (built once per process)."""
+
+    scorer: Scorer
+    f_cl: Callable
+    fam: Any
+    domain: tuple
+    H: float
+    dt: float
+    sim: Callable
+
+
+@dataclass(frozen=True)
+class _Part:
+    """One chunk's results: trials ``start … start + len(rho) − 1``, and the sampled maxima."""
+
+    start: int
+    rho: np.ndarray
+    sat: np.ndarray
+    left: np.ndarray
+    blew: np.ndarray
+    gmax: float
+    fmax: float
+
+
+def _simulate_chunk(ctx: _Context, start: int, X0c: np.ndarray) -> _Part:
+    """Simulate and score trials ``start, start+1, …`` from the initial states ``X0c``.
+
+    Disturbances are bound to the global trial indices, so the part depends only on
+    ``(seed, start, X0c)``, not on which process computes it.
+    """
+    scorer, f_cl = ctx.scorer, ctx.f_cl
+    idx = np.arange(start, start + X0c.shape[0], dtype=np.int64)
+    stats = {"g": 0.0, "f": 0.0}
+    buf: dict[int, list] = {j: [] for j in range(len(scorer.kernels))}
+
+    def observe(k, t, X):
+        ok = np.isfinite(X).all(axis=1)
+        H_ = scorer.h_all(X)
+        for j in buf:
+            buf[j].append(H_[:, j])
+        if ok.any():
+            Xo = X[ok]
+            with np.errstate(all="ignore"):
+                F = np.asarray(f_cl(Xo), dtype=np.float64)
+            fn = np.sqrt(np.sum(F * F, axis=1))
+            fn = fn[np.isfinite(fn)]
+            if fn.size:
+                stats["f"] = max(stats["f"], float(fn.max()))
+            stats["g"] = max(stats["g"], float(grad_norms(scorer.kernels, Xo).max()))
+
+    res = ctx.sim(f_cl, X0c, ctx.H, ctx.dt, disturbance=ctx.fam, domain=ctx.domain,
+                  record=observe, trials=idx)
+    sig = {j: np.stack(buf[j], axis=1) for j in buf}
+    r, ok = scorer.score(res.times, sig) if sig else (np.full(idx.size, np.inf), np.ones(idx.size, bool))
+    return _Part(int(start), np.asarray(r, dtype=np.float64), np.asarray(ok, dtype=bool),
+                 np.asarray(res.left_domain, dtype=bool), np.asarray(res.blew_up, dtype=bool),
+                 stats["g"], stats["f"])
+
+
+def _recipe(task) -> bytes:
+    """The task as workers rebuild it: ``pickle((spec IR, model))`` (compiled kernels are code
+    objects made at run time and do not pickle; every worker recompiles them, identically)."""
+    try:
+        return pickle.dumps((task.spec, task.model), protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception as exc:  # noqa: BLE001 - any pickling failure means the same thing
+        raise UsageError(f"this model cannot be sent to worker processes ({type(exc).__name__}: {exc})",
+                         hint="run without --workers/--scheduler, or define the model in YAML "
+                              "or with module-level Python functions") from None
+
+
+_CONTEXTS: "OrderedDict[bytes, _Context]" = OrderedDict()
+_CONTEXTS_LOCK = threading.Lock()  # Dask workers with processes=False are threads of one process
+
+
+def _worker_context(recipe: bytes, params: tuple) -> _Context:
+    from ..symbolic import compile_kernels
+
+    key = hashlib.sha256(recipe + pickle.dumps(params)).digest()
+    with _CONTEXTS_LOCK:
+        ctx = _CONTEXTS.get(key)
+        if ctx is not None:
+            _CONTEXTS.move_to_end(key)
+            return ctx
+        family, delta, seed, integrator, H, dt, domain = params
+        spec, model = pickle.loads(recipe)
+        kernels = compile_kernels(model, spec)
+        scorer = Scorer(SimpleNamespace(spec=spec, kernels=kernels))
+        fam = _family(family, delta, seed, scorer)
+        ctx = _Context(scorer, kernels.f_cl, fam, domain, H, dt, _sim(integrator))
+        _CONTEXTS[key] = ctx
+        while len(_CONTEXTS) > 4:
+            _CONTEXTS.popitem(last=False)
+        return ctx
+
+
+def _mc_chunk(chunk_index: int, payload: tuple) -> _Part:
+    """The worker function of :func:`validate`: ``payload = (recipe, params, start, X0c)``."""
+    recipe, params, start, X0c = payload
+    return _simulate_chunk(_worker_context(recipe, params), start, X0c)
+
+
 def validate(task, *, delta: float, trials: int = 1000, seed: int = 0, family: str = "mixed",
              dt: float | None = None, integrator: str = "rk4", initial: Any = None,
-             chunk: int = 256, keep: int = 5,
-             progress: Callable[[int, int], None] | None = None) -> dict:
+             chunk: int = 1024, keep: int = 5,
+             progress: Callable[[int, int], None] | None = None, executor: Any = None) -> dict:
     """Monte Carlo over ``trials`` runs at disturbance radius ``delta``: the ``validation`` block.
 
     ``initial``: None (X₀ = ``task.initial``), an InitialSet-like object, a Box, or a pair
     ``(box, member)``.  ``chunk``: trials simulated at once (memory, not results).  ``keep``:
     trajectories returned (the worst, the nominal run, and ``keep − 2`` typical ones at evenly
     spaced robustness quantiles).  ``progress(done, total)`` is called after each chunk.
+    ``executor``: None (this process) or an executor of :func:`stlc.parallel.get_executor`
+    (process pool, Dask); the chunks of global trial indices ``[s, s + chunk)`` are simulated
+    by the module-level :func:`_mc_chunk` and reduced in chunk order, so the result is
+    bit-for-bit the one of the serial run, for any executor and number of workers.
 
     Keys: trials, satisfied, min_robustness, violation_upper95, left_domain, delta,
     disturbances, histogram, trajectories, state_names, dt, horizon, integrator, seed, family,
@@ -119,41 +233,30 @@ def validate(task, *, delta: float, trials: int = 1000, seed: int = 0, family: s
     sat = np.empty(trials, dtype=bool)
     left = np.empty(trials, dtype=bool)
     blew = np.empty(trials, dtype=bool)
-    gmax = 0.0
-    fmax = 0.0
-    times = None
-    for s in range(0, trials, chunk):
-        idx = np.arange(s, min(trials, s + chunk), dtype=np.int64)
-        stats = {"g": 0.0, "f": 0.0}
-        buf: dict[int, list] = {j: [] for j in range(len(scorer.kernels))}
+    acc = {"g": 0.0, "f": 0.0}
 
-        def observe(k, t, X, buf=buf, stats=stats):
-            ok = np.isfinite(X).all(axis=1)
-            H_ = scorer.h_all(X)
-            for j in buf:
-                buf[j].append(H_[:, j])
-            if ok.any():
-                Xo = X[ok]
-                with np.errstate(all="ignore"):
-                    F = np.asarray(f_cl(Xo), dtype=np.float64)
-                fn = np.sqrt(np.sum(F * F, axis=1))
-                fn = fn[np.isfinite(fn)]
-                if fn.size:
-                    stats["f"] = max(stats["f"], float(fn.max()))
-                stats["g"] = max(stats["g"], float(grad_norms(scorer.kernels, Xo).max()))
-
-        res = sim(f_cl, X0[idx], H, dt, disturbance=fam, domain=domain, record=observe, trials=idx)
-        times = res.times
-        sig = {j: np.stack(buf[j], axis=1) for j in buf}
-        r, ok = scorer.score(times, sig) if sig else (np.full(idx.size, np.inf), np.ones(idx.size, bool))
-        rho[idx] = r
-        sat[idx] = ok
-        left[idx] = res.left_domain
-        blew[idx] = res.blew_up
-        gmax = max(gmax, stats["g"])
-        fmax = max(fmax, stats["f"])
+    def absorb(part: "_Part") -> None:  # called in chunk order; every reduction is exact
+        sl = slice(part.start, part.start + part.rho.size)
+        rho[sl] = part.rho
+        sat[sl] = part.sat
+        left[sl] = part.left
+        blew[sl] = part.blew
+        acc["g"] = max(acc["g"], part.gmax)
+        acc["f"] = max(acc["f"], part.fmax)
         if progress is not None:
-            progress(int(idx[-1]) + 1, trials)
+            progress(sl.stop, trials)
+
+    starts = range(0, trials, chunk)
+    if is_serial(executor):
+        ctx = _Context(scorer, f_cl, fam, domain, H, dt, sim)
+        for s in starts:
+            absorb(_simulate_chunk(ctx, s, X0[s:min(trials, s + chunk)]))
+    else:
+        recipe = _recipe(task)
+        params = (family, delta, seed, integrator, H, dt, domain)
+        payloads = ((recipe, params, s, X0[s:min(trials, s + chunk)]) for s in starts)
+        map_chunks(_mc_chunk, payloads, executor, on_result=lambda i, part: absorb(part))
+    gmax, fmax = acc["g"], acc["f"]
 
     fam_names = _family_names(fam, np.arange(trials))
     counts: dict[str, int] = {}
