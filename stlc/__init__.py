@@ -1,7 +1,8 @@
 """stlc: certified disturbance bounds for Signal Temporal Logic tasks.
 
 Public API (imported lazily so that ``import stlc`` and ``stlc --help`` stay light):
-``parse_spec``, ``Signature``, ``load_model``, ``monitor``, ``check``, ``certify``, ``Certificate``.
+``parse_spec``, ``Signature``, ``load_model``, ``monitor``, ``check``, ``certify``, ``validate``,
+``falsify``, ``Certificate``.
 """
 
 from __future__ import annotations
@@ -14,6 +15,11 @@ _LAZY = {
     "StlcError": ("stlc.errors", "StlcError"),
     "load_model": ("stlc.model.registry", "load_model"),
     "monitor": ("stlc.monitor", "monitor"),
+    "check": ("stlc.api", "check"),
+    "certify": ("stlc.api", "certify"),
+    "validate": ("stlc.api", "validate"),
+    "falsify": ("stlc.api", "falsify"),
+    "Certificate": ("stlc.results", "Certificate"),
 }
 
 __all__ = ["__version__", *_LAZY]

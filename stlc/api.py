@@ -45,3 +45,38 @@ def _load_model(ref: Any):
     from .model.registry import load_model
 
     return load_model(ref)
+
+
+def check(spec, model: Any = None, **options: Any):
+    """Run the whole pipeline (``stlc check``) and return the :class:`~stlc.results.Certificate`.
+
+    Options are those of ``stlc check`` (:class:`stlc.pipeline.CheckOptions`): ``require``,
+    ``trials``, ``delta``, ``seed``, ``resolution``, ``cells``, ``dt``, ``falsify``,
+    ``falsify_budget``, ``family``; an unknown option is a :class:`~stlc.errors.UsageError`.
+    """
+    from .pipeline import options_from, run_check
+
+    return run_check(spec, model, options_from(options))
+
+
+def certify(spec, model: Any = None, **options: Any):
+    """The bounds alone (no Monte Carlo, no falsification): a Certificate without validation."""
+    options.setdefault("trials", 0)
+    options.setdefault("falsify", False)
+    return check(spec, model, **options)
+
+
+def validate(spec, model: Any = None, **options: Any) -> dict:
+    """Monte Carlo validation (see :func:`stlc.validate.validate`) of a spec path/text."""
+    from .task import load_task
+    from .validate import validate as _validate
+
+    return _validate(load_task(spec, model), **options)
+
+
+def falsify(spec, model: Any = None, **options: Any) -> dict:
+    """Falsification (see :func:`stlc.validate.falsify`) of a spec path/text."""
+    from .task import load_task
+    from .validate import falsify as _falsify
+
+    return _falsify(load_task(spec, model), **options)

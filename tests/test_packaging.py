@@ -108,3 +108,17 @@ def test_installed_models_listing(installed):
     r = _run(installed, "models", "show", "segway")
     assert r.returncode == 0, r.stderr
     assert "-13.8" in r.stdout  # the LQR gain
+
+
+def test_installed_cli_checks_packaged_example_with_report(installed):
+    example = installed["cwd"] / "double_integrator.stl"
+    shutil.copy(ROOT / "examples" / "double_integrator.stl", example)
+    html, cj = installed["cwd"] / "r.html", installed["cwd"] / "c.json"
+    r = _run(installed, "check", str(example), "--trials", "20", "--falsify-budget", "1",
+             "--report", str(html), "--json", str(cj))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "CERTIFIED" in r.stdout
+    page = html.read_text()
+    assert "<svg" in page and "stlc.certificate/1" in page  # templates and figures were found
+    import json
+    assert json.loads(cj.read_text())["verdict"] == "certified"

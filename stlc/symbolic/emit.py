@@ -32,6 +32,8 @@ it.  ``stlc compile`` writes the same text to a file.
 
 from __future__ import annotations
 
+import os
+
 import hashlib
 import keyword
 import linecache
@@ -575,7 +577,9 @@ def compile_kernels(model, spec: ir.Spec | None = None) -> Kernels:
             init_meta.append((f"initial_{k}", c))
 
     version = _stlc_version()
-    header = _header(model, spec_src, version, pred_meta, init_meta, cl is not None)
+    # the file name only: the generated source (and its hash) must not depend on where the
+    # checkout lives, so the same spec and model give the same kernel everywhere
+    header = _header(model, os.path.basename(spec_src), version, pred_meta, init_meta, cl is not None)
     source = header + "\n\n" + "\n\n".join(chunks)
     digest = hashlib.sha256(source.encode("utf-8")).hexdigest()
     filename = f"<stlc-kernels {model.name} {digest[:12]}>"

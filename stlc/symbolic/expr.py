@@ -304,3 +304,15 @@ def evaluate_at(
         except (TypeError, ValueError):
             out[i] = float("nan")
     return out
+
+
+def gradient_ir(e: ir.Expr, names: Sequence[str]) -> tuple[ir.Expr, ...] | None:
+    """∂e/∂x_i for each name, as IR (None when a derivative needs a function the IR lacks,
+    e.g. the Heaviside step of a saturation or abs)."""
+    syms = make_symbols(list(dict.fromkeys([*names, *ir.free_names(e)])))
+    s = to_sympy(e, syms)
+    back = {sym: n for n, sym in syms.items()}
+    try:
+        return tuple(from_sympy(sympy.diff(s, syms[n]), back) for n in names)
+    except NotRepresentable:
+        return None

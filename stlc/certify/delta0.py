@@ -1,0 +1,723 @@
+"""δ⁰ for ``G[0,b] ω`` (Akella & Ames, Theorem 1), estimated as the paper does and certified.
+
+The paper's quantity (eq. ``candidate_bound_Gbase``) is
+
+    δ⁰ = min_{x ∈ C_ω} max_e e   s.t.  ∇h_μ·f_cl(x) − ‖∇h_μ(x)‖ e ≥ −α_μ(h_μ(x))  ∀ μ ∈ P(ω)
+       = min_{x ∈ C_ω} min_{μ ∈ P(ω)} q_μ(x),      q_μ(x) = (∇h_μ·f_cl + α_μ(h_μ)) / ‖∇h_μ‖,
+
+the inner max over e being in closed form.  Where ∇h_μ = 0 inside C_ω the constraint on e is
+vacuous (q_μ = +∞); on the boundary h_μ = 0 it breaks the regular-value assumption of the
+theorem, which is then reported as violated.
+
+``paper``: q evaluated on a grid of C_ω (chunked: memory bounded at any resolution), refined by
+SLSQP from the best grid points with the box bounds and every h ≥ 0 as constraints; the argmin
+is reported.  With ``alpha auto`` the linear gains α(h) = γh are swept over several decades;
+each γ is a valid choice, so the best over the sweep is too.  This is an *estimate*: a grid
+minimum overestimates the true minimum.
+
+``certified``: the theorem's conclusion holds only while the trajectory stays where the
+inequality was checked.  The certificate is computed on a set S that provably keeps its
+trajectories, one of
+
+* ``inside`` — C_ω lies strictly inside the domain X: on every face of X some h_μ < 0
+  (verified by interval branch and bound), so a trajectory cannot reach ∂X without leaving C_ω;
+* ``faces`` — the faces of X are added as barriers h = x_max,i − x_i and h = x_i − x_min,i;
+* ``lyapunov`` — a Lyapunov ellipsoid E_c = {(x − x*)ᵀP(x − x*) ≤ c} ⊆ X of the controller's P
+  is added as a barrier, so S = C_ω ∩ E_c; c ranges from the smallest ellipsoid containing the
+  initial set to the largest inside X;
+
+or the user's ``assume invariant`` (reported as *assumed*).  On S every barrier b (predicates and
+region barriers, each with its own α_b = γ_b h_b) gets a *sound lower bound* of
+``min_{x ∈ S} q_b(x)`` by interval branch and bound (:func:`stlc.certify.sound.min_quotient`):
+boxes that surely miss S are discarded, and on the others q is bounded below from enclosures of
+∇h·f, h and ‖∇h‖ with outward rounding.  This is the "margin for the space between grid points":
+instead of a Lipschitz constant times the cell radius, the enclosure of q over each cell.  Then
+
+    δ⁰_certified = min_b max_{γ_b tried} lower_bound(min_{x ∈ S} q_b),
+
+a lower bound on the true min-max, valid on S, and a certificate for ``G[0,b] ω`` from every
+initial state in S (Theorem 1 applied to the barriers defining S).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..results import Assumption, ConjunctResult
+from ..spec import ir
+from ..spec.fragments import Conjunct
+from ..spec.printer import print_expr
+from . import grid as G
+from . import sound
+from .regions import Ellipsoid, c_max_in_box, c_min_containing, face_barriers
+
+GAMMAS = tuple(float(g) for g in np.logspace(-2, 4, 19))
+
+
+@dataclass(frozen=True)
+class Barrier:
+    """One barrier b(x) ≥ 0 with its gradient (callables and IR) and its α."""
+
+    label: str
+    kind: str                                  # predicate | face | ellipsoid
+    h: Callable[[NDArray], NDArray]
+    grad: Callable[[NDArray], NDArray]
+    h_expr: ir.Expr | None
+    grad_expr: tuple[ir.Expr, ...] | None
+    alpha: str = "auto"                        # "auto" or the text of the user's α(h)
+    alpha_fn: Callable[[NDArray], NDArray] | None = None
+    alpha_expr: ir.Expr | None = None          # the user's α as IR in the variable h
+
+
+def _neg(fn):
+    return lambda X: -fn(X)
+
+
+def literal_barriers(conj: Conjunct, task) -> list[Barrier]:
+    K = task.kernels
+    out = []
+    for lit in conj.omega:
+        pk = K.for_pred(lit.pred)
+        label = lit.label
+        h, gr = (pk.h, pk.grad_h) if not lit.negated else (_neg(pk.h), _neg(pk.grad_h))
+        h_expr = lit.h if pk.h_expr is not None else None
+        g_expr = None
+        if pk.grad_h_expr is not None:
+            g_expr = tuple(pk.grad_h_expr) if not lit.negated else tuple(ir.mk_neg(g) for g in pk.grad_h_expr)
+        alpha_spec = task.spec.alpha_for(lit.pred.name) if lit.pred.name else None
+        if alpha_spec is None or alpha_spec == "auto":
+            out.append(Barrier(label, "predicate", h, gr, h_expr, g_expr))
+        else:
+            out.append(Barrier(label, "predicate", h, gr, h_expr, g_expr, print_expr(alpha_spec),
+                               pk.alpha, alpha_spec))
+    return out
+
+
+def region_barriers(kind: str, task, ell: Ellipsoid | None) -> list[Barrier]:
+    if kind == "faces":
+        out = []
+        n = len(task.state_names)
+        for label, h, grad in face_barriers(task.domain):
+            i = [j for j, g in enumerate(grad) if not (isinstance(g, ir.Num) and g.value == 0.0)][0]
+            sign = grad[i].value
+            lo_or_hi = task.domain.lo[i] if sign > 0 else task.domain.hi[i]
+            hf = (lambda X, i=i, s=sign, c=lo_or_hi: s * (X[:, i] - c))
+            gf = (lambda X, i=i, s=sign, n=n: np.broadcast_to(np.eye(n)[i] * s, X.shape).copy())
+            out.append(Barrier(label, "face", hf, gf, h, grad))
+        return out
+    if kind == "lyapunov" and ell is not None:
+        h_e, g_e = ell.barrier()
+        P, c0, c = ell.P, ell.centre, ell.c
+        hf = lambda X: c - ell.value(X)  # noqa: E731
+        gf = lambda X: -2.0 * (np.atleast_2d(X) - c0) @ P  # noqa: E731
+        return [Barrier(f"ellipsoid c={c:.4g}", "ellipsoid", hf, gf, h_e, g_e)]
+    return []
+
+
+def _subst_h(alpha: ir.Expr, h: ir.Expr) -> ir.Expr:
+    """α(h) with the IR of h put in for the variable h (explicit stack)."""
+    out: dict[int, ir.Expr] = {}
+    stack: list[tuple[ir.Expr, bool]] = [(alpha, False)]
+    while stack:
+        n, done = stack.pop()
+        kids = ir.expr_children(n)
+        if not done and kids:
+            stack.append((n, True))
+            stack.extend((c, False) for c in reversed(kids))
+            continue
+        k = [out[id(c)] for c in kids]
+        if isinstance(n, ir.Var):
+            out[id(n)] = h if n.name == "h" else n
+        elif isinstance(n, ir.Neg):
+            out[id(n)] = ir.Neg(k[0])
+        elif isinstance(n, ir.BinOp):
+            out[id(n)] = ir.BinOp(n.op, k[0], k[1])
+        elif isinstance(n, ir.Call):
+            out[id(n)] = ir.Call(n.fn, tuple(k))
+        else:
+            out[id(n)] = n
+    return out[id(alpha)]
+
+
+# --------------------------------------------------------------------------- grid estimate
+
+
+@dataclass
+class GridStats:
+    """Per barrier and γ: the grid minimum of q and its flat index; plus counts."""
+
+    gammas: tuple[float, ...]
+    best: dict[tuple[int, int], tuple[float, int]] = field(default_factory=dict)
+    points_in_set: int = 0
+    zero_grad_inside: int = 0
+    zero_grad_boundary: int = 0
+    total: int = 0
+
+
+def grid_estimate(barriers: Sequence[Barrier], members: Sequence[Callable], f_cl, ax, *,
+                  gammas: Sequence[float], chunk: int = G.DEFAULT_CHUNK, boundary_tol: float = 1e-9) -> GridStats:
+    """Chunked evaluation of q_b(γ) = (∇b·f + α_b(b))/‖∇b‖ on the grid points of S.
+
+    S = {x on the grid : m(x) ≥ 0 for every membership function m}.  Linear α: q = A + γ B with
+    A = ∇b·f/‖∇b‖ and B = b/‖∇b‖, so one pass gives every γ of the sweep.
+    """
+    st = GridStats(tuple(gammas))
+    gam = np.asarray(gammas, float)
+    for start, X in G.grid_chunks(ax, chunk):
+        st.total += X.shape[0]
+        inside = np.ones(X.shape[0], bool)
+        for m in members:
+            inside &= m(X) >= 0
+        idx = np.flatnonzero(inside)
+        st.points_in_set += idx.size
+        if idx.size == 0:
+            continue
+        Xs = X[idx]
+        F = f_cl(Xs)
+        for bi, b in enumerate(barriers):
+            hv = b.h(Xs)
+            gv = b.grad(Xs)
+            with np.errstate(all="ignore"):
+                nrm = np.sqrt(np.sum(gv * gv, axis=1))
+                zero = ~(nrm > 0)
+                st.zero_grad_inside += int(np.count_nonzero(zero & (hv > boundary_tol)))
+                st.zero_grad_boundary += int(np.count_nonzero(zero & (np.abs(hv) <= boundary_tol)))
+                A = np.sum(gv * F, axis=1) / nrm
+                if b.alpha_fn is not None:
+                    q = ((np.sum(gv * F, axis=1) + b.alpha_fn(hv)) / nrm)[:, None]
+                    gidx = [0]
+                else:
+                    B = hv / nrm
+                    q = A[:, None] + gam[None, :] * B[:, None]
+                    gidx = range(len(gam))
+                q = np.where(zero[:, None], np.inf, q)
+            for gi in gidx:
+                key = (bi, gi)
+                # row positions map back to flat grid indices: exact, chunk-independent argmin
+                col = np.where(np.isnan(q[:, gi]), np.inf, q[:, gi])
+                j = int(np.argmin(col))
+                cand = (float(col[j]), int(start + idx[j]))
+                prev = st.best.get(key)
+                if prev is None or cand[0] < prev[0] or (cand[0] == prev[0] and cand[1] < prev[1]):
+                    st.best[key] = cand
+    return st
+
+
+def _q_point(b: Barrier, f_cl, gamma: float):
+    def q(x):
+        X = x[None, :]
+        hv = b.h(X)
+        gv = b.grad(X)
+        nrm = float(np.sqrt(np.sum(gv * gv)))
+        if not nrm > 0:
+            return 1e6
+        num = float(np.sum(gv * f_cl(X)))
+        num += float(b.alpha_fn(hv)[0]) if b.alpha_fn is not None else gamma * float(hv[0])
+        return num / nrm
+    return q
+
+
+def refine(b: Barrier, gamma: float, members: Sequence[Callable], f_cl, lo, hi, starts: NDArray) -> tuple[float, NDArray]:
+    """SLSQP from the given start points, with box bounds and every membership ≥ 0."""
+    from scipy.optimize import minimize
+
+    q = _q_point(b, f_cl, gamma)
+    cons = [{"type": "ineq", "fun": (lambda x, m=m: float(m(x[None, :])[0]))} for m in members]
+    best_v, best_x = np.inf, None
+    for x0 in starts:
+        v0 = q(x0)
+        if v0 < best_v:
+            best_v, best_x = v0, x0.copy()
+        try:
+            with np.errstate(all="ignore"):
+                r = minimize(q, x0, method="SLSQP", bounds=list(zip(lo, hi)), constraints=cons,
+                             options={"maxiter": 100, "ftol": 1e-10})
+        except (ValueError, FloatingPointError):
+            continue
+        x = np.clip(r.x, lo, hi)
+        feasible = all(float(m(x[None, :])[0]) >= -1e-12 for m in members)
+        if feasible and np.isfinite(r.fun) and q(x) < best_v:
+            best_v, best_x = q(x), x
+    return best_v, best_x
+
+
+# --------------------------------------------------------------------------- certification
+
+
+@dataclass
+class Delta0Options:
+    resolution: int = 0          # grid points per dimension (0: choose from the dimension)
+    gammas: tuple[float, ...] = GAMMAS
+    refine_k: int = 4
+    tol: float = 2e-3
+    max_boxes: int = 100_000
+    certify_top: int = 1
+    c_candidates: int = 4
+    landscape: int = 41
+    chunk: int = G.DEFAULT_CHUNK
+
+
+def default_resolution(n: int, budget: int = 300_000) -> int:
+    return int(max(5, min(101, np.floor(budget ** (1.0 / max(n, 1))))))
+
+
+def _member_fns(barriers: Sequence[Barrier]) -> list[Callable]:
+    return [b.h for b in barriers]
+
+
+def _estimate(barriers, members, task, ax, opts: Delta0Options):
+    K = task.kernels
+    st = grid_estimate(barriers, members, K.f_cl, ax, gammas=opts.gammas, chunk=opts.chunk)
+    return st
+
+
+def _best_gamma_curve(st: GridStats, nb: int, barriers: Sequence[Barrier]) -> list[tuple[float, float]]:
+    """δ⁰(γ) with one γ for every barrier (the paper's sweep)."""
+    curve = []
+    for gi, g in enumerate(st.gammas):
+        vals = []
+        for bi, b in enumerate(barriers[:nb]):
+            key = (bi, 0 if b.alpha_fn is not None else gi)
+            vals.append(st.best.get(key, (np.inf, -1))[0])
+        curve.append((g, float(min(vals)) if vals else float("inf")))
+    return curve
+
+
+def lyapunov_matrices(task) -> list[tuple[str, NDArray]]:
+    """Candidate Lyapunov matrices P > 0 of the closed-loop linearisation A_cl.
+
+    The controller's own P (Riccati or Lyapunov), and solutions of A_clᵀP + PA_cl = −Q for
+    Q = I and for Q scaled by the domain, Q = diag(1/w_i²).  Any of them gives a valid region;
+    their shapes differ, and the one whose ellipsoids fit both X₀ and X best wins.
+    """
+    from scipy.linalg import solve_continuous_lyapunov
+
+    ctrl = getattr(task.model, "controller", None)
+    out: list[tuple[str, NDArray]] = []
+    P = getattr(ctrl, "P", None) if ctrl is not None else None
+    if P is not None:
+        out.append((f"controller P ({getattr(ctrl, 'P_kind', None) or 'given'})", np.asarray(P, float)))
+    A = getattr(ctrl, "A_cl", None) if ctrl is not None else None
+    if A is not None:
+        A = np.asarray(A, float)
+        if np.all(np.linalg.eigvals(A).real < 0):
+            w = np.maximum(task.domain.width, 1e-12)
+            for label, Q in (("Lyapunov, Q = I", np.eye(len(w))),
+                             ("Lyapunov, Q = diag(1/width²)", np.diag(1.0 / w ** 2))):
+                try:
+                    Pq = solve_continuous_lyapunov(A.T, -Q)
+                except (ValueError, np.linalg.LinAlgError):
+                    continue
+                Pq = 0.5 * (Pq + Pq.T)
+                if np.all(np.linalg.eigvalsh(Pq) > 0):
+                    out.append((label, Pq))
+    return out
+
+
+def _centre(task) -> NDArray:
+    ctrl = getattr(task.model, "controller", None)
+    eq = dict(getattr(ctrl, "equilibrium", None) or ())
+    return np.array([float(eq.get(n, 0.0)) for n in task.state_names])
+
+
+def _lyapunov_ellipsoid(task, c: float, P: NDArray | None = None) -> Ellipsoid | None:
+    if P is None:
+        cands = lyapunov_matrices(task)
+        if not cands:
+            return None
+        P = cands[0][1]
+    return Ellipsoid(task.state_names, np.asarray(P, float), _centre(task), float(c))
+
+
+def certify_delta0(conj: Conjunct, task, opts: Delta0Options, *, L_f_sound: float | None = None) -> ConjunctResult:
+    """The ConjunctResult of one ``G[0,b] ω`` conjunct: paper estimate and certified bound."""
+    t0 = time.perf_counter()
+    K = task.kernels
+    names = task.state_names
+    n = len(names)
+    dom = task.domain
+    r = opts.resolution or default_resolution(n)
+    lits = literal_barriers(conj, task)
+    assumptions: list[Assumption] = []
+    details: dict[str, Any] = {"resolution": r, "grid_points": r ** n}
+
+    # ---------------------------------------------------------------- paper estimate on C_ω
+    ax = G.axes(dom.lo, dom.hi, r)
+    members = _member_fns(lits)
+    st = _estimate(lits, members, task, ax, opts)
+    details["points_in_safe_set"] = st.points_in_set
+    curve = _best_gamma_curve(st, len(lits), lits)
+    auto = any(b.alpha_fn is None for b in lits)
+    if st.points_in_set == 0:
+        return ConjunctResult(conj.text, "delta0", "Theorem 1 (delta0)", None, None, False,
+                              "the safe set C_ω has no grid point: it is empty or thinner than the grid",
+                              None, alpha="auto" if auto else lits[0].alpha,
+                              assumptions=(Assumption("nonempty safe set", "violated",
+                                                      f"no point of the {r}^{n} grid satisfies every h >= 0"),),
+                              details=details)
+    gi_best = int(np.argmax([v for _, v in curve])) if auto else 0
+    gamma_best = st.gammas[gi_best]
+    # refine each barrier at the chosen γ from its best grid points
+    paper_vals = []
+    argmin = None
+    for bi, b in enumerate(lits):
+        key = (bi, 0 if b.alpha_fn is not None else gi_best)
+        v, flat = st.best.get(key, (np.inf, -1))
+        if flat < 0 or not np.isfinite(v):
+            paper_vals.append(v)
+            continue
+        start = G.points(ax, flat, flat + 1)
+        rv, rx = refine(b, gamma_best, members, K.f_cl, dom.lo, dom.hi, start)
+        paper_vals.append(min(v, rv))
+        if argmin is None or min(v, rv) <= min(paper_vals):
+            argmin = rx if rx is not None else start[0]
+    paper = float(min(paper_vals))
+    details["grid_minimum"] = float(curve[gi_best][1]) if auto else float(
+        min(st.best.get((bi, 0), (np.inf, -1))[0] for bi in range(len(lits))))
+    details["refined_minimum"] = paper
+    details["alpha_gamma"] = gamma_best if auto else None
+    details["zero_gradient_points"] = {"inside": st.zero_grad_inside, "boundary": st.zero_grad_boundary}
+    details["estimate_time_s"] = time.perf_counter() - t0
+    alpha_text = (f"auto (linear α(h) = γh, best γ = {gamma_best:.4g} over "
+                  f"{len(opts.gammas)} gains in [{opts.gammas[0]:g}, {opts.gammas[-1]:g}])"
+                  if auto else lits[0].alpha)
+
+    # ---------------------------------------------------------------- certified
+    cert, reason, cert_details, cert_assumptions = _certified(conj, task, lits, opts, r, L_f_sound)
+    assumptions.extend(cert_assumptions)
+    details.update(cert_details)
+    if paper < 0 and cert is None:
+        assumptions.append(Assumption(
+            "delta0 >= 0", "violated",
+            f"the paper's δ⁰ is negative ({paper:.4g}) on C_ω over the domain: Theorem 1 needs δ⁰ ≥ 0"))
+    details["landscape"] = landscape(lits, task, argmin, gamma_best, opts.landscape)
+    return ConjunctResult(
+        formula=conj.text, fragment="delta0", theorem="Theorem 1 (delta0)",
+        paper=paper, certified=cert, unbounded=False, reason=reason,
+        method=cert_details.get("region") if cert is not None else None,
+        b=conj.b, alpha=alpha_text,
+        delta0_by_gamma=tuple((g, v) for g, v in curve),
+        argmin=None if argmin is None else {nm: float(x) for nm, x in zip(names, argmin)},
+        assumptions=tuple(assumptions), details=details)
+
+
+def _sound_min(b: Barrier, gamma: float, region: sound.Region, task, opts: Delta0Options) -> sound.Bound | None:
+    if b.h_expr is None or b.grad_expr is None or task.kernels.f_cl_expr is None:
+        return None
+    alpha_x = _subst_h(b.alpha_expr, b.h_expr) if b.alpha_expr is not None else None
+    return sound.min_quotient(b.grad_expr, b.h_expr, task.kernels.f_cl_expr, gamma, region,
+                              tol=opts.tol, max_boxes=opts.max_boxes, alpha_of_x=alpha_x,
+                              g_grad=_g_gradient(b, task))
+
+
+def _g_gradient(b: Barrier, task) -> tuple[ir.Expr, ...] | None:
+    """∂(∇b·f_cl)/∂x as IR, for the centred form (None if it has no IR form)."""
+    from ..symbolic.expr import gradient_ir
+
+    f = task.kernels.f_cl_expr
+    terms = [ir.BinOp("*", gi, fi) for gi, fi in zip(b.grad_expr, f)
+             if not (isinstance(gi, ir.Num) and gi.value == 0.0)]
+    if not terms:
+        return tuple(ir.Num(0.0) for _ in f)
+    g = terms[0]
+    for t in terms[1:]:
+        g = ir.BinOp("+", g, t)
+    try:
+        return gradient_ir(g, task.state_names)
+    except Exception:  # a derivative sympy cannot form: fall back to the natural enclosure
+        return None
+
+
+def _certify_on(barriers: list[Barrier], region_label: str, task, opts: Delta0Options,
+                root_lo, root_hi, r: int) -> tuple[float | None, dict]:
+    """min over barriers of (max over the top γ of) a sound lower bound of min_S q_b."""
+    names = task.state_names
+    members = _member_fns(barriers)
+    ax = G.axes(root_lo, root_hi, r)
+    st = grid_estimate(barriers, members, task.kernels.f_cl, ax, gammas=opts.gammas, chunk=opts.chunk)
+    region = sound.Region(names, np.asarray(root_lo, float), np.asarray(root_hi, float),
+                          tuple(b.h_expr for b in barriers), region_label)
+    per_barrier = []
+    value = np.inf
+    for bi, b in enumerate(barriers):
+        if b.alpha_fn is not None:
+            tried = [(0, None)]
+        else:
+            ests = [(st.best.get((bi, gi), (np.inf, -1))[0], gi) for gi in range(len(opts.gammas))]
+            ests.sort(key=lambda t: -t[0])
+            tried = [(gi, opts.gammas[gi]) for _, gi in ests[: opts.certify_top]]
+        best_b, best_info = -np.inf, None
+        est_best = max(st.best.get((bi, gi), (np.inf, -1))[0] for gi, _ in tried)
+        if est_best < 0:
+            # a sound lower bound is <= the true minimum <= this grid value < 0: no need to bound it
+            per_barrier.append({"barrier": b.label, "gamma": tried[0][1], "lower_bound": None,
+                                "sampled": est_best, "boxes": 0, "converged": False, "estimate": est_best})
+            value = min(value, est_best)
+            continue
+        for gi, gamma in tried:
+            bd = _sound_min(b, gamma or 0.0, region, task, opts)
+            if bd is None:
+                return None, {"error": "no symbolic form of f_cl or of a barrier gradient; sound bounds "
+                                       "need the expression IR (a Python model has none)"}
+            if bd.value > best_b:
+                best_b = bd.value
+                best_info = {"barrier": b.label, "gamma": gamma, "lower_bound": bd.value,
+                             "sampled": bd.sampled, "boxes": bd.boxes, "converged": bd.converged,
+                             "estimate": st.best.get((bi, gi), (np.inf, -1))[0]}
+        per_barrier.append(best_info)
+        value = min(value, best_b)
+    return float(value), {"barriers": per_barrier, "points_in_set": st.points_in_set}
+
+
+def _initial_in(barriers: list[Barrier], task, ell: Ellipsoid | None, opts) -> tuple[bool, str]:
+    """X₀ ⊆ S: each barrier's min over the X₀ box is ≥ 0 (sound), X₀ box ⊆ ellipsoid."""
+    box = task.initial.box
+    region = sound.Region(task.state_names, box.lo, box.hi, (), "initial box")
+    worst = []
+    for b in barriers:
+        if b.kind == "ellipsoid":
+            continue
+        if b.h_expr is None:
+            return False, "no symbolic form to check X₀ ⊆ S"
+        bd = sound.bound_expr(b.h_expr, region, maximize=False, tol=1e-6, max_boxes=20_000)
+        worst.append((bd.value, b.label))
+        if bd.value < 0:
+            return False, f"{b.label} can be negative on the initial box (lower bound {bd.value:.4g})"
+    if ell is not None:
+        c0 = c_min_containing(ell.P, ell.centre, box)
+        if c0 * (1 + 1e-9) > ell.c:
+            return False, f"the initial box needs c >= {c0:.4g} but the ellipsoid has c = {ell.c:.4g}"
+    detail = ", ".join(f"min {lab} >= {v:.4g}" for v, lab in worst) or "no predicate barrier"
+    return True, detail
+
+
+def _inside_verified(lits: list[Barrier], task) -> tuple[bool, str]:
+    """C_ω ∩ ∂X = ∅: on each face of X, max_x min_μ h_μ(x) < 0 (sound)."""
+    if any(b.h_expr is None for b in lits):
+        return False, "no symbolic form"
+    hmin = ir.Call("min", tuple(b.h_expr for b in lits)) if len(lits) > 1 else lits[0].h_expr
+    dom = task.domain
+    for i, nm in enumerate(task.state_names):
+        for side, val in (("max", dom.hi[i]), ("min", dom.lo[i])):
+            lo, hi = dom.lo.copy(), dom.hi.copy()
+            lo[i] = hi[i] = val
+            bd = sound.bound_expr(hmin, sound.Region(task.state_names, lo, hi), maximize=True,
+                                  tol=1e-4, max_boxes=20_000)
+            if not bd.value < 0:
+                return False, (f"the safe set reaches the face {nm} = {val:g} of the domain "
+                               f"(max of min h there >= {bd.sampled:.4g})")
+    return True, "on every face of X some predicate is negative (interval branch and bound)"
+
+
+def _certified(conj, task, lits, opts, r, L_f_sound):
+    spec = task.spec
+    dom = task.domain
+    notes: list[Assumption] = []
+    details: dict[str, Any] = {}
+    if task.kernels.f_cl_expr is None:
+        return None, ("not certified: the model has no symbolic closed loop (a Python model), so "
+                      "no sound bound can be computed"), details, [
+            Assumption("sound minimum", "violated", "no expression IR for interval arithmetic")]
+    # regular value on the boundary of each literal
+    reg_ok = True
+    for b in lits:
+        if b.h_expr is None or b.grad_expr is None:
+            continue
+        rv = sound.regular_value_margin(b.grad_expr, b.h_expr,
+                                        sound.Region(task.state_names, dom.lo, dom.hi), max_boxes=30_000)
+        if rv.value > 0:
+            notes.append(Assumption(f"regular value ({b.label})", "verified",
+                                    f"‖∇h‖ >= {rv.value:.3g} on {{h = 0}} ∩ X ({rv.boxes} boxes)"))
+        else:
+            reg_ok = False
+            notes.append(Assumption(f"regular value ({b.label})", "violated",
+                                    f"∇h may vanish on the boundary h = 0 (near {_fmt_pt(rv.at)}); "
+                                    "Theorem 1 needs 0 to be a regular value"))
+    candidates: list[tuple[str, float | None, dict, list[Assumption]]] = []
+    order = [spec.region] if spec.region not in (None, "auto") else ["inside", "faces", "lyapunov"]
+    if spec.invariant:
+        v, info = _certify_on(lits, "assumed invariant", task, opts, dom.lo, dom.hi, r)
+        a = [Assumption("invariance", "assumed", "`assume invariant`: trajectories are taken to stay in "
+                        "the domain X, as the paper does")]
+        ok, why = _initial_in(lits, task, None, opts)
+        a.append(Assumption("initial set in certified set", "verified" if ok else "violated", why))
+        candidates.append(("assumed", v, {**info, "set": "C_ω (invariance assumed)"}, a))
+    else:
+        for kind in order:
+            if kind == "inside":
+                ok, why = _inside_verified(lits, task)
+                if not ok:
+                    candidates.append(("inside", None, {"why": why}, [Assumption("invariance", "violated", why)]))
+                    continue
+                v, info = _certify_on(lits, "C_ω", task, opts, dom.lo, dom.hi, r)
+                a = [Assumption("invariance", "verified", "C_ω lies strictly inside the domain: " + why)]
+                ok0, why0 = _initial_in(lits, task, None, opts)
+                a.append(Assumption("initial set in certified set", "verified" if ok0 else "violated", why0))
+                candidates.append(("inside", v, {**info, "set": "C_ω"}, a))
+            elif kind == "faces":
+                bars = lits + region_barriers("faces", task, None)
+                v, info = _certify_on(bars, "C_ω with the domain faces as barriers", task, opts, dom.lo, dom.hi, r)
+                a = [Assumption("invariance", "verified" if (v is not None and v >= 0) else "violated",
+                                "the domain's faces are barriers of the certificate"
+                                + ("" if (v is not None and v >= 0) else f"; their bound is negative ({v:.4g})"
+                                   if v is not None else ""))]
+                ok0, why0 = _initial_in(lits, task, None, opts)
+                a.append(Assumption("initial set in certified set", "verified" if ok0 else "violated", why0))
+                candidates.append(("faces", v, {**info, "set": "C_ω (faces of X as barriers)"}, a))
+            elif kind == "lyapunov":
+                cand = _lyapunov_candidate(lits, task, opts, r)
+                candidates.append(cand)
+    # the best candidate whose conditions all hold
+    best = None
+    for kind, v, info, a in candidates:
+        good = v is not None and v >= 0 and all(x.status != "violated" for x in a) and reg_ok
+        if good and (best is None or v > best[1]):
+            best = (kind, v, info, a)
+    details["regions_tried"] = [{"region": k, "value": v, **{kk: vv for kk, vv in i.items() if kk != "barriers"}}
+                                for k, v, i, _ in candidates]
+    if best is None:
+        # report the most informative failure
+        reasons = []
+        for kind, v, info, a in candidates:
+            bad = [x.detail for x in a if x.status == "violated"]
+            if v is not None and v < 0:
+                bad.append(f"the sound δ⁰ bound on that set is negative ({v:.4g})")
+            if "error" in info:
+                bad.append(info["error"])
+            reasons.append(f"{kind}: " + ("; ".join(bad) if bad else "no verified bound"))
+        if not reg_ok:
+            reasons.append("regular value violated")
+        all_a = notes + [x for _, _, _, a in candidates for x in a]
+        return None, "not certified: no invariance region could be verified (" + " | ".join(reasons) + ")", \
+            details, _dedupe(all_a)
+    kind, v, info, a = best
+    details.update({"region": kind, "certified_set": info.get("set"), "barriers": info.get("barriers"),
+                    "ellipsoid": info.get("ellipsoid")})
+    a = a + [Assumption("sound minimum", "verified",
+                        "the certified value is a lower bound of min_S q from interval enclosures "
+                        "(branch and bound), not a grid minimum: " + "; ".join(
+                            f"{bi['barrier']}: >= {bi['lower_bound']:.4g} (sampled {bi['sampled']:.4g}, "
+                            f"{bi['boxes']} boxes)" for bi in info.get("barriers", []) if bi))]
+    a.append(Assumption("class-K alpha", "verified" if any(b.alpha_fn is None for b in lits) else "assumed",
+                        "linear α(h) = γh with γ > 0 for every barrier" if all(b.alpha_fn is None for b in lits)
+                        else "the spec's alpha line(s) are taken as class-K"))
+    if L_f_sound is not None:
+        a.append(Assumption("lipschitz", "verified",
+                            f"f_cl is C¹ on X with ‖Df_cl‖₂ <= {L_f_sound:.4g} (interval bound): solutions "
+                            "exist and are unique"))
+    return v, None, details, notes + a
+
+
+def _lyapunov_candidate(lits, task, opts, r):
+    cands = lyapunov_matrices(task)
+    if not cands:
+        return ("lyapunov", None, {"why": "the controller has no Lyapunov matrix P"},
+                [Assumption("invariance", "violated", "region lyapunov needs the controller's P (LQR or a "
+                            "Hurwitz linearisation)")])
+    centre = _centre(task)
+    fitting = []
+    whys = []
+    for label, P in cands:
+        cmax = c_max_in_box(P, centre, task.domain)
+        c0 = c_min_containing(P, centre, task.initial.box)
+        if cmax <= 0:
+            whys.append(f"{label}: the equilibrium is on the domain boundary")
+        elif c0 > cmax:
+            whys.append(f"{label}: an ellipsoid containing the initial set needs c >= {c0:.4g}, "
+                        f"one inside the domain c <= {cmax:.4g}")
+        else:
+            fitting.append((label, P, c0, cmax))
+    if not fitting:
+        why = "no Lyapunov ellipsoid both contains the initial set and fits in the domain (" + "; ".join(whys) + ")"
+        return ("lyapunov", None, {"why": why}, [Assumption("invariance", "violated", why)])
+    # choose (P, c) by the grid estimate (cheap), certify the best
+    best = None
+    for label, P, c0, cmax in fitting:
+        cs = np.geomspace(max(c0, cmax * 1e-4), cmax, opts.c_candidates) if c0 < cmax else np.array([cmax])
+        for c in cs:
+            ell = _lyapunov_ellipsoid(task, float(c), P)
+            bars = lits + region_barriers("lyapunov", task, ell)
+            lo, hi = ell.bounding_box()
+            lo, hi = np.maximum(lo, task.domain.lo), np.minimum(hi, task.domain.hi)
+            ax = G.axes(lo, hi, r)
+            st = grid_estimate(bars, _member_fns(bars), task.kernels.f_cl, ax, gammas=opts.gammas,
+                               chunk=opts.chunk)
+            est = min(max(st.best.get((bi, gi), (-np.inf, -1))[0] for gi in range(len(opts.gammas)))
+                      for bi in range(len(bars)))
+            if best is None or est > best[0]:
+                best = (est, float(c), ell, bars, lo, hi, label, c0, cmax)
+    est, c, ell, bars, lo, hi, label, c0, cmax = best
+    # the root box must cover the ellipsoid soundly: widen the float bounding box slightly
+    w = 1e-9 * np.maximum(1.0, np.abs(hi - lo))
+    lo, hi = np.maximum(lo - w, task.domain.lo), np.minimum(hi + w, task.domain.hi)
+    v, info = _certify_on(bars, f"C_ω ∩ E(c={c:.4g})", task, opts, lo, hi, r)
+    a = [Assumption("invariance", "verified",
+                    f"certificate on C_ω ∩ E_c, E_c = {{(x-x*)ᵀP(x-x*) <= {c:.4g}}} ⊆ X with P = {label} "
+                    f"(c in [{c0:.4g}, {cmax:.4g}]); the ellipsoid is a barrier of the certificate")]
+    ok0, why0 = _initial_in(lits, task, ell, opts)
+    a.append(Assumption("initial set in certified set", "verified" if ok0 else "violated", why0))
+    return ("lyapunov", v, {**info, "set": f"C_ω ∩ {{(x-x*)ᵀP(x-x*) <= {c:.6g}}}",
+                            "ellipsoid": {**ell.describe(), "P_label": label}, "c_range": [c0, cmax],
+                            "c_estimate": est}, a)
+
+
+def _dedupe(items: list[Assumption]) -> list[Assumption]:
+    seen = set()
+    out = []
+    for a in items:
+        k = (a.name, a.status, a.detail)
+        if k not in seen:
+            seen.add(k)
+            out.append(a)
+    return out
+
+
+def _fmt_pt(d: dict) -> str:
+    return "(" + ", ".join(f"{k}={v:.3g}" for k, v in d.items()) + ")"
+
+
+def landscape(lits: Sequence[Barrier], task, argmin, gamma: float, m: int) -> list[dict]:
+    """2-D slices of min_b q_b through the argmin, for the report (NaN outside C_ω → null)."""
+    if argmin is None or m <= 1:
+        return []
+    names = task.state_names
+    n = len(names)
+    dom = task.domain
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    # the two pairs with the widest spread of the objective are the most telling; keep it simple:
+    # the first pair and the pair of the last two states
+    chosen = [pairs[0]] + ([pairs[-1]] if len(pairs) > 1 else [])
+    out = []
+    K = task.kernels
+    for i, j in chosen:
+        xs = np.linspace(dom.lo[i], dom.hi[i], m)
+        ys = np.linspace(dom.lo[j], dom.hi[j], m)
+        XX, YY = np.meshgrid(xs, ys, indexing="xy")
+        P = np.tile(np.asarray(argmin, float), (m * m, 1))
+        P[:, i] = XX.ravel()
+        P[:, j] = YY.ravel()
+        F = K.f_cl(P)
+        qs, hs = [], []
+        for b in lits:
+            hv = b.h(P)
+            gv = b.grad(P)
+            with np.errstate(all="ignore"):
+                nrm = np.sqrt(np.sum(gv * gv, axis=1))
+                alpha = b.alpha_fn(hv) if b.alpha_fn is not None else gamma * hv
+                q = (np.sum(gv * F, axis=1) + alpha) / nrm
+            qs.append(np.where(nrm > 0, q, np.inf))
+            hs.append(hv)
+        q = np.min(qs, axis=0)
+        h = np.min(hs, axis=0)
+        q = np.where(h >= 0, q, np.nan)
+        q = np.where(np.isfinite(q), q, np.nan)
+        out.append({"axes": [names[i], names[j]], "x": xs.tolist(), "y": ys.tolist(),
+                    "values": [[None if not np.isfinite(v) else float(v) for v in row] for row in q.reshape(m, m)],
+                    "h": [[float(v) for v in row] for row in h.reshape(m, m)],
+                    "argmin": [float(argmin[i]), float(argmin[j])]})
+    return out

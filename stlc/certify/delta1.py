@@ -1,0 +1,743 @@
+"""δ¹ for ``G[a,b] ω``, ``F[a,b] ω``, ``ω₁ U[a,b] ω₂`` (Akella & Ames, Theorem 2), and its
+sound, sharper variants.
+
+**The paper's bound** (Theorem 2 with Lemma 3)::
+
+    δ¹ = Δ_d / (L_ρ · b · e^{L_f b}),     Δ_d = min_{x₀ ∈ X₀} ρ(φ(x₀), 0),
+
+with L_f a Lipschitz constant of f_cl and L_ρ one of the robustness in the sup norm over [0, b].
+``paper`` evaluates this with Δ_d from a grid of nominal simulations of X₀ and L_f as the user
+asserted it (``assume lipschitz L``) or else as the largest sampled ‖Df_cl‖₂ — the paper's
+assumptions taken at face value.
+
+**Sound variants.**  Each uses a deviation bound ‖φ_t(x₀) − φ^d_t(x₀)‖ ≤ δ·D(t) that holds while
+both trajectories stay in a convex region R on which a rate was *proved* by interval branch and
+bound:
+
+* ``paper``       D(t) = t e^{L_f t}                (Lemma 3; L_f = max_R ‖Df_cl‖₂, sound)
+* ``gronwall``    D(t) = (e^{L_f t} − 1)/L_f        (the exact Gronwall solution of Lemma 3's inequality)
+* ``lognorm``     D(t) = (e^{μ t} − 1)/μ             (μ = max_R μ₂(Df_cl); D = t when μ = 0)
+* ``contraction`` ‖e‖_P ≤ ‖M‖ δ (e^{μ_P t} − 1)/μ_P  (P = MᵀM Lyapunov metric, μ_P = max_R μ_P(Df_cl),
+                                                      R a P-ellipsoid inside X)
+
+For a metric M (M = I for the first three) and rate r write Φ(t) = (e^{rt} − 1)/r and
+S(t) = e^{rt}.  Everything is computed on the piecewise-linear interpolant p of the RK4 samples
+of nominal trajectories from the centres g of cells covering X₀ (half-diagonal r_cell):
+
+1. p is an exact solution of ẋ = f_cl(x) + e(t) with ‖e‖ ≤ δ_def, the *defect*, bounded per
+   step by interval arithmetic over the box hull of the step (:func:`sound.segment_defect`).
+2. A trajectory from x₀ in the cell of g under ‖d‖ ≤ δ then satisfies, in the metric,
+   ‖M(x(t) − p(t))‖ ≤ w_M(t) := ‖M‖ (δ + δ_def) Φ(t) + S(t) ‖M‖ r_cell, while the tube stays in R.
+3. Each literal ℓ (h or −h) changes by at most L_ℓ·w_M(t), L_ℓ = max_R ‖M⁻ᵀ∇ℓ‖ (sound, the
+   dual-norm Lipschitz constant), and between samples by at most L_ℓ^{(2)}·max_k‖x_{k+1} − x_k‖.
+4. Robustness of a negation-free formula is monotone in each literal signal, so
+   ρ(disturbed) ≥ ρ evaluated on the *pessimistic* signals ℓ(p(t_k)) − margins (time-resolved
+   bound).  Samples after the tube may have left R are set to −∞.
+
+``paper`` form of each variant: Δ_cert = min_g ρ_pessimistic(δ = 0) and δ = Δ_cert/(L_ρ‖M‖D(b));
+valid if the tube at that δ stays in R.  ``*_tr`` (time-resolved): the largest δ with
+min_g ρ_pessimistic(δ) ≥ 0, by bisection (it contains the paper form as the special case that
+uses D(b) at every t).  When the pessimistic robustness is non-negative for every δ (e.g.
+``F[0,b] μ`` already true at t = 0, where D(0) = 0) the conjunct is *unbounded*.
+
+``certified`` is the largest variant whose conditions were all verified.  Window endpoints a and
+b are put on the sample grid (dt divides them), so windows over samples plus the inter-sample
+margin cover the continuous-time windows.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..numerics.robustness import robustness
+from ..numerics.simulate import simulate
+from ..results import Assumption, ConjunctResult
+from ..spec import ir
+from ..spec.fragments import Conjunct
+from . import grid as G
+from . import sound
+from .regions import Ellipsoid, c_max_in_box, c_min_containing
+
+CAP = 1e6
+
+
+@dataclass
+class Delta1Options:
+    cells: int = 0               # cells per dimension over X₀ (0: ~4096 cells in all)
+    dt: float | None = None
+    tol: float = 0.02            # relative tolerance of the sound rate bounds
+    max_boxes: int = 30_000
+    bisect_iters: int = 30
+    chunk_floats: int = 4_000_000      # per chunk of cells: T·(n + literals + 2) floats per cell
+    cache_floats: int = 16_000_000     # keep all chunks when they fit
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Sound rates over one region, shared by the conjuncts of a spec."""
+
+    region: str
+    L_f: sound.Bound | None = None
+    mu2: sound.Bound | None = None
+    mu_P: sound.Bound | None = None
+    M: NDArray | None = None
+    ellipsoid: Ellipsoid | None = None
+
+
+def _literal_formula(conj: Conjunct) -> tuple[ir.Formula, list[tuple[ir.Pred, Any]]]:
+    """The conjunct with every literal as its own positive predicate, plus (pred, literal)."""
+    lits: list[tuple[ir.Pred, Any]] = []
+
+    def conj_of(literals):
+        preds = []
+        for lit in literals:
+            p = ir.Pred(lit.h, False, lit.label)
+            lits.append((p, lit))
+            preds.append(p)
+        return ir.mk_and(preds)
+
+    right = conj_of(conj.omega)
+    if conj.operator == "G":
+        f = ir.Always(conj.a, conj.b, right)
+    elif conj.operator == "F":
+        f = ir.Eventually(conj.a, conj.b, right)
+    else:
+        left = conj_of(conj.omega_left)
+        f = ir.Until(conj.a, conj.b, left, right)
+    uniq: dict[ir.Pred, Any] = {}
+    for p, lit in lits:
+        uniq.setdefault(p, lit)
+    return f, list(uniq.items())
+
+
+def aligned_dt(a: float, b: float, dt0: float) -> float | None:
+    """The largest dt ≤ dt0 with a/dt and b/dt integers (None if there is none ≥ dt0/100)."""
+    if b <= 0:
+        return dt0
+    n0 = max(1, math.ceil(b / dt0 - 1e-9))
+    for n in range(n0, 100 * n0 + 1):
+        dt = b / n
+        k = a / dt
+        if abs(k - round(k)) <= 1e-9 * max(1.0, k):
+            return dt
+    return None
+
+
+def _phi(r: float, t: NDArray) -> NDArray:
+    """(e^{rt} − 1)/r, = t at r = 0, computed stably."""
+    if abs(r) < 1e-12:
+        return t.copy()
+    return np.expm1(r * t) / r
+
+
+def _literal_kernels(task, lit):
+    pk = task.kernels.for_pred(lit.pred)
+    if lit.negated:
+        return (lambda X: -pk.h(X)), (lambda X: -pk.grad_h(X)), (
+            None if pk.grad_h_expr is None else tuple(ir.mk_neg(g) for g in pk.grad_h_expr))
+    return pk.h, pk.grad_h, (None if pk.grad_h_expr is None else tuple(pk.grad_h_expr))
+
+
+def _sampled_max_jac_norm(task, r: int = 11) -> tuple[float, dict]:
+    ax = G.axes(task.domain.lo, task.domain.hi, r)
+    best, arg = 0.0, 0.5 * (task.domain.lo + task.domain.hi)
+    for _, X in G.grid_chunks(ax, 8192):
+        J = task.kernels.jac_f_cl(X)
+        s = np.linalg.norm(J, ord=2, axis=(1, 2))
+        j = int(np.argmax(s))
+        if s[j] > best:
+            best, arg = float(s[j]), X[j]
+    return best, {n: float(v) for n, v in zip(task.state_names, arg)}
+
+
+def _sampled_max_grad(task, grad_fn, r: int = 11) -> float:
+    ax = G.axes(task.domain.lo, task.domain.hi, r)
+    best = 0.0
+    for _, X in G.grid_chunks(ax, 16384):
+        g = grad_fn(X)
+        v = np.sqrt(np.sum(g * g, axis=1))
+        v = v[np.isfinite(v)]
+        if v.size:
+            best = max(best, float(np.max(v)))
+    return best
+
+
+def _jac_sample_fn(task, kind: str, T: NDArray | None = None):
+    names = task.state_names
+
+    def f(pts):
+        X = np.stack([pts[n] for n in names], axis=1)
+        J = task.kernels.jac_f_cl(X)
+        if kind == "norm":
+            return np.linalg.norm(J, ord=2, axis=(1, 2))
+        if T is not None:
+            J = T @ J @ np.linalg.inv(T)
+        S = 0.5 * (J + np.swapaxes(J, 1, 2))
+        return np.linalg.eigvalsh(S)[:, -1]
+
+    return f
+
+
+def compute_rates(task, opts: Delta1Options, ellipsoid: Ellipsoid | None) -> dict[str, Rates]:
+    """Sound L_f and μ₂ over X, and μ_P over the ellipsoid (if any)."""
+    K = task.kernels
+    out: dict[str, Rates] = {}
+    if K.jac_f_cl_expr is None:
+        return out
+    extra = {s.var: (0.0, 1.0) for s in K.saturation}
+    dom = sound.Region(task.state_names, task.domain.lo, task.domain.hi, (), "domain X")
+    L = sound.max_matrix_measure(K.jac_f_cl_expr, dom, "norm", tol=0.05, max_boxes=opts.max_boxes,
+                                 extra=extra, sample_fn=_jac_sample_fn(task, "norm"))
+    tol_mu = 0.02
+    mu = sound.max_matrix_measure(K.jac_f_cl_expr, dom, "lognorm", tol=tol_mu, max_boxes=opts.max_boxes,
+                                  extra=extra, sample_fn=_jac_sample_fn(task, "lognorm"))
+    out["X"] = Rates("domain X", L_f=L, mu2=mu)
+    if ellipsoid is not None:
+        M = np.linalg.cholesky(ellipsoid.P).T     # P = MᵀM
+        h_e, _ = ellipsoid.barrier()
+        lo, hi = ellipsoid.bounding_box()
+        w = 1e-9 * np.maximum(1.0, hi - lo)
+        lo, hi = np.maximum(lo - w, task.domain.lo), np.minimum(hi + w, task.domain.hi)
+        reg = sound.Region(task.state_names, lo, hi, (h_e,), "ellipsoid")
+        muP = sound.max_matrix_measure(K.jac_f_cl_expr, reg, "lognorm", T=M, tol=tol_mu,
+                                       max_boxes=opts.max_boxes, extra=extra,
+                                       sample_fn=_jac_sample_fn(task, "lognorm", M))
+        out["E"] = Rates("ellipsoid", mu_P=muP, M=M, ellipsoid=ellipsoid)
+    return out
+
+
+def choose_ellipsoid(task) -> tuple[Ellipsoid | None, str]:
+    """The largest Lyapunov ellipsoid inside X that contains X₀ (the best-fitting candidate P)."""
+    from .delta0 import _centre, lyapunov_matrices
+
+    centre = _centre(task)
+    best, why = None, "no Lyapunov matrix P for this controller"
+    for label, P in lyapunov_matrices(task):
+        cmax = c_max_in_box(P, centre, task.domain)
+        c0 = c_min_containing(P, centre, task.initial.box)
+        if cmax <= 0 or c0 > cmax:
+            why = f"no {label} ellipsoid contains X₀ (c >= {c0:.4g}) and fits in X (c <= {cmax:.4g})"
+            continue
+        ratio = cmax / max(c0, 1e-300)
+        if best is None or ratio > best[0]:
+            best = (ratio, Ellipsoid(task.state_names, P, centre, cmax), label)
+    if best is None:
+        return None, why
+    return best[1], best[2]
+
+
+@dataclass
+class _Nominal:
+    times: NDArray
+    X: NDArray                   # (Gc, T+1, n)
+    centres: NDArray
+    r_cell: float
+    dt: float
+    defect: NDArray              # (Gc,)
+    step: NDArray                # (Gc,) max_k ‖x_{k+1} − x_k‖
+    signals: dict                # Pred -> (Gc, T+1)
+    in_initial: NDArray          # (Gc,) centre satisfies X₀'s constraints
+    cells: int
+    slack: dict = field(default_factory=dict)   # region -> (Gc, T+1) containment slack
+
+
+def _nominal(task, conj, preds, dt, C: NDArray, r_cell: float, m: int) -> _Nominal:
+    n = len(task.state_names)
+    res = simulate(task.kernels.f_cl, C, max(conj.b, 0.0), dt, record="full")
+    X = np.ascontiguousarray(res.states)                 # (Gc, T+1, n)
+    times = res.times
+    Gc, T1, _ = X.shape
+    flat = X.reshape(-1, n)
+    signals = {}
+    for p, lit in preds:
+        hfn, _, _ = _literal_kernels(task, lit)
+        signals[p] = hfn(flat).reshape(Gc, T1)
+    if task.kernels.f_cl_expr is not None:
+        extra = {s.var: (0.0, 1.0) for s in task.kernels.saturation}
+        defect = sound.segment_defect(task.kernels.f_cl_expr, task.state_names, X, dt, extra=extra)
+    else:
+        defect = np.full(Gc, np.inf)
+    step = np.max(np.linalg.norm(np.diff(X, axis=1), axis=2), axis=1) if T1 > 1 else np.zeros(Gc)
+    inside = task.initial.contains(C)
+    return _Nominal(times, X, C, r_cell, dt, defect, step, signals, inside, m)
+
+
+class _Cells:
+    """The cells covering the initial box, simulated in chunks of bounded memory.
+
+    Chunks are cached when the whole set fits in ``cache_floats``; otherwise a chunk is
+    re-simulated when it is needed again (the simulation is deterministic).
+    """
+
+    def __init__(self, task, conj, preds, dt, opts: "Delta1Options"):
+        box = task.initial.box
+        n = len(task.state_names)
+        self.m = opts.cells or max(2, int(math.floor(4096 ** (1.0 / n))))
+        ax = G.axes(box.lo, box.hi, self.m, centred=True)
+        self.centres = G.points(ax, 0, G.size(ax))
+        hw = box.width / (2 * self.m)
+        self.r_cell = float(np.sqrt(np.sum(hw * hw)))
+        T1 = int(round(max(conj.b, 0.0) / dt)) + 2
+        per_cell = T1 * (n + len(preds) + 2)
+        N = self.centres.shape[0]
+        per = max(1, int(opts.chunk_floats // per_cell))
+        self.ranges = [(s0, min(N, s0 + per)) for s0 in range(0, N, per)]
+        self._cache: dict[int, _Nominal] | None = {} if N * per_cell <= opts.cache_floats else None
+        self._args = (task, conj, preds, dt)
+
+    def __len__(self) -> int:
+        return len(self.ranges)
+
+    def chunk(self, i: int) -> _Nominal:
+        if self._cache is not None and i in self._cache:
+            return self._cache[i]
+        a, b = self.ranges[i]
+        nom = _nominal(*self._args, self.centres[a:b], self.r_cell, self.m)
+        if self._cache is not None:
+            self._cache[i] = nom
+        return nom
+
+    def __iter__(self):
+        for i in range(len(self.ranges)):
+            yield self.chunk(i)
+
+
+def _eval_all(var, cells: _Cells, formula, preds, delta, paper_form=False):
+    rs, vs = [], []
+    for nom in cells:
+        r, v = _evaluate(var, nom, formula, preds, delta, paper_form=paper_form)
+        rs.append(r)
+        vs.append(v)
+    return np.concatenate(rs), np.concatenate(vs)
+
+
+def _bisect_all(var, cells: _Cells, formula, preds, opts) -> tuple[float | None, bool, str]:
+    """min over chunks of each chunk's largest δ (the condition is a conjunction over cells)."""
+    best: float = math.inf
+    for nom in cells:
+        d, unb, note = _bisect(var, nom, formula, preds, opts)
+        if d is None and not unb:
+            return None, False, note
+        if not unb:
+            best = min(best, d)
+    if best == math.inf:
+        return None, True, "pessimistic robustness stays >= 0 for every δ"
+    return best, False, ""
+
+
+@dataclass
+class _Variant:
+    name: str
+    rate: float
+    M: NDArray | None            # None: the 2-norm
+    region: str
+    ellipsoid: Ellipsoid | None  # None: R is the domain box X
+    L_dual: dict                 # Pred -> Lipschitz constant in the metric's dual norm
+    L_two: dict                  # Pred -> Euclidean Lipschitz constant (for inter-sample margins)
+    D_form: Callable[[NDArray], NDArray]       # D(t) for the paper form
+    detail: str
+
+
+def _evaluate(var: _Variant, nom: _Nominal, formula, preds, delta: float, *, paper_form: bool = False
+              ) -> tuple[NDArray, NDArray]:
+    """Pessimistic robustness per cell at δ, and per cell whether the tube stayed in R."""
+    formula_op = "F" if isinstance(formula, ir.Eventually) else "other"
+    t = nom.times
+    Mn = 1.0 if var.M is None else float(np.linalg.norm(var.M, 2))
+    Minv = 1.0 if var.M is None else float(np.linalg.norm(np.linalg.inv(var.M), 2))
+    phi = _phi(var.rate, t)
+    sens = np.exp(var.rate * t)
+    if paper_form:
+        # the paper's form: the disturbance term at its value at b, at every t
+        dist = Mn * delta * var.D_form(np.array([t[-1]]))[0] * np.ones_like(t)
+        w_M = (dist[None, :] + Mn * nom.defect[:, None] * phi[None, :]
+               + sens[None, :] * Mn * nom.r_cell)
+    else:
+        w_M = Mn * (delta + nom.defect[:, None]) * phi[None, :] + sens[None, :] * Mn * nom.r_cell
+    w_M = np.maximum(w_M, 0.0)
+    ok = _contained(var, nom, w_M, Minv)
+    # forward-step semantics: sample k stands for the continuous values on [t_k, t_{k+1}], which
+    # needs steps 0..k in R and the inter-sample margin.  Under F (a max over the window) the
+    # sample value itself suffices: it needs only steps 0..k-1, and no margin.
+    point = formula_op == "F"
+    valid = np.logical_and.accumulate(ok, axis=1)
+    if point:
+        valid = np.concatenate([np.ones((valid.shape[0], 1), bool), valid[:, :-1]], axis=1)
+    sig = {}
+    for p, _ in preds:
+        s = nom.signals[p] - _times(var.L_dual[p], w_M)
+        if not point:
+            s = s - _times(var.L_two[p], nom.step[:, None])
+        sig[p] = np.where(valid, s, -np.inf)
+    rho = rho_at_zero(formula, t, sig)
+    return rho, valid.all(axis=1)
+
+
+def rho_at_zero(formula: ir.Formula, t: NDArray, sig: dict) -> NDArray:
+    """ρ(ψ, 0) for ψ = G/F[a,b] (∧ literals) or (∧ literals) U[a,b] (∧ literals), per trace.
+
+    The general engine computes the whole robustness signal; the bounds only need t = 0, where
+
+        ρ(G[a,b] ω, 0) = min_{k : t_k ∈ [a,b]} ω_k,     ρ(F[a,b] ω, 0) = max_{k : t_k ∈ [a,b]} ω_k,
+        ρ(ω₁ U[a,b] ω₂, 0) = max_{k : t_k ∈ [a,b]} min(ω₂,k, min_{j ≤ k} ω₁,j)   (closed until),
+
+    with ω_k = min over the literals.  The test suite checks this against the engine.
+    """
+    from ..numerics.robustness import window_bounds
+
+    def conj_signal(f):
+        if isinstance(f, ir.And):
+            return np.minimum.reduce([sig[p] for p in f.args])
+        if isinstance(f, ir.TrueF):
+            return np.full(next(iter(sig.values())).shape, np.inf)
+        return sig[f]
+
+    lo, hi = window_bounds(t, formula.a, formula.b)
+    k0, k1 = int(lo[0]), int(hi[0])
+    if isinstance(formula, ir.Until):
+        left = np.minimum.accumulate(conj_signal(formula.left), axis=1)
+        inner = np.minimum(conj_signal(formula.right), left)
+        win = inner[:, k0:k1 + 1]
+        return np.max(win, axis=1) if win.shape[1] else np.full(inner.shape[0], -np.inf)
+    w = conj_signal(formula.arg)[:, k0:k1 + 1]
+    if isinstance(formula, ir.Always):
+        return np.min(w, axis=1) if w.shape[1] else np.full(w.shape[0], np.inf)
+    return np.max(w, axis=1) if w.shape[1] else np.full(w.shape[0], -np.inf)
+
+
+def _times(L: float, w: NDArray) -> NDArray:
+    """L·w with 0·∞ = 0 (no spread, no change, even without a finite Lipschitz constant)."""
+    return np.where(w > 0, L * w, 0.0)
+
+
+def _next(a: NDArray) -> NDArray:
+    """a shifted one sample left along time (the last sample repeated)."""
+    return np.concatenate([a[:, 1:], a[:, -1:]], axis=1)
+
+
+def _contained(var: _Variant, nom: _Nominal, w_M: NDArray, Minv: float) -> NDArray:
+    """Per (cell, step k): the tube around the polyline on [t_k, t_{k+1}] lies in R.
+
+    The tube radius is monotone in t between samples and the polyline segment lies between its
+    ends, so the larger radius and the segment's box (box R) or the larger metric norm of the
+    ends (ellipsoid R, convex norm) decide.
+    """
+    w_step = np.maximum(w_M, _next(w_M))
+    key = ("box",) if var.ellipsoid is None else ("ell", id(var.ellipsoid))
+    slack = nom.slack.get(key)
+    if slack is None:
+        slack = _slack(var, nom)
+        nom.slack[key] = slack
+    if var.ellipsoid is None:
+        return Minv * w_step <= slack
+    return w_step <= slack
+
+
+def _slack(var: _Variant, nom: _Nominal) -> NDArray:
+    """Per (cell, step): how large a tube the step's polyline segment can carry inside R —
+    the distance of the segment's box to the faces of X (Euclidean), or √c minus the larger
+    metric norm of the step's ends (ellipsoid, convex norm)."""
+    X = nom.X
+    Xn = np.concatenate([X[:, 1:], X[:, -1:]], axis=1)
+    if var.ellipsoid is None:
+        dom_lo, dom_hi = var._box  # type: ignore[attr-defined]
+        lo_pt, hi_pt = np.minimum(X, Xn), np.maximum(X, Xn)
+        return np.min(np.minimum(lo_pt - dom_lo, dom_hi - hi_pt), axis=2)
+    ell = var.ellipsoid
+    nrm = np.linalg.norm((X - ell.centre) @ var.M.T, axis=2)
+    # ‖M(x − x*)‖² is the IR quadratic only up to the rounding of M = Lᵀ; keep a relative margin
+    return math.sqrt(ell.c) - np.maximum(nrm, _next(nrm)) * (1 + 1e-9)
+
+
+def _bisect(var, nom, formula, preds, opts) -> tuple[float | None, bool, str]:
+    """Largest δ with min_g ρ_pess(δ) ≥ 0: (δ, unbounded, note)."""
+    rho0, _ = _evaluate(var, nom, formula, preds, 0.0)
+    if not np.all(rho0 >= 0):
+        return None, False, f"pessimistic robustness at δ = 0 is {float(np.min(rho0)):.4g} < 0"
+    rho_cap, _ = _evaluate(var, nom, formula, preds, CAP)
+    if np.all(rho_cap >= 0):
+        return None, True, "pessimistic robustness stays >= 0 for every δ"
+    lo, hi = 0.0, 1.0
+    while True:
+        r, _ = _evaluate(var, nom, formula, preds, hi)
+        if not np.all(r >= 0) or hi >= CAP:
+            break
+        lo, hi = hi, hi * 4
+    for _ in range(opts.bisect_iters):
+        mid = 0.5 * (lo + hi)
+        r, _ = _evaluate(var, nom, formula, preds, mid)
+        if np.all(r >= 0):
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-6 * max(hi, 1e-12):
+            break
+    return lo, False, ""
+
+
+def certify_delta1(conj: Conjunct, task, opts: Delta1Options, rates: dict[str, Rates],
+                   ellipsoid_note: str = "") -> ConjunctResult:
+    t0 = time.perf_counter()
+    K = task.kernels
+    spec = task.spec
+    names = task.state_names
+    formula, preds = _literal_formula(conj)
+    details: dict[str, Any] = {}
+    assumptions: list[Assumption] = []
+    b = float(conj.b)
+
+    dt0 = opts.dt or 0.01
+    dt = aligned_dt(conj.a, b, dt0)
+    if dt is None:
+        return ConjunctResult(conj.text, "delta1", "Theorem 2 (delta1)", reason=(
+            f"the interval [{conj.a:g}, {b:g}] has no common sample step near dt = {dt0:g}"), b=b)
+    cells = _Cells(task, conj, preds, dt, opts)
+    rho_parts, in_parts, defect_max, step_max, leaving = [], [], 0.0, 0.0, 0
+    for nom in cells:
+        rho_parts.append(robustness(formula, nom.times, nom.signals).value)
+        in_parts.append(nom.in_initial)
+        defect_max = max(defect_max, float(np.max(nom.defect)))
+        step_max = max(step_max, float(np.max(nom.step)))
+        leaving += int(np.sum(~np.all((nom.X >= task.domain.lo) & (nom.X <= task.domain.hi), axis=(1, 2))))
+    rho_nom = np.concatenate(rho_parts)
+    in_initial = np.concatenate(in_parts)
+    ncell = int(cells.centres.shape[0])
+    details.update({"dt": dt, "cells": ncell, "cells_per_dim": cells.m, "cell_radius": cells.r_cell,
+                    "defect_max": defect_max, "max_step": step_max, "chunks": len(cells)})
+
+    # -------------------------------------------------------------- the paper's value
+    sel = in_initial if np.any(in_initial) else np.ones_like(in_initial)
+    j = int(np.argmin(np.where(sel, rho_nom, np.inf)))
+    Delta = float(rho_nom[j])
+    Delta, x_worst = _refine_delta(task, formula, preds, dt, b, cells.centres[j], Delta)
+    L_f_sampled, L_f_at = _sampled_max_jac_norm(task)
+    if spec.lipschitz is not None:
+        L_f_paper = float(spec.lipschitz)
+        if L_f_sampled > L_f_paper:
+            assumptions.append(Assumption(
+                "lipschitz", "violated",
+                f"`assume lipschitz {L_f_paper:g}` is false: ‖Df_cl(x)‖₂ = {L_f_sampled:.4g} at "
+                f"{_fmt(L_f_at)}, so no Lipschitz constant below {L_f_sampled:.4g} exists on X "
+                "(the paper's value below takes the assumption at face value)"))
+        else:
+            assumptions.append(Assumption("lipschitz", "assumed",
+                                          f"`assume lipschitz {L_f_paper:g}` (largest sampled ‖Df_cl‖₂ "
+                                          f"on X is {L_f_sampled:.4g})"))
+    else:
+        L_f_paper = L_f_sampled
+    L_rho_paper = max(_sampled_max_grad(task, _literal_kernels(task, lit)[1]) for _, lit in preds)
+    paper = None
+    if Delta >= 0 and L_rho_paper > 0:
+        paper = Delta / (L_rho_paper * b * math.exp(L_f_paper * b)) if b > 0 else math.inf
+    details["Delta_estimate"] = Delta
+    details["Delta_argmin"] = {n: float(v) for n, v in zip(names, x_worst)}
+    details["L_f_sampled"] = L_f_sampled
+    details["robustness_map"] = _robustness_map(task, cells, rho_nom)
+
+    # -------------------------------------------------------------- sound variants
+    bounds: dict[str, float | None] = {"paper": None, "gronwall": None, "lognorm": None, "contraction": None,
+                                       "gronwall_tr": None, "lognorm_tr": None, "contraction_tr": None}
+    variants = _variants(task, preds, rates, opts)
+    best = (None, None, False)      # value, variant name, unbounded
+    var_notes: dict[str, str] = {}
+    delta_cert: dict[str, float] = {}
+    if K.f_cl_expr is None:
+        var_notes["all"] = "no symbolic closed loop: no sound rate can be computed"
+    for var in variants:
+        # paper form
+        rho0, _ = _eval_all(var, cells, formula, preds, 0.0)
+        Dcert = float(np.min(rho0))
+        delta_cert[var.name] = Dcert
+        Lrho = max(var.L_dual[p] for p, _ in preds)
+        Mn = 1.0 if var.M is None else float(np.linalg.norm(var.M, 2))
+        Db = float(var.D_form(np.array([b]))[0])
+        key_form = "paper" if var.name == "paper" else var.name
+        if Dcert >= 0 and Lrho > 0 and Db > 0 and math.isfinite(Dcert):
+            d_form = Dcert / (Lrho * Mn * Db)
+            r_chk, valid = _eval_all(var, cells, formula, preds, d_form, paper_form=True)
+            if np.all(valid) and np.all(r_chk >= -1e-12):
+                bounds[key_form] = d_form
+                if best[0] is None or d_form > best[0]:
+                    best = (d_form, key_form, False)
+            else:
+                var_notes[key_form] = (f"tube at δ = {d_form:.3g} leaves {var.region} for "
+                                       f"{100 * float(np.mean(~valid)):.1f}% of the cells")
+        else:
+            var_notes[key_form] = f"Δ_certified = {Dcert:.4g} (must be >= 0)"
+        if var.name == "paper":
+            continue
+        d_tr, unb, note = _bisect_all(var, cells, formula, preds, opts)
+        key = var.name + "_tr"
+        if unb:
+            bounds[key] = None
+            best = (math.inf, key, True)
+            var_notes[key] = note
+        elif d_tr is not None:
+            bounds[key] = d_tr
+            if not best[2] and (best[0] is None or d_tr > best[0]):
+                best = (d_tr, key, False)
+        else:
+            var_notes[key] = note
+    details["rates"] = {k: _rate_json(r) for k, r in rates.items()}
+    details["variants"] = [v.detail for v in variants]
+    details["variant_notes"] = var_notes
+    details["Delta_certified"] = delta_cert
+    certified, method, unbounded = best
+    reason = None
+    if unbounded:
+        certified = None
+    elif certified is None:
+        reason = "not certified: " + ("; ".join(f"{k}: {v}" for k, v in var_notes.items()) or
+                                      "no variant could be verified")
+    # assumptions of the certificate
+    if certified is not None or unbounded:
+        var = next(v for v in variants if method.startswith(v.name))
+        assumptions.append(Assumption("lipschitz" if spec.lipschitz is None else "rate", "verified",
+                                      var.detail))
+        assumptions.append(Assumption("invariance", "verified",
+                                      f"the tube around every nominal trajectory stays in {var.region} "
+                                      "up to the horizon, where the rate was proved"
+                                      if not unbounded else "the bound is attained at t = 0 (D(0) = 0)"))
+    else:
+        frac = leaving / max(ncell, 1)
+        assumptions.append(Assumption("invariance", "violated",
+                                      f"no region keeps the disturbed tube; {100 * frac:.1f}% of the "
+                                      "nominal trajectories from the cells leave the domain X"
+                                      + (f"; {ellipsoid_note}" if ellipsoid_note else "")))
+    assumptions.append(Assumption("initial set covered", "verified",
+                                  f"{ncell} cells of radius {cells.r_cell:.3g} cover the "
+                                  "initial box; each cell's spread is bounded through the rate"))
+    assumptions.append(Assumption("integration", "verified" if math.isfinite(defect_max) else "violated",
+                                  f"RK4 at dt = {dt:.4g}: the polyline of the samples solves the system "
+                                  f"with a defect <= {defect_max:.3g} (interval bound per "
+                                  "step), added to the disturbance"))
+    assumptions.append(Assumption("sampling", "verified",
+                                  f"window ends on the sample grid; inter-sample margin L_h·max‖Δx‖ "
+                                  f"(max‖Δx‖ = {step_max:.3g}) subtracted"))
+    Dc = min(details["Delta_certified"].values()) if details["Delta_certified"] else None
+    assumptions.append(Assumption(
+        "Delta >= 0", "verified" if (Delta >= 0 and (Dc is None or Dc >= 0 or unbounded or certified)) else "violated",
+        f"nominal robustness over X₀: estimate {Delta:.4g}" + (f", certified lower bound {max(details['Delta_certified'].values()):.4g}"
+                                                              if details["Delta_certified"] else "")))
+    details["time_s"] = time.perf_counter() - t0
+    return ConjunctResult(
+        formula=conj.text, fragment="delta1", theorem="Theorem 2 (delta1)", paper=paper,
+        certified=None if unbounded else certified, unbounded=bool(unbounded), reason=reason,
+        method=method, bounds=bounds, Delta=Delta, L_f=L_f_paper, L_rho=L_rho_paper, b=b,
+        assumptions=tuple(assumptions), details=details)
+
+
+def _variants(task, preds, rates: dict[str, Rates], opts) -> list[_Variant]:
+    out: list[_Variant] = []
+    dom = task.domain
+
+    rX = rates.get("X")
+    if rX is not None:
+        regX = sound.Region(task.state_names, dom.lo, dom.hi, (), "X")
+        L2 = {p: sound.lipschitz_bound(lit.h, _literal_kernels(task, lit)[2], task.state_names, regX,
+                                       max_boxes=opts.max_boxes).value for p, lit in preds}
+        L = rX.L_f.value
+        mu = rX.mu2.value
+        for name, rate, D, detail in (
+                ("paper", L, lambda t, L=L: t * np.exp(L * t),
+                 f"L_f = max_X ‖Df_cl‖₂ <= {L:.4g} ({rX.L_f.detail()}); D(t) = t e^(L_f t)"),
+                ("gronwall", L, lambda t, L=L: _phi(L, t),
+                 f"L_f = max_X ‖Df_cl‖₂ <= {L:.4g}; D(t) = (e^(L_f t) - 1)/L_f"),
+                ("lognorm", mu, lambda t, mu=mu: _phi(mu, t),
+                 f"μ₂ = max_X μ₂(Df_cl) <= {mu:.4g} ({rX.mu2.detail()}); D(t) = (e^(μt) - 1)/μ")):
+            v = _Variant(name, rate, None, "the domain X", None, L2, L2, D, detail)
+            v._box = (dom.lo, dom.hi)  # type: ignore[attr-defined]
+            out.append(v)
+    rE = rates.get("E")
+    if rE is not None and rE.mu_P is not None:
+        ell = rE.ellipsoid
+        M = rE.M
+        h_e, _ = ell.barrier()
+        lo, hi = ell.bounding_box()
+        w = 1e-9 * np.maximum(1.0, hi - lo)
+        regE = sound.Region(task.state_names, np.maximum(lo - w, dom.lo), np.minimum(hi + w, dom.hi), (h_e,), "E")
+        Minv_T = np.linalg.inv(M).T
+        Ld, L2 = {}, {}
+        for p, lit in preds:
+            gexpr = _literal_kernels(task, lit)[2]
+            Ld[p] = sound.lipschitz_bound(lit.h, gexpr, task.state_names, regE, W=Minv_T,
+                                          max_boxes=opts.max_boxes).value
+            L2[p] = sound.lipschitz_bound(lit.h, gexpr, task.state_names, regE,
+                                          max_boxes=opts.max_boxes).value
+        muP = rE.mu_P.value
+        out.append(_Variant("contraction", muP, M, "the Lyapunov ellipsoid E", ell, Ld, L2,
+                            lambda t, m=muP: _phi(m, t),
+                            f"μ_P = max_E μ_P(Df_cl) <= {muP:.4g} ({rE.mu_P.detail()}) on "
+                            f"E = {{(x-x*)ᵀP(x-x*) <= {ell.c:.4g}}} ⊆ X; "
+                            "‖e‖_P <= ‖M‖δ(e^(μ_P t) - 1)/μ_P"))
+    return out
+
+
+def _refine_delta(task, formula, preds, dt, b, x0, best):
+    """Refine the grid minimum of the nominal robustness over X₀ in one batched simulation:
+    the box vertices (up to 2⁸ of them) and 128 seeded points around the worst cell centre."""
+    box = task.initial.box
+    n = len(box.lo)
+    if np.all(box.hi - box.lo == 0):
+        return best, x0
+    cands = []
+    if n <= 8:
+        import itertools
+        cands.append(np.array(list(itertools.product(*zip(box.lo, box.hi))), float))
+    rng = np.random.default_rng(12345)
+    cands.append(np.clip(x0 + (rng.random((128, n)) - 0.5) * box.width / 4, box.lo, box.hi))
+    C = np.concatenate(cands)
+    C = C[task.initial.contains(C)]
+    if C.shape[0] == 0:
+        return best, x0
+    res = simulate(task.kernels.f_cl, C, b, dt, record="full")
+    X = np.ascontiguousarray(res.states)
+    Gc, T1, _ = X.shape
+    sig = {}
+    for p, lit in preds:
+        hfn, _, _ = _literal_kernels(task, lit)
+        sig[p] = hfn(X.reshape(-1, n)).reshape(Gc, T1)
+    rho = robustness(formula, res.times, sig).value
+    j = int(np.argmin(rho))
+    if rho[j] < best:
+        return float(rho[j]), C[j]
+    return best, x0
+
+
+def _robustness_map(task, cells: "_Cells", rho: NDArray) -> dict | None:
+    n = len(task.state_names)
+    m = cells.m
+    if n < 1:
+        return None
+    R = rho.reshape((m,) * n)
+    idx = [m // 2] * n
+    if n == 1:
+        return {"axes": [task.state_names[0], ""], "x": cells.centres[:, 0].tolist(), "y": [0.0],
+                "values": [R.tolist()]}
+    sl = tuple(slice(None) if k < 2 else idx[k] for k in range(n))
+    Z = R[sl]
+    box = task.initial.box
+    ax = G.axes(box.lo, box.hi, m, centred=True)
+    return {"axes": [task.state_names[0], task.state_names[1]], "x": ax[0].tolist(), "y": ax[1].tolist(),
+            "values": [[float(v) for v in row] for row in Z.T]}
+
+
+def _rate_json(r: Rates) -> dict:
+    out: dict[str, Any] = {"region": r.region}
+    for k in ("L_f", "mu2", "mu_P"):
+        b = getattr(r, k)
+        if b is not None:
+            out[k] = {"bound": b.value, "sampled": b.sampled, "boxes": b.boxes, "converged": b.converged}
+    if r.ellipsoid is not None:
+        out["ellipsoid"] = r.ellipsoid.describe()
+    return out
+
+
+def _fmt(d: dict) -> str:
+    return "(" + ", ".join(f"{k}={v:.3g}" for k, v in d.items()) + ")"

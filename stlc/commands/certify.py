@@ -1,0 +1,32 @@
+"""``stlc certify SPEC``: the bounds alone (no Monte Carlo, no falsification)."""
+
+from __future__ import annotations
+
+NAME = "certify"
+HELP = "compute the paper's and the certified disturbance bounds only"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("spec", metavar="SPEC", help="the spec file (.stl)")
+    p.add_argument("--model", metavar="NAME|PATH", help="model name or path (default: the spec's `model` line)")
+    p.add_argument("--json", metavar="FILE", help="write the certificate as JSON to FILE, or - for stdout")
+    p.add_argument("--resolution", metavar="N", type=int, default=0, help="δ⁰ grid points per dimension")
+    p.add_argument("--cells", metavar="N", type=int, default=0, help="δ¹ cells per dimension over X₀")
+    p.add_argument("--dt", metavar="DT", type=float, help="time step of the certification")
+    p.add_argument("--require", metavar="DELTA", type=float, help="the bar (overrides `require`)")
+
+
+def run(args) -> int:
+    from ..errors import EXIT_FAIL, EXIT_OK
+    from ..io import write_json
+    from ..pipeline import CheckOptions, command_line, run_check
+    from ..report import format_summary
+
+    opts = CheckOptions(require=args.require, trials=0, falsify=False, resolution=args.resolution,
+                        cells=args.cells, dt=args.dt, command=command_line())
+    cert = run_check(args.spec, args.model, opts)
+    if args.json:
+        write_json(args.json, cert.to_json(), inputs=[args.spec])
+    if args.json != "-":
+        print(format_summary(cert.to_json()))
+    return EXIT_OK if cert.passed else EXIT_FAIL

@@ -1,0 +1,72 @@
+"""A pytest plugin: ``*.stl`` files with a ``require delta >= X`` line become test items.
+
+Opt in with ``pytest --stlc`` (or ``stlc = true`` under ``[tool.pytest.ini_options]``).  Each
+collected spec runs :func:`stlc.check` with its ``model`` line and passes when the certificate
+is certified and meets the requirement; a failure shows the certificate summary.  The options
+``stlc_trials`` and ``stlc_falsify_budget`` (ini) trade thoroughness for speed.
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+_REQUIRE = re.compile(r"^\s*require\s+delta\s*>=", re.MULTILINE)
+
+
+def pytest_addoption(parser) -> None:
+    group = parser.getgroup("stlc")
+    group.addoption("--stlc", action="store_true", default=False,
+                    help="collect *.stl specs with a `require` line as tests")
+    parser.addini("stlc", "collect *.stl specs with a `require` line as tests", type="bool", default=False)
+    parser.addini("stlc_trials", "Monte Carlo trials per spec (default 1000)", default="1000")
+    parser.addini("stlc_falsify_budget", "falsification budget in seconds (default 10)", default="10")
+
+
+def _enabled(config) -> bool:
+    return bool(config.getoption("stlc") or config.getini("stlc"))
+
+
+def pytest_collect_file(parent, file_path):
+    if file_path.suffix == ".stl" and _enabled(parent.config):
+        try:
+            text = file_path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            return None
+        if _REQUIRE.search(text):
+            return StlcFile.from_parent(parent, path=file_path)
+    return None
+
+
+class StlcFile(pytest.File):
+    def collect(self):
+        yield StlcItem.from_parent(self, name=f"certify[{self.path.stem}]")
+
+
+class StlcFailure(Exception):
+    pass
+
+
+class StlcItem(pytest.Item):
+    def runtest(self) -> None:
+        from .api import check
+
+        cfg = self.config
+        cert = check(str(self.path), trials=int(cfg.getini("stlc_trials")),
+                     falsify_budget=float(cfg.getini("stlc_falsify_budget")))
+        self.user_properties.append(("verdict", cert.verdict))
+        self.user_properties.append(("delta", cert.delta))
+        if not cert.passed:
+            from .report import format_summary
+            raise StlcFailure(format_summary(cert.to_json()))
+
+    def repr_failure(self, excinfo, style=None):
+        from .errors import StlcError
+
+        if isinstance(excinfo.value, (StlcFailure, StlcError)):
+            return str(excinfo.value)
+        return super().repr_failure(excinfo, style=style)
+
+    def reportinfo(self):
+        return self.path, 0, f"stlc check {self.path.name}"
