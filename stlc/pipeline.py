@@ -42,6 +42,7 @@ class CheckOptions:
     falsify_budget: float = 10.0        # seconds
     family: str = "mixed"
     command: str | None = None
+    executor: Any = None                # stlc.parallel executor for the Monte Carlo chunks
 
 
 def options_from(kwargs: dict) -> CheckOptions:
@@ -141,7 +142,7 @@ def _run_check(spec, model, opts, progress) -> Certificate:
         t0 = time.perf_counter()
         say(f"Monte Carlo: {opts.trials} trials at δ = {mc_delta:.4g}")
         validation = run_validate(task, delta=float(mc_delta), trials=opts.trials, seed=opts.seed,
-                                  family=opts.family, dt=default_dt(task))
+                                  family=opts.family, dt=default_dt(task), executor=opts.executor)
         validation = dict(validation)
         validation["radius_source"] = ("--delta" if opts.delta is not None else
                                        "certified δ" if cres.delta is not None else

@@ -346,7 +346,9 @@ def test_standalone_module_via_cli(tmp_path, capsys):
     assert main(["compile", str(spec_file), "-o", str(out)]) == 0
     text = out.read_text()
     head = text.split('"""')[1]
-    assert "stlc version: " in head and str(spec_file) in head and "segway" in head
+    # the header names the spec by file name only, so the kernel hash is the same in any checkout
+    assert "stlc version: " in head and "spec:  task.stl" in head and "segway" in head
+    assert str(tmp_path) not in text
     mod = _import(out)
     m = load_model("segway")
     k = compile_kernels(m, parse_spec(SEGWAY_SPEC, m.signature()))

@@ -123,5 +123,8 @@ def test_cli_simulate(tmp_path, capsys):
     assert "satisfied        50/50" in capsys.readouterr().out
     assert main(["simulate", spec, "--model", model, "--delta", "2", "--trials", "20",
                  "--family", "adversarial"]) == 1
-    assert main(["simulate", spec, "--model", model]) == 2
-    assert "--delta" in capsys.readouterr().err
+    # without --delta: at the certified δ, which is sound (below the exact radius) and survives
+    capsys.readouterr()
+    assert main(["simulate", spec, "--model", model, "--trials", "40", "--json", out]) == 0
+    delta = json.loads((tmp_path / "o.json").read_text())["validation"]["delta"]
+    assert 0 < delta <= EXACT

@@ -12,8 +12,16 @@ SPEC = "model double_integrator\npredicate stay = 1 - p^2 >= 0\ninitial p in [-0
        "initial v in [-0.2, 0.2]\n{req}spec = G[0,3] stay\n"
 
 
+def _registered() -> bool:
+    """Is the plugin installed through its pytest11 entry point (a pip-installed stlc)?"""
+    from importlib.metadata import entry_points
+
+    return any(ep.name == "stlc" for ep in entry_points(group="pytest11"))
+
+
 def _run(tmp_path, *args):
-    (tmp_path / "conftest.py").write_text("pytest_plugins = ['stlc.pytest_plugin']\n")
+    if not _registered():  # a source checkout: load the plugin by name instead
+        args = ("-p", "stlc.pytest_plugin", *args)
     (tmp_path / "pytest.ini").write_text("[pytest]\nstlc_trials = 50\nstlc_falsify_budget = 2\n")
     env = {k: v for k, v in os.environ.items() if k != "PYTEST_ADDOPTS"}
     env["PYTHONPATH"] = str(ROOT)

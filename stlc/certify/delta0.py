@@ -683,8 +683,8 @@ def _fmt_pt(d: dict) -> str:
 
 def landscape(lits: Sequence[Barrier], task, argmin, gamma: float, m: int) -> list[dict]:
     """2-D slices of min_b q_b through the argmin, for the report (NaN outside C_ω → null)."""
-    if argmin is None or m <= 1:
-        return []
+    if argmin is None or m <= 1 or len(task.state_names) < 2:
+        return []  # a slice needs two axes; a 1-D task has its curve in δ0_by_gamma instead
     names = task.state_names
     n = len(names)
     dom = task.domain

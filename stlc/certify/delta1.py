@@ -212,21 +212,59 @@ def compute_rates(task, opts: Delta1Options, ellipsoid: Ellipsoid | None) -> dic
     return out
 
 
-def choose_ellipsoid(task) -> tuple[Ellipsoid | None, str]:
-    """The largest Lyapunov ellipsoid inside X that contains X₀ (the best-fitting candidate P)."""
+def choose_ellipsoid(task, samples: int = 4000) -> tuple[Ellipsoid | None, str]:
+    """A Lyapunov ellipsoid E ⊆ X containing X₀ for the contraction bound, chosen by a cheap,
+    *sampled* estimate of the δ it could certify (only the choice uses samples; the rate on the
+    chosen E is then proved by interval arithmetic).
+
+    Candidates: the controller's P and Lyapunov solutions for several Q (delta0.lyapunov_matrices),
+    each with c ∈ {¼, ½, 1}·c_max ∩ [c₀, c_max].  For each, with M = Lᵀ (P = LLᵀ), sampled
+    μ̂ = max μ_P(Df_cl) on E, L̂ = max ‖M⁻ᵀ∇h‖ over the spec's predicates, Φ = (e^{μ̂H} − 1)/μ̂ at
+    the horizon H and r₀ = max_{X₀} ‖M x‖, the score is
+    min((√c − r₀ max(1, e^{μ̂H}))/(‖M‖Φ), 1/(2 L̂ ‖M‖ Φ)): how large a tube fits, and how much a
+    unit of predicate margin buys.
+    """
+    import itertools
+
+    from ..spec import ir as _ir
     from .delta0 import _centre, lyapunov_matrices
 
     centre = _centre(task)
+    H = max(_ir.horizon(task.spec.formula), 1e-6)
+    rng = np.random.default_rng(7)
+    n = len(task.state_names)
+    box = task.initial.box
+    V = np.array(list(itertools.product(*zip(box.lo, box.hi)))) if n <= 10 else np.stack([box.lo, box.hi])
+    grads = [pk.grad_h for pk in task.kernels.predicates]
     best, why = None, "no Lyapunov matrix P for this controller"
     for label, P in lyapunov_matrices(task):
         cmax = c_max_in_box(P, centre, task.domain)
-        c0 = c_min_containing(P, centre, task.initial.box)
+        c0 = c_min_containing(P, centre, box)
         if cmax <= 0 or c0 > cmax:
             why = f"no {label} ellipsoid contains X₀ (c >= {c0:.4g}) and fits in X (c <= {cmax:.4g})"
             continue
-        ratio = cmax / max(c0, 1e-300)
-        if best is None or ratio > best[0]:
-            best = (ratio, Ellipsoid(task.state_names, P, centre, cmax), label)
+        L = np.linalg.cholesky(P)
+        M = L.T
+        Mi = np.linalg.inv(M)
+        Mn = float(np.linalg.norm(M, 2))
+        r0 = float(np.max(np.linalg.norm((V - centre) @ M.T, axis=1)))
+        for frac in (0.25, 0.5, 1.0):
+            c = cmax * frac
+            if c < c0:
+                continue
+            Z = rng.normal(size=(samples, n))
+            Z *= (rng.random(samples) ** (1.0 / n) * math.sqrt(c) / np.linalg.norm(Z, axis=1))[:, None]
+            X = centre + Z @ Mi.T
+            with np.errstate(all="ignore"):
+                J = task.kernels.jac_f_cl(X)
+                S = M @ J @ Mi
+                mu = float(np.nanmax(np.linalg.eigvalsh(0.5 * (S + np.swapaxes(S, 1, 2)))[:, -1]))
+                Ld = max([float(np.nanmax(np.linalg.norm(g(X) @ Mi, axis=1))) for g in grads] or [1.0])
+            phi = H if abs(mu) < 1e-12 else math.expm1(mu * H) / mu
+            fit = (math.sqrt(c) - r0 * max(1.0, math.exp(mu * H))) / (Mn * phi)
+            score = min(fit, 0.5 / max(Ld * Mn * phi, 1e-300))
+            if best is None or score > best[0]:
+                best = (score, Ellipsoid(task.state_names, P, centre, c), f"{label}, c = {frac:g}·c_max")
     if best is None:
         return None, why
     return best[1], best[2]

@@ -36,6 +36,11 @@ def add_arguments(p) -> None:
     p.add_argument("--no-falsify", dest="falsify", action="store_false", help="skip falsification")
     p.add_argument("--falsify-budget", metavar="SECONDS", type=float, default=10.0,
                    help="time budget of the falsifier (default 10 s)")
+    p.add_argument("--workers", metavar="N", type=int, default=1,
+                   help="run the Monte Carlo chunks in N worker processes (results are identical)")
+    p.add_argument("--scheduler", metavar="ADDR",
+                   help="run the Monte Carlo chunks on a Dask cluster: tcp://host:port, or `local` "
+                        "(needs stlc[dask])")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
@@ -100,10 +105,16 @@ def run(args) -> int:
         def progress(msg: str) -> None:
             sys.stderr.write(f"stlc check: {msg}\n")
             sys.stderr.flush()
-    opts = CheckOptions(require=args.require, trials=args.trials, delta=args.delta, seed=args.seed,
-                        resolution=args.resolution, cells=args.cells, dt=args.dt, falsify=args.falsify,
-                        falsify_budget=args.falsify_budget, command=command_line())
-    cert = run_check(args.spec, args.model, opts, progress=progress)
+    from ..parallel import get_executor
+
+    if args.workers < 1:
+        from ..errors import UsageError
+        raise UsageError("--workers must be >= 1")
+    with get_executor(args.workers, args.scheduler) as executor:
+        opts = CheckOptions(require=args.require, trials=args.trials, delta=args.delta, seed=args.seed,
+                            resolution=args.resolution, cells=args.cells, dt=args.dt, falsify=args.falsify,
+                            falsify_budget=args.falsify_budget, command=command_line(), executor=executor)
+        cert = run_check(args.spec, args.model, opts, progress=progress)
     write_outputs(cert, args)
     if not args.quiet and args.json != "-":
         from ..report import format_summary

@@ -29,7 +29,7 @@ def add_arguments(p) -> None:
     p.add_argument("spec", metavar="SPEC", help="the spec file (.stl)")
     p.add_argument("--model", metavar="M", help="model name or path (default: the spec's `model` line)")
     p.add_argument("--delta", metavar="D", type=float,
-                   help="disturbance radius: every run has ‖d(t)‖₂ ≤ D")
+                   help="disturbance radius: every run has ‖d(t)‖₂ ≤ D (default: the certified δ)")
     p.add_argument("--trials", metavar="N", type=int, default=1000, help="number of runs (default 1000)")
     p.add_argument("--seed", metavar="S", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--family", choices=FAMILIES, default="mixed",
@@ -57,10 +57,20 @@ def run(args) -> int:
     from ..task import load_task
     from ..validate import validate
 
-    if args.delta is None:
-        raise UsageError("no disturbance radius given",
-                         hint="pass --delta D, e.g. the certified δ reported by `stlc certify`")
     task = load_task(args.spec, args.model)
+    if args.delta is None:
+        # the default radius is the certified δ (the bounds stage of `stlc check`)
+        import numpy as np
+
+        from ..certify import certify_task
+        with np.errstate(all="ignore"):
+            cres = certify_task(task)
+        if cres.delta is None and not cres.unbounded:
+            raise UsageError("no certified δ to simulate at: " + (cres.reason or "not certified"),
+                             hint="pass --delta D to test a radius of your choice")
+        args.delta = cres.delta if cres.delta is not None else 1.0
+        if sys.stderr.isatty():
+            sys.stderr.write(f"stlc simulate: at the certified δ = {args.delta:.6g}\n")
     progress = None
     if sys.stderr.isatty():
         def progress(done: int, total: int) -> None:
