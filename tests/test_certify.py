@@ -159,3 +159,16 @@ def test_certified_delta_survives_monte_carlo_and_falsifier(spec):
     fz = falsify(t, seed=0, budget_s=5.0, certified=res.delta)
     assert fz["delta_upper"] is None or fz["delta_upper"] > res.delta
     assert fz["contradicts_certificate"] is not True
+
+
+def test_user_alpha_line_is_used_and_reported_as_assumed():
+    """α(h) = 3h from the spec (γ = 3 ≥ 2): δ⁰ = 1 on the unit disk, as with the sweep."""
+    t = task_of(DECAY_2D, "predicate p = 1 - x1^2 - x2^2 >= 0\nalpha p = 3*h\n"
+                          "initial x1 in [-0.5, 0.5]\ninitial x2 in [-0.5, 0.5]\nspec = G[0,2] p\n")
+    res = certify_task(t, CertifyOptions(delta0=Delta0Options(resolution=41)))
+    (c,) = res.conjuncts
+    assert c.alpha == "3 * h"
+    assert c.paper == pytest.approx(1.0, abs=1e-3)
+    assert c.certified is not None and 0.98 <= c.certified <= 1.0 + 1e-12
+    assert any(a.name == "class-K alpha" and a.status == "assumed" for a in c.assumptions) or \
+        c.method.startswith("theorem 2")

@@ -120,28 +120,8 @@ def region_barriers(kind: str, task, ell: Ellipsoid | None) -> list[Barrier]:
 
 
 def _subst_h(alpha: ir.Expr, h: ir.Expr) -> ir.Expr:
-    """α(h) with the IR of h put in for the variable h (explicit stack)."""
-    out: dict[int, ir.Expr] = {}
-    stack: list[tuple[ir.Expr, bool]] = [(alpha, False)]
-    while stack:
-        n, done = stack.pop()
-        kids = ir.expr_children(n)
-        if not done and kids:
-            stack.append((n, True))
-            stack.extend((c, False) for c in reversed(kids))
-            continue
-        k = [out[id(c)] for c in kids]
-        if isinstance(n, ir.Var):
-            out[id(n)] = h if n.name == "h" else n
-        elif isinstance(n, ir.Neg):
-            out[id(n)] = ir.Neg(k[0])
-        elif isinstance(n, ir.BinOp):
-            out[id(n)] = ir.BinOp(n.op, k[0], k[1])
-        elif isinstance(n, ir.Call):
-            out[id(n)] = ir.Call(n.fn, tuple(k))
-        else:
-            out[id(n)] = n
-    return out[id(alpha)]
+    """α(h) with the IR of h put in for the variable h."""
+    return ir.fold_expr(alpha, lambda n, k: h if (isinstance(n, ir.Var) and n.name == "h") else ir.rebuild(n, k))
 
 
 # --------------------------------------------------------------------------- grid estimate

@@ -118,6 +118,35 @@ def expr_children(e: Expr) -> tuple[Expr, ...]:
     return ()
 
 
+def fold_expr(e: Expr, fn):
+    """Post-order fold: ``fn(node, [results of its children])`` for every node, with an explicit
+    stack (expressions may be thousands deep); shared subtrees are folded once."""
+    out: dict[int, object] = {}
+    stack: list[tuple[Expr, bool]] = [(e, False)]
+    while stack:
+        n, done = stack.pop()
+        if id(n) in out:
+            continue
+        kids = expr_children(n)
+        if not done and kids:
+            stack.append((n, True))
+            stack.extend((c, False) for c in reversed(kids))
+            continue
+        out[id(n)] = fn(n, [out[id(c)] for c in kids])
+    return out[id(e)]
+
+
+def rebuild(n: Expr, kids: list) -> Expr:
+    """``n`` with its children replaced (for use inside :func:`fold_expr`)."""
+    if isinstance(n, Neg):
+        return Neg(kids[0], n.span)
+    if isinstance(n, BinOp):
+        return BinOp(n.op, kids[0], kids[1], n.span)
+    if isinstance(n, Call):
+        return Call(n.fn, tuple(kids), n.span)
+    return n
+
+
 def free_names(e: Expr) -> tuple[str, ...]:
     """Names used by an expression, in first-use order (explicit stack, no recursion)."""
     seen: dict[str, None] = {}

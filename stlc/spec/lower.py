@@ -398,32 +398,31 @@ _CONST_FN = {
 
 
 def _eval_const(e: ir.Expr) -> float:
-    """Evaluate a name-free expression on floats (explicit stack)."""
-    out: dict[int, float] = {}
-    stack: list[tuple[ir.Expr, bool]] = [(e, False)]
-    while stack:
-        n, done = stack.pop()
-        kids = ir.expr_children(n)
-        if not done and kids:
-            stack.append((n, True))
-            stack.extend((c, False) for c in reversed(kids))
-            continue
-        vals = [out[id(c)] for c in kids]
+    """Evaluate a name-free expression on floats."""
+    def one(n, vals):
         if isinstance(n, ir.Num):
-            out[id(n)] = n.value
-        elif isinstance(n, ir.Neg):
-            out[id(n)] = -vals[0]
-        elif isinstance(n, ir.BinOp):
+            return n.value
+        if isinstance(n, ir.Neg):
+            return -vals[0]
+        if isinstance(n, ir.BinOp):
             a, b = vals
-            out[id(n)] = {"+": a + b, "-": a - b, "*": a * b}.get(n.op) if n.op in "+-*" else (
-                a / b if n.op == "/" else float(a) ** b)
-            if isinstance(out[id(n)], complex):
+            if n.op == "+":
+                return a + b
+            if n.op == "-":
+                return a - b
+            if n.op == "*":
+                return a * b
+            if n.op == "/":
+                return a / b
+            r = float(a) ** b
+            if isinstance(r, complex):
                 raise ValueError("complex result")
-        elif isinstance(n, ir.Call):
-            out[id(n)] = float(_CONST_FN[n.fn](*vals))
-        else:
-            raise ValueError(f"name in a constant: {n}")
-    return float(out[id(e)])
+            return r
+        if isinstance(n, ir.Call):
+            return float(_CONST_FN[n.fn](*vals))
+        raise ValueError(f"name in a constant: {n}")
+
+    return float(ir.fold_expr(e, one))
 
 
 def _is_zero(e: ir.Expr) -> bool:
