@@ -56,13 +56,16 @@ def options_from(kwargs: dict) -> CheckOptions:
 
 
 def _versions() -> dict[str, str]:
-    import numpy
-    import scipy
-    import sympy
+    from importlib.metadata import PackageNotFoundError, version
 
     from . import __version__
-    return {"stlc": __version__, "python": platform.python_version(), "numpy": numpy.__version__,
-            "scipy": scipy.__version__, "sympy": sympy.__version__}
+    out = {"stlc": __version__, "python": platform.python_version()}
+    for pkg in ("numpy", "scipy", "sympy", "lark"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "unknown"
+    return out
 
 
 def model_summary(model) -> dict[str, Any]:
