@@ -555,6 +555,8 @@ def _verdict_view(doc: Mapping) -> dict:
 
 def validation_line(val: Mapping, *, plain: bool = False) -> str:
     """``1000/1000 trials satisfied at δ = …; min ρ = …; P(violation) ≤ … (95 %)``."""
+    if val.get("skipped") and not val.get("trials"):
+        return f"skipped: {_str(val['skipped'])}"
     trials, sat = val.get("trials"), val.get("satisfied")
     parts = [f"{num(sat)}/{num(trials)} trials satisfied"]
     if is_number(val.get("delta")):
