@@ -250,12 +250,6 @@ def _member_fns(barriers: Sequence[Barrier]) -> list[Callable]:
     return [b.h for b in barriers]
 
 
-def _estimate(barriers, members, task, ax, opts: Delta0Options):
-    K = task.kernels
-    st = grid_estimate(barriers, members, K.f_cl, ax, gammas=opts.gammas, chunk=opts.chunk)
-    return st
-
-
 def _best_gamma_curve(st: GridStats, nb: int, barriers: Sequence[Barrier]) -> list[tuple[float, float]]:
     """δ⁰(γ) with one γ for every barrier (the paper's sweep)."""
     curve = []
@@ -329,7 +323,7 @@ def certify_delta0(conj: Conjunct, task, opts: Delta0Options, *, L_f_sound: floa
     # ---------------------------------------------------------------- paper estimate on C_ω
     ax = G.axes(dom.lo, dom.hi, r)
     members = _member_fns(lits)
-    st = _estimate(lits, members, task, ax, opts)
+    st = grid_estimate(lits, members, K.f_cl, ax, gammas=opts.gammas, chunk=opts.chunk)
     details["points_in_safe_set"] = st.points_in_set
     curve = _best_gamma_curve(st, len(lits), lits)
     auto = any(b.alpha_fn is None for b in lits)

@@ -50,19 +50,10 @@ class Ellipsoid:
         interval evaluation encloses every square exactly: the naive form Σ P_ij x_i x_j would
         overestimate badly when P has large off-diagonal entries.
         """
-        L = np.linalg.cholesky(self.P)
-        n = len(self.names)
-        d = [_dx(nm, float(self.centre[i])) for i, nm in enumerate(self.names)]
+        _, forms = self._linear_forms()
         out: ir.Expr | None = None
-        for i in range(n):
-            lin: ir.Expr | None = None
-            for j in range(n):
-                coef = float(L[j, i])  # (Lᵀ)_ij
-                if coef == 0.0:
-                    continue
-                t = ir.BinOp("*", _num(coef), d[j])
-                lin = t if lin is None else ir.BinOp("+", lin, t)
-            if lin is None:
+        for lin in forms:
+            if isinstance(lin, ir.Num) and lin.value == 0.0:
                 continue
             sq = ir.BinOp("^", lin, _num(2.0))
             out = sq if out is None else ir.BinOp("+", out, sq)
