@@ -80,7 +80,7 @@ __all__ = [
     "ilog", "isin", "icos", "itan", "itanh", "iatan2", "iabs", "imin", "imax", "inorm",
     "BoundResult", "MinBoundResult", "bound_max", "bound_min", "bound_max_fn", "bound_min_fn",
     "imatmul", "frobenius_upper", "norm2_upper", "LogNormBound", "lognorm_upper",
-    "interval_matrix",
+    "interval_matrix", "expm_enclosure",
 ]
 
 #: ulps by which results of exp, log, sin, cos, tan, tanh, atan2 and non-integer power are
@@ -1385,3 +1385,62 @@ def interval_matrix(exprs: Sequence[Sequence[ir.Expr]], boxes: Mapping[str, BoxV
     ok = np.logical_and.reduce([r.ok for r in res]) if res else np.ones(lo.shape[:-1], bool)
     shape = lo.shape[:-1] + (len(rows), m)
     return IntervalResult(lo.reshape(shape), hi.reshape(shape), ok)
+
+
+def expm_enclosure(A: NDArray, taus: NDArray, *, order: int = 16) -> Interval:
+    """Rigorous enclosures of ``e^{A τ}`` for a float matrix ``A`` (n, n) and times ``τ ≥ 0``
+    (N,): an :class:`Interval` of shape ``(N, n, n)`` with ``e^{Aτ_k} ∈ [lo[k], hi[k]]``.
+
+    Scaling and squaring in interval arithmetic.  With ``X = Aτ/2^s`` enclosed by outward
+    rounding and ``s`` chosen so that ``ν ≥ ‖X‖_∞`` is at most 1/2,
+
+        e^X = Σ_{m=0}^{K} X^m/m! + R,    ‖R‖_∞ ≤ ν^{K+1}/(K+1)! · 1/(1 − ν/(K+2))
+
+    (the tail of the exponential series, bounded by a geometric series); the polynomial is
+    evaluated by Horner's rule with :func:`imatmul` (so it encloses the polynomial at every
+    X of the enclosure) and every entry is widened by the tail bound (``|R_ij| ≤ ‖R‖_∞``).
+    Then ``e^{Aτ} = (e^X)^{2^s}`` by ``s`` interval squarings.  All operations are ``+ − × /``
+    rounded outwards, so the enclosure is rigorous under IEEE round-to-nearest.
+    """
+    A = np.asarray(A, dtype=np.float64)
+    taus = np.asarray(taus, dtype=np.float64).reshape(-1)
+    if A.ndim != 2 or A.shape[0] != A.shape[1]:
+        raise UsageError(f"expm_enclosure needs a square matrix, got shape {A.shape}")
+    if np.any(~np.isfinite(A)) or np.any(~np.isfinite(taus)) or np.any(taus < 0):
+        raise UsageError("expm_enclosure needs a finite matrix and finite times τ ≥ 0")
+    n = A.shape[0]
+    N = taus.shape[0]
+    X = imul(_as_interval(np.broadcast_to(A, (N, n, n)).copy()),
+             _as_interval(np.broadcast_to(taus[:, None, None], (N, n, n)).copy()))
+    nu = np.max(_sum_up(_magnitude(X.lo, X.hi), -1), axis=-1)            # ≥ ‖X‖_∞, (N,)
+    with np.errstate(divide="ignore"):
+        s = np.where(nu > 0.5, np.ceil(np.log2(np.where(nu > 0, nu, 1.0) / 0.5)), 0.0).astype(int)
+    # dividing by 2^s is exact unless it underflows; round outwards anyway
+    X = Interval(_dn(np.ldexp(X.lo, -s[:, None, None])), _up(np.ldexp(X.hi, -s[:, None, None])))
+    nu = _up(np.ldexp(nu, -s))
+    while np.any(nu > 0.5):                      # log2 rounding may leave a hair above 1/2
+        bump = nu > 0.5
+        s = s + bump
+        X = Interval(_dn(np.where(bump[:, None, None], X.lo / 2, X.lo)),
+                     _up(np.where(bump[:, None, None], X.hi / 2, X.hi)))
+        nu = _up(np.where(bump, nu / 2, nu))
+    eye = np.broadcast_to(np.eye(n), (N, n, n))
+    T = _as_interval(eye.copy())
+    for m in range(order, 0, -1):                # T ← I + X·T/m
+        P = imatmul(X, T)
+        T = Interval(_dn(eye + _dn(P.lo / m)), _up(eye + _up(P.hi / m)))
+    # tail: ν^{K+1}/(K+1)! / (1 − ν/(K+2)), rounded up
+    tail = np.ones(N)
+    for m in range(1, order + 2):
+        tail = _up(_up(tail * nu) / m)
+    tail = _up(tail / _dn(1.0 - _up(nu / (order + 2))))
+    E = Interval(_dn(T.lo - tail[:, None, None]), _up(T.hi + tail[:, None, None]))
+    for j in range(int(s.max()) if N else 0):
+        sel = s > j
+        if not np.any(sel):
+            break
+        sq = imatmul(Interval(E.lo[sel], E.hi[sel]), Interval(E.lo[sel], E.hi[sel]))
+        lo, hi = E.lo.copy(), E.hi.copy()
+        lo[sel], hi[sel] = sq.lo, sq.hi
+        E = Interval(lo, hi)
+    return E

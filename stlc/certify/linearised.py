@@ -1,0 +1,306 @@
+"""A reach tube by linearisation at the equilibrium with an interval remainder (δ¹, ``linearised``).
+
+Theorem 2 of Akella & Ames needs a bound on how far a disturbed trajectory can drift.  The
+Lipschitz and log-norm bounds of :mod:`stlc.certify.delta1` use one rate for the whole region
+and grow like ``e^{L t}``; on a stabilised system most of that growth is not real.  This module
+proves a much tighter, componentwise tube instead.
+
+**Setting.**  x* is the controller's equilibrium (0 unless the model says otherwise),
+``A = Df_cl(x*)`` (a float matrix, used exactly as given) and ``g(x) = f_cl(x) − A(x − x*)``.
+A disturbed trajectory ``ẋ = f_cl(x) + d(t)``, ``‖d(t)‖₂ ≤ δ``, from ``x₀ ∈ X₀`` satisfies, by
+variation of constants,
+
+    x(t) − x* = e^{At}(x₀ − x*) + ∫₀ᵗ e^{Aτ} (g(x(t − τ)) + d(t − τ)) dτ.
+
+**Componentwise bound.**  With ``w₀ = max(|lo − x*|, |hi − x*|)`` over the initial box and
+``|·|`` taken entrywise, for ``t`` in the step ``[t_k, t_{k+1}]`` of a grid ``t_k = k h``:
+
+    |x(t) − x*| ≤ U_k w₀ + δ Σ_{m ≤ k} h ρ_m + Σ_{m ≤ k} h U_m ĝ_{k−m},
+
+* ``U_m ≥ |e^{Aτ}|`` for every ``τ ∈ [t_m, t_{m+1}]``: ``e^{Aτ} = e^{At_m} e^{A(τ − t_m)}`` and
+  ``|e^{As}| ≤ e^{|A|s}`` entrywise (compare the series), so ``U_m = |[e^{At_m}]| · e^{|A|h}``
+  with both exponentials enclosed rigorously (:func:`stlc.numerics.interval.expm_enclosure`);
+* ``ρ_m,i = ‖row_i U_m‖₂ ≥ ‖row_i e^{Aτ}‖₂``, so ``|(e^{Aτ} d)_i| ≤ ρ_m,i δ`` (Cauchy–Schwarz);
+* ``ĝ_j = max(g_j on step j, g_j on step j − 1)``: for τ in step m and t in step k the time
+  ``t − τ`` lies in steps ``k − m − 1`` and ``k − m``;
+* ``|g(x)| ≤ |f_cl(x*)| + |[Df_cl](B) − A| · β`` on the box ``B = x* ± β`` by the mean value
+  theorem along the segment from x* to x (which lies in B), with ``[Df_cl](B)`` an interval
+  enclosure of the Jacobian over B.
+
+**The tube is proved by a first-exit argument.**  Given half-widths ``β_k`` (a box ``B_k`` per
+step), compute the right-hand side ``β'_k`` with ``g`` bounded on ``B_j``.  If ``β'_k < β_k`` for
+every k, the trajectory never leaves the tube: at the first time t* it would, it lies in
+``x* ± β'_k`` (the bound only uses ``x(s) ∈ B(s)`` for ``s < t*``), strictly inside ``B_k``, and by
+continuity it stays inside a little longer — a contradiction.  β is found by the monotone
+iteration ``β ← max(β, 1.02 β')`` from the linear part.  The tube must also lie in the domain X
+(where the model is trusted) and every interval evaluation must be defined on it.
+
+**Robustness.**  Each literal ℓ is bounded below on ``x* ± β'_k`` by interval arithmetic; that
+value holds on the whole step ``[t_k, t_{k+1}]``.  A negation-free formula's robustness is
+monotone in its literals, so ρ of these pessimistic signals (window ends on the grid) being
+≥ 0 proves the conjunct for every disturbance of norm ≤ δ.  The certified δ is the largest
+one for which the tube exists and the pessimistic robustness is ≥ 0, found by bisection; every
+reported δ was itself verified.
+
+**Rounding.**  The matrix exponentials, remainders, boxes and literal bounds use outward
+rounding.  Sums of non-negative products computed by a matrix product in floating point are
+multiplied by ``1 + 4(N + 2)u`` (u = 2⁻⁵³), which exceeds the relative error ``γ_{N+2}`` of any
+summation order of N + 1 non-negative products, then rounded up.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..numerics import interval as iv
+from ..spec import ir
+
+_U = 2.0 ** -53
+_TINY = 1e-290
+
+
+@dataclass
+class LinearisedOptions:
+    h: float | None = None       # tube step (None: min(0.01, 0.1/‖A‖_∞), put on the window grid)
+    max_iter: int = 60           # fixed-point iterations per δ
+    bisect_iters: int = 22
+    inflate: float = 1.02
+
+
+@dataclass
+class Tube:
+    """The result of one tube proof at one δ: half-widths ``beta[k]`` valid on ``[t_k, t_{k+1}]``."""
+
+    ok: bool
+    beta: NDArray | None
+    iterations: int
+    reason: str = ""
+
+
+@dataclass
+class LinearisedResult:
+    delta: float | None
+    note: str
+    detail: dict
+
+
+class _Context:
+    """Everything that does not depend on δ: A, the enclosures U_m, ρ_m and the initial term."""
+
+    def __init__(self, task, a: float, b: float, opts: LinearisedOptions):
+        from .delta1 import aligned_dt
+
+        K = task.kernels
+        self.names = task.state_names
+        n = len(self.names)
+        self.n = n
+        self.domain = task.domain
+        self.opts = opts
+        self.extra = {s.var: (0.0, 1.0) for s in K.saturation}
+        ctrl = getattr(task.model, "controller", None)
+        eq = dict(getattr(ctrl, "equilibrium", None) or ())
+        self.xs = np.array([float(eq.get(nm, 0.0)) for nm in self.names])
+        self.A = np.asarray(K.jac_f_cl(self.xs[None, :]), dtype=np.float64)[0]
+        if not np.all(np.isfinite(self.A)):
+            raise ValueError("Df_cl(x*) is not finite")
+        normA = float(np.max(np.sum(np.abs(self.A), axis=1)))
+        h0 = opts.h or min(0.01, 0.1 / max(normA, 1e-12))
+        h = aligned_dt(a, b, h0)
+        if h is None:
+            raise ValueError(f"the interval [{a:g}, {b:g}] has no common step near {h0:g}")
+        self.h = h
+        N = int(round(b / h))
+        self.N = N
+        self.times = np.arange(N + 1) * h
+        # f_cl(x*) (zero at an equilibrium, up to rounding)
+        fprog = iv.compile_interval(*K.f_cl_expr)
+        env: dict[str, Any] = {nm: np.array([v]) for nm, v in zip(self.names, self.xs)}
+        env.update({k: (np.array([lo]), np.array([hi])) for k, (lo, hi) in self.extra.items()})
+        fv = fprog.evaluate(env)
+        self.f_star = np.array([max(abs(float(r.lo[0])), abs(float(r.hi[0]))) for r in fv])
+        if not all(bool(r.ok[0]) for r in fv) or not np.all(np.isfinite(self.f_star)):
+            raise ValueError("f_cl is not defined at the equilibrium")
+        flat = [e for row in K.jac_f_cl_expr for e in row]
+        self.jprog = iv.compile_interval(*flat)
+        self.lit_progs: dict = {}
+        # U_m ≥ |e^{Aτ}| on step m, and ρ_m (row 2-norms), with the step length h' ≥ t_{m+1} − t_m
+        hp = float(iv._up(np.max(np.diff(np.append(self.times, (N + 1) * h)))))
+        self.hp = hp
+        E = iv.expm_enclosure(self.A, self.times)
+        S = iv.expm_enclosure(np.abs(self.A), np.array([hp])).hi[0]
+        magE = np.maximum(np.abs(E.lo), np.abs(E.hi))
+        U = iv._sum_up(iv._up(magE[:, :, :, None] * S[None, None, :, :]), 2)   # (N+1, n, n)
+        self.U = U
+        self.Uh = iv._up(U * hp)
+        self.Uh_cols = [np.ascontiguousarray(self.Uh[:, :, j]) for j in range(n)]   # BLAS wants these
+        rho = iv._up(np.sqrt(iv._sum_up(iv._up(U * U), 2)))                   # (N+1, n)
+        self.cum_rho = _cumsum_up(iv._up(rho * hp))                               # δ-term, (N+1, n)
+        box = task.initial.box
+        self.w0 = np.maximum(iv._up(np.abs(box.lo - self.xs)), iv._up(np.abs(box.hi - self.xs)))
+        self.init = iv._sum_up(iv._up(U * self.w0[None, None, :]), 2)          # (N+1, n)
+        self.conv_factor = 1.0 + 4.0 * (N + 2) * _U
+        self.evaluations = 0
+
+    # ------------------------------------------------------------------ pieces
+    def jac_dev(self, beta: NDArray) -> tuple[NDArray, NDArray]:
+        """``max |[Df_cl](x* ± β_k) − A|`` entrywise per step (rounded up) and the ok flags."""
+        lo, hi = self._boxes(beta)
+        env: dict[str, Any] = {nm: (lo[:, i], hi[:, i]) for i, nm in enumerate(self.names)}
+        M = beta.shape[0]
+        env.update({k: (np.full(M, a), np.full(M, b)) for k, (a, b) in self.extra.items()})
+        res = self.jprog.evaluate(env)
+        n = self.n
+        Jlo = np.stack([r.lo for r in res], axis=-1).reshape(M, n, n)
+        Jhi = np.stack([r.hi for r in res], axis=-1).reshape(M, n, n)
+        ok = np.logical_and.reduce([r.ok for r in res])
+        with np.errstate(invalid="ignore", over="ignore"):
+            D = np.maximum(iv._up(Jhi - self.A), iv._up(self.A - Jlo))
+        D = np.where(np.isfinite(D), D, np.inf)
+        self.evaluations += 1
+        return D, ok & np.all(np.isfinite(D), axis=(1, 2))
+
+    def _boxes(self, beta: NDArray) -> tuple[NDArray, NDArray]:
+        return iv._dn(self.xs - beta), iv._up(self.xs + beta)
+
+    def in_domain(self, beta: NDArray) -> NDArray:
+        lo, hi = self._boxes(beta)
+        return np.all((lo >= self.domain.lo) & (hi <= self.domain.hi), axis=1)
+
+    def convolve(self, g: NDArray) -> NDArray:
+        """``Σ_{m ≤ k} h U_m ĝ_{k−m}`` per step k (an upper bound), g of shape (N+1, n).
+
+        For each j a lower-triangular Toeplitz matrix ``T[k, m] = ĝ_j[k − m]`` times the column
+        ``h U_{·, i, j}``: one matrix product per state instead of n² convolutions."""
+        from scipy.linalg import toeplitz
+
+        N1 = self.N + 1
+        gh = np.maximum(g, np.concatenate([np.zeros((1, self.n)), g[:-1]], axis=0))
+        # raise subnormal bounds (one-ulp roundings of exact zeros) to 1e-290: still upper
+        # bounds, and subnormal operands make BLAS two orders of magnitude slower
+        gh = np.where((gh > 0) & (gh < _TINY), _TINY, gh)
+        out = np.zeros((N1, self.n))
+        zeros = np.zeros(N1)
+        for j in range(self.n):
+            T = toeplitz(gh[:, j], zeros)
+            c = T @ self.Uh_cols[j]                                  # (N1, n): column i
+            out = iv._up(out + iv._up(c * self.conv_factor))
+        return out
+
+    def literal_lower(self, lit_h: ir.Expr, beta: NDArray) -> NDArray:
+        """A lower bound of the literal on each step's box (−∞ where not defined)."""
+        prog = self.lit_progs.get(lit_h)
+        if prog is None:
+            prog = self.lit_progs[lit_h] = iv.compile_interval(lit_h)
+        lo, hi = self._boxes(beta)
+        env: dict[str, Any] = {nm: (lo[:, i], hi[:, i]) for i, nm in enumerate(self.names)}
+        M = beta.shape[0]
+        env.update({k: (np.full(M, a), np.full(M, b)) for k, (a, b) in self.extra.items()})
+        r = prog.evaluate(env)[0]
+        return np.where(r.ok & ~np.isnan(r.lo), r.lo, -np.inf)
+
+    # ------------------------------------------------------------------ the proof
+    def tube(self, delta: float) -> Tube:
+        base = iv._up(self.init + iv._up(self.cum_rho * delta))
+        beta = iv._up(base * self.opts.inflate + 1e-12)
+        for it in range(1, self.opts.max_iter + 1):
+            inside = self.in_domain(beta)
+            if not np.all(inside):
+                k = int(np.argmin(inside))
+                return Tube(False, None, it, f"the tube leaves the domain X at t = {self.times[k]:.3g}")
+            D, ok = self.jac_dev(beta)
+            if not np.all(ok):
+                k = int(np.argmin(ok))
+                return Tube(False, None, it, f"Df_cl is not defined on the tube at t = {self.times[k]:.3g}")
+            g = iv._up(self.f_star[None, :] + iv._sum_up(iv._up(D * beta[:, None, :]), 2))
+            new = iv._up(base + self.convolve(g))
+            if not np.all(np.isfinite(new)):
+                return Tube(False, None, it, "the remainder bound is not finite")
+            if np.all(new < beta):
+                return Tube(True, new, it)
+            beta = np.maximum(beta, iv._up(new * self.opts.inflate))
+        return Tube(False, None, self.opts.max_iter,
+                    f"the tube iteration did not close in {self.opts.max_iter} steps")
+
+
+def _cumsum_up(x: NDArray) -> NDArray:
+    """Cumulative sum along axis 0 with every partial sum rounded up."""
+    out = np.empty_like(x)
+    acc = np.zeros(x.shape[1:])
+    for k in range(x.shape[0]):
+        acc = iv._up(acc + x[k])
+        out[k] = acc
+    return out
+
+
+def certify_linearised(task, formula: ir.Formula, preds, a: float, b: float,
+                       opts: LinearisedOptions | None = None) -> LinearisedResult:
+    """The largest δ for which the linearised tube proves ``formula`` from X₀ (see the module
+    docstring).  ``formula`` is G/F/U over conjunctions of the positive predicates of
+    ``preds = [(Pred, Literal)]`` (as :func:`stlc.certify.delta1._literal_formula` builds it)."""
+    from .delta1 import rho_at_zero
+
+    opts = opts or LinearisedOptions()
+    t0 = time.perf_counter()
+    K = task.kernels
+    if K.f_cl_expr is None or K.jac_f_cl_expr is None:
+        return LinearisedResult(None, "no symbolic closed loop and Jacobian", {})
+    try:
+        ctx = _Context(task, a, b, opts)
+    except ValueError as exc:
+        return LinearisedResult(None, str(exc), {})
+
+    def check(delta: float) -> tuple[bool, float, Tube]:
+        tb = ctx.tube(delta)
+        if not tb.ok:
+            return False, -math.inf, tb
+        sig = {p: ctx.literal_lower(lit.h, tb.beta)[None, :] for p, lit in preds}
+        rho = float(rho_at_zero(formula, ctx.times, sig)[0])
+        return rho >= 0, rho, tb
+
+    ok0, rho0, tb0 = check(0.0)
+    detail: dict[str, Any] = {
+        "equilibrium": {nm: float(v) for nm, v in zip(ctx.names, ctx.xs)},
+        "step": ctx.h, "steps": ctx.N, "f_at_equilibrium": float(np.max(ctx.f_star)),
+        "A_inf_norm": float(np.max(np.sum(np.abs(ctx.A), axis=1))),
+        "pessimistic_robustness_at_0": rho0 if math.isfinite(rho0) else None}
+    if not ok0:
+        why = tb0.reason if not tb0.ok else f"pessimistic robustness at δ = 0 is {rho0:.4g} < 0"
+        detail["time_s"] = time.perf_counter() - t0
+        return LinearisedResult(None, why, detail)
+    lo, hi = 0.0, 0.01
+    good_tb = tb0
+    fail_note = ""
+    while True:
+        ok, rho, tb = check(hi)
+        if not ok:
+            fail_note = tb.reason or f"pessimistic robustness {rho:.4g} < 0"
+            break
+        lo, good_tb = hi, tb
+        if hi >= 1e6:
+            break
+        hi *= 2.0
+    for _ in range(opts.bisect_iters):
+        if hi - lo <= 1e-4 * max(hi, 1e-12):
+            break
+        mid = 0.5 * (lo + hi)
+        ok, rho, tb = check(mid)
+        if ok:
+            lo, good_tb = mid, tb
+        else:
+            hi = mid
+            fail_note = tb.reason or f"pessimistic robustness {rho:.4g} < 0"
+    beta = good_tb.beta
+    detail.update({
+        "delta": lo, "fails_at": hi, "fails_because": fail_note,
+        "tube_max_half_width": {nm: float(v) for nm, v in zip(ctx.names, np.max(beta, axis=0))},
+        "tube_iterations": good_tb.iterations, "interval_evaluations": ctx.evaluations,
+        "time_s": time.perf_counter() - t0})
+    if lo <= 0.0:
+        return LinearisedResult(None, f"no δ > 0 verified ({fail_note} at δ = {hi:.3g})", detail)
+    return LinearisedResult(lo, "", detail)
