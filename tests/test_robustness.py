@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from stlc.errors import UsageError
 from stlc.numerics.robustness import (
     robustness,
+    robustness_at_start,
     sliding_max,
     sliding_min,
     time_tolerance,
@@ -80,6 +81,28 @@ def test_matches_the_fully_naive_rho_at_t0(case):
     want = ref.rho(f, 0, list(times), lambda p, j: sig[pool.index(p), 0, j])
     got = fast(f, times, sig).value[0]
     assert got == pytest.approx(want, abs=1e-12) or got == want
+
+
+@SETTINGS
+@given(cases(atoms=P + STRICT, batch=3))
+def test_value_at_start_matches_the_reference(case):
+    """The Monte Carlo path (root region at t₀ only) against the naive recursive ρ at t = 0."""
+    f, times, sig = case
+    pool = P + STRICT
+    got = robustness_at_start(f, times, {pool[i]: sig[i] for i in range(sig.shape[0])})
+    assert got.shape == (sig.shape[1],)
+    for b in range(sig.shape[1]):
+        want = ref.rho(f, 0, list(times), lambda p, j: sig[pool.index(p), b, j])
+        assert got[b] == pytest.approx(want, abs=1e-12) or got[b] == want
+
+
+def test_value_at_start_broadcasts_constants_to_the_batch():
+    t = np.array([0.0, 1.0, 2.0])
+    got = robustness_at_start(ir.TrueF(), t, {}, batch=4)
+    assert got.shape == (4,) and np.all(got == np.inf)
+    g = ir.Always(0.0, 1.0, P0)
+    sig = {P0: np.array([[1.0, -2.0, 3.0], [0.5, 0.25, -9.0]])}
+    np.testing.assert_array_equal(robustness_at_start(g, t, sig), [-2.0, 0.25])
 
 
 @pytest.mark.slow

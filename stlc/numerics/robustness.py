@@ -104,6 +104,7 @@ from ..spec import ir
 __all__ = [
     "Robustness",
     "robustness",
+    "robustness_at_start",
     "window_bounds",
     "time_tolerance",
     "sliding_min",
@@ -465,6 +466,86 @@ def robustness(formula: ir.Formula, times: NDArray, signals: SignalSource, *,
         idx[bb] = k
     idx.setflags(write=False)
     return Robustness(t_out, sig, value, idx, tuple(preds))
+
+
+def robustness_at_start(formula: ir.Formula, times: NDArray, signals: SignalSource, *,
+                        batch: int | None = None) -> NDArray[np.float64]:
+    """ρ(formula, t₀) per trace, equal to ``robustness(...).value`` but cheaper.
+
+    Only the *root region* — the root and what it reaches through ¬, ∧ and ∨ — is evaluated at
+    the first sample alone.  A temporal operator in that region needs its operands' whole
+    signals (computed by :func:`robustness`) but only its own value at t₀::
+
+        ρ(G[a,b] φ, t₀) = min_{j ∈ W₀} ρ(φ, j),    ρ(F[a,b] φ, t₀) = max_{j ∈ W₀} ρ(φ, j),
+        ρ(φ U[a,b] ψ, t₀) = max_{j ∈ W₀} min(ρ(ψ, j), min_{i ≤ j} ρ(φ, i)),
+
+    one reduction over the window ``W₀ = [lo₀, hi₀]`` instead of a sliding one over every
+    sample.  Monte Carlo scores thousands of traces at t₀ only; this is its path.  The test
+    suite checks it against :func:`robustness` on random formulas and traces.
+    """
+    t = _check_times(times)
+    tol = time_tolerance(t)
+    order: list[ir.Formula] = []
+    stack: list[tuple[ir.Formula, bool]] = [(formula, False)]
+    seen: set[int] = set()
+    while stack:
+        node, expanded = stack.pop()
+        if expanded:
+            order.append(node)
+            continue
+        if id(node) in seen:
+            continue
+        if not isinstance(node, ir.FORMULA_TYPES):
+            raise UsageError(f"not a formula: {type(node).__name__}")
+        seen.add(id(node))
+        stack.append((node, True))
+        if isinstance(node, (ir.Not, ir.And, ir.Or)):
+            for ch in reversed(ir.formula_children(node)):
+                if id(ch) not in seen:
+                    stack.append((ch, False))
+
+    def full(f: ir.Formula) -> NDArray:
+        return robustness(f, t, signals, batch=batch).signal
+
+    def window(a: float, b: float) -> tuple[int, int]:
+        if not (0 <= a <= b):
+            raise UsageError(f"bad interval [{a}, {b}]: need 0 <= a <= b")
+        lo, hi = window_bounds(t, a, b, tol)
+        return int(lo[0]), int(hi[0])
+
+    vals: dict[int, NDArray] = {}
+    for node in order:
+        if isinstance(node, (ir.TrueF, ir.FalseF, ir.Pred)):
+            v = full(node)[:, 0]
+        elif isinstance(node, ir.Not):
+            v = np.negative(vals[id(node.arg)])
+        elif isinstance(node, (ir.And, ir.Or)):
+            if not node.args:
+                v = full(node)[:, 0]
+            else:
+                op = np.minimum if isinstance(node, ir.And) else np.maximum
+                parts = np.broadcast_arrays(*[vals[id(ch)] for ch in node.args])
+                v = op.reduce(np.stack(parts), axis=0)
+        elif isinstance(node, (ir.Always, ir.Eventually)):
+            k0, k1 = window(node.a, node.b)
+            x = full(node.arg)[:, k0:k1 + 1]
+            if isinstance(node, ir.Always):
+                v = x.min(axis=1) if x.shape[1] else np.full(x.shape[0], np.inf)
+            else:
+                v = x.max(axis=1) if x.shape[1] else np.full(x.shape[0], -np.inf)
+        else:  # Until
+            k0, k1 = window(node.a, node.b)
+            left, right = np.broadcast_arrays(full(node.left), full(node.right))
+            if k1 < k0:
+                v = np.full(left.shape[0], -np.inf)
+            else:
+                pref = np.minimum.accumulate(left[:, :k1 + 1], axis=1)
+                v = np.minimum(right[:, k0:k1 + 1], pref[:, k0:k1 + 1]).max(axis=1)
+        vals[id(node)] = np.asarray(v, dtype=np.float64)
+    out = np.array(vals[id(formula)], dtype=np.float64)
+    if batch is not None and out.shape[0] == 1 and int(batch) > 1:
+        out = np.repeat(out, int(batch))
+    return out
 
 
 def _trace_back(formula: ir.Formula, k: int, bb: int, vals: dict[int, NDArray],

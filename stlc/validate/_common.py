@@ -106,20 +106,20 @@ class Scorer:
 
         Rows with a NaN signal (blown-up trials) get ρ = NaN and satisfied = False.
         """
-        from ..numerics.robustness import robustness
+        from ..numerics.robustness import robustness_at_start
 
         B = next(iter(signals.values())).shape[0] if signals else 1
         bad = np.zeros(B, dtype=bool)
         for s in signals.values():
             bad |= np.isnan(s).any(axis=1)
         sig = {p: np.where(bad[:, None], 0.0, signals[j]) for j, p in enumerate(self.preds)}
-        rho = np.array(robustness(self.formula, times, sig, batch=B).value, dtype=np.float64)
+        rho = np.array(robustness_at_start(self.formula, times, sig, batch=B), dtype=np.float64)
         sat = rho > 0
         zero = (rho == 0) & ~bad
         if zero.any():
             boolean = {p: np.where((sig[p] > 0) if p.strict else (sig[p] >= 0), 1.0, -1.0)
                        for p in self.preds}
-            bval = np.asarray(robustness(self.formula, times, boolean, batch=B).value)
+            bval = np.asarray(robustness_at_start(self.formula, times, boolean, batch=B))
             sat = np.where(zero, bval > 0, sat)
         rho[bad] = np.nan
         sat[bad] = False
