@@ -614,3 +614,25 @@ def test_interval_matrix_and_imatmul():
                 exact = sum(Fraction(A[m, i, j]) * Fraction(Bm[m, j, k]) for j in range(3))
                 assert Fraction(P.lo[m, i, k]) <= exact <= Fraction(P.hi[m, i, k])
     assert np.all(P.hi - P.lo < 1e-13)
+
+
+def test_outward_steps_are_at_least_one_ulp():
+    """_up/_dn (arithmetic, not nextafter) against numpy.nextafter over all binades and the
+    special values: never inside the one-ulp step, at most a few ulps beyond it."""
+    from stlc.numerics.interval import _dn, _up
+
+    rng = np.random.default_rng(3)
+    big = np.finfo(np.float64).max
+    x = np.concatenate([rng.standard_normal(200_000) * 10.0 ** rng.integers(-323, 308, 200_000),
+                        [0.0, -0.0, 5e-324, -5e-324, 2.0 ** -1022, -2.0 ** -1022, 1.0, -1.0,
+                         2.0, -2.0, big, -big, np.inf, -np.inf]])
+    up, dn = _up(x), _dn(x)
+    with np.errstate(over="ignore"):
+        nu, nd = np.nextafter(x, np.inf), np.nextafter(x, -np.inf)
+    assert np.all(up >= nu) and np.all(dn <= nd)
+    normal = np.isfinite(x) & (np.abs(x) >= 2.0 ** -1020) & (np.abs(x) < big / 2)
+    assert np.all(up[normal] <= np.nextafter(nu[normal], np.inf))
+    assert np.all(dn[normal] >= np.nextafter(nd[normal], -np.inf))
+    assert _up(-np.inf) == -big and _dn(np.inf) == big
+    assert _up(np.inf) == np.inf and _dn(-np.inf) == -np.inf
+    assert np.isnan(_up(np.nan)) and np.isnan(_dn(np.nan))
