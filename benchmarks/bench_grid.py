@@ -18,6 +18,18 @@ generated and the hand-written passes are interleaved, median of ``--repeats``; 
 every chunk of the two is compared in an untimed pass (rtol 1e-12) and the minima must agree.  The naive baseline
 (a Python loop with ``math``, point by point) runs on an evenly spaced subsample and is compared
 point by point with the generated kernels; its time is per point, scaled to the grid (labelled).
+
+**The stage itself** (``--stage N [--workers W]``): stlc's own δ⁰ grid pass,
+:func:`stlc.certify.delta0.grid_estimate`, for ``G[0,2] mu2`` of ``examples/segway.stl`` (its
+literal barrier and all 19 gains γ of the sweep) on the N⁴ grid of the domain, serially or on a
+pool of W processes (chunks shipped through :func:`stlc.parallel.map_chunks`, workers rebuilding
+the barriers from the task's recipe).  The child reports its wall time, its own peak RSS and the
+largest peak RSS of its pool workers (``RUSAGE_CHILDREN``), and a digest of the full grid stats so
+that serial and parallel runs are compared for equality.  ``--full`` adds the 81⁴ row
+(43 M points; aim: peak RSS < 1 GB).
+
+    python -m benchmarks.bench_grid --stage 81            # the 81⁴ memory row alone
+    python -m benchmarks.bench_grid --stage 41 --workers 2
 """
 
 from __future__ import annotations
@@ -194,6 +206,83 @@ def naive_row(n: int, sub: int) -> dict:
     return {"points": sub, "t_naive": t_naive, "s_per_point": t_naive / sub}
 
 
+def _worker_peak(i: int, pause: float) -> tuple[int, float]:
+    """(pid, peak RSS in MB) of the worker process that runs it: ``VmHWM`` of /proc/self/status
+    (Linux), else ``ru_maxrss``.  Pool workers are grandchildren under forkserver, so the
+    parent's ``RUSAGE_CHILDREN`` does not see them while the pool lives."""
+    import os
+
+    time.sleep(pause)  # so that every worker of the pool takes one of these
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return os.getpid(), int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return os.getpid(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def stage_child(n: int, workers: int = 1, repeats: int = 1, chunk: int = CHUNK) -> dict:
+    """stlc's δ⁰ grid pass on the Segway's n⁴ grid, in this (child) process (see the docstring)."""
+    import hashlib
+
+    from stlc.certify import grid as G
+    from stlc.certify.delta0 import GAMMAS, _member_fns, grid_estimate, grid_source, literal_barriers
+    from stlc.parallel import get_executor
+    from stlc.spec.fragments import classify
+    from stlc.task import load_task
+
+    task = load_task(str(ROOT / "examples" / "segway.stl"))
+    conj = next(c for c in classify(task.spec.formula) if c.fragment == "delta0")
+    lits = literal_barriers(conj, task)
+    ax = G.axes(task.domain.lo, task.domain.hi, n)
+    runs: list[float] = []
+    t_cold = math.nan
+    with get_executor(workers) as ex:
+        src = grid_source(conj, task, lits, executor=ex)
+        for k in range(repeats + (1 if workers > 1 else 0)):   # the first pool run starts workers
+            t0 = time.perf_counter()
+            st = grid_estimate(lits, _member_fns(lits), task.kernels.f_cl, ax, gammas=GAMMAS,
+                               chunk=chunk, executor=ex, source=src)
+            dt = time.perf_counter() - t0
+            if workers > 1 and k == 0:
+                t_cold = dt
+            else:
+                runs.append(dt)
+        peaks = dict(ex.map(_worker_peak, range(4 * workers), [0.2] * (4 * workers))) if workers > 1 else {}
+    best = sorted((bi, gi, v, i) for (bi, gi), (v, i) in st.best.items())
+    digest = hashlib.sha256(repr((best, st.total, st.points_in_set, st.zero_grad_inside,
+                                  st.zero_grad_boundary)).encode()).hexdigest()
+    v, i = min(((v, i) for _, _, v, i in best), key=lambda t: (t[0], t[1]))
+    return {"n": n, "points": st.total, "workers": workers, "chunk": chunk, "gammas": len(GAMMAS),
+            "t_runs": runs, "t_cold_s": t_cold, "points_in_set": st.points_in_set,
+            "min_q_over_gammas": v, "argmin": i, "stats_sha256": digest,
+            "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            "maxrss_workers_mb": max(peaks.values(), default=0.0), "worker_peaks_mb": peaks}
+
+
+def run_stage(n: int, workers: int = 1, repeats: int = 1, chunk: int = CHUNK) -> dict:
+    cmd = [sys.executable, "-m", "benchmarks.bench_grid", "--stage", str(n), "--workers",
+           str(workers), "--repeats", str(repeats), "--chunk", str(chunk)]
+    p = subprocess.run(cmd, cwd=str(ROOT), capture_output=True, text=True, check=False)
+    if p.returncode != 0:
+        raise RuntimeError(f"grid stage child {n}⁴ failed:\n{p.stderr[-3000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def stage_row(c: dict) -> dict:
+    """A stage child's result as a row of :func:`run` (rendered as a memory row)."""
+    g = statistics.median(c["t_runs"])
+    return {"grid": f"{c['n']}^4, stlc δ⁰ stage ({c['gammas']} γ, {c['workers']} worker(s))",
+            "points": c["points"], "t_generated_s": g, "t_hand_s": math.nan,
+            "ratio_generated_over_hand": None, "points_per_s_generated": c["points"] / g,
+            "points_per_s_naive": math.nan, "speedup_vs_naive_extrapolated": None,
+            "peak_rss_mb": max(c["maxrss_mb"], c["maxrss_workers_mb"]), "chunk": c["chunk"],
+            "min_q": c["min_q_over_gammas"], "argmin": c["argmin"], "runs_generated": c["t_runs"],
+            "runs_hand": [], "equal_to_hand": False, "stage": c}
+
+
 def run(quick: bool = False, full: bool = False) -> dict:
     """Rows for the suite: per grid size, times, ratios, throughput and peak RSS; and scaling."""
     sizes = [21, 31] if quick else [41, 61]
@@ -217,6 +306,8 @@ def run(quick: bool = False, full: bool = False) -> dict:
             "argmin": c["argmin_gen"], "runs_generated": c["t_gen"], "runs_hand": c["t_hand"],
             "equal_to_hand": not big,
         })
+    if full:
+        rows.append(stage_row(run_stage(81)))
     return {"rows": rows, "naive": naive}
 
 
@@ -243,7 +334,19 @@ def main(argv=None) -> int:
     ap.add_argument("--chunk", type=int, default=CHUNK)
     ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--gen-only", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--stage", type=int, metavar="N",
+                    help="run stlc's δ⁰ grid stage on the N⁴ grid in a child process")
+    ap.add_argument("--workers", type=int, default=1, help="with --stage: worker processes")
     args = ap.parse_args(argv)
+    if args.stage:
+        c = stage_child(args.stage, args.workers, args.repeats, args.chunk)
+        print(f"stage {args.stage}^4 = {c['points']:,} points, {args.workers} worker(s): "
+              f"{statistics.median(c['t_runs']):.2f} s (runs {', '.join(f'{t:.2f}' for t in c['t_runs'])}; "
+              f"pool start-up run {c['t_cold_s']:.2f} s), peak RSS {c['maxrss_mb']:.0f} MB "
+              f"(workers {c['maxrss_workers_mb']:.0f} MB), min q {c['min_q_over_gammas']:.6g}",
+              file=sys.stderr)
+        print(json.dumps(c))
+        return 0
     if args.child:
         print(json.dumps(child(args.child, args.repeats, args.chunk, not args.gen_only)))
         return 0

@@ -52,7 +52,9 @@ def check(spec, model: Any = None, **options: Any):
 
     Options are those of ``stlc check`` (:class:`stlc.pipeline.CheckOptions`): ``require``,
     ``trials``, ``delta``, ``seed``, ``resolution``, ``cells``, ``dt``, ``falsify``,
-    ``falsify_budget``, ``family``; an unknown option is a :class:`~stlc.errors.UsageError`.
+    ``falsify_budget``, ``family``, ``executor`` (an executor of
+    :func:`stlc.parallel.get_executor`, for the δ⁰ grid, the Δ_d simulations and Monte Carlo; the
+    results are identical on any executor); an unknown option is a :class:`~stlc.errors.UsageError`.
     """
     from .pipeline import options_from, run_check
 
@@ -60,7 +62,9 @@ def check(spec, model: Any = None, **options: Any):
 
 
 def certify(spec, model: Any = None, **options: Any):
-    """The bounds alone (no Monte Carlo, no falsification): a Certificate without validation."""
+    """The bounds alone (no Monte Carlo, no falsification): a Certificate without validation.
+
+    Takes the options of :func:`check`, ``executor=`` included (the bounds run on it)."""
     options.setdefault("trials", 0)
     options.setdefault("falsify", False)
     return check(spec, model, **options)

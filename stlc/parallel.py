@@ -43,7 +43,8 @@ import math
 import multiprocessing
 import os
 import re
-from collections import deque
+import threading
+from collections import OrderedDict, deque
 from typing import Any, Callable, Iterable, Sequence
 
 from .errors import UsageError
@@ -60,6 +61,7 @@ __all__ = [
     "parse_bytes",
     "memory_budget",
     "is_serial",
+    "WorkerCache",
 ]
 
 DEFAULT_MEMORY_BUDGET = 2 * 2**30  # bytes per worker; override with STLC_MEMORY_BUDGET="4GiB"
@@ -136,6 +138,33 @@ class Executor(cf.Executor):
         if self.address:
             d["scheduler"] = self.address
         return d
+
+
+class WorkerCache:
+    """A small thread-safe LRU of what a worker rebuilds from a shipped recipe (compiled
+    kernels, barrier lists, simulation contexts), keyed by the sha256 of the shipped bytes.
+
+    Kernels are code made at run time and cannot be pickled, so workers rebuild them once per
+    process and keep the last ``size`` of them.  Dask workers with ``processes=False`` are threads
+    of one process, hence the lock.
+    """
+
+    def __init__(self, size: int = 4) -> None:
+        self._items: OrderedDict[bytes, Any] = OrderedDict()
+        self._lock = threading.RLock()
+        self.size = size
+
+    def get(self, key: bytes, build: Callable[[], Any]) -> Any:
+        with self._lock:
+            hit = self._items.get(key)
+            if hit is not None:
+                self._items.move_to_end(key)
+                return hit
+            value = build()
+            self._items[key] = value
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+            return value
 
 
 def is_serial(executor: Any) -> bool:

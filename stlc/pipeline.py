@@ -42,7 +42,7 @@ class CheckOptions:
     falsify_budget: float = 10.0        # seconds
     family: str = "mixed"
     command: str | None = None
-    executor: Any = None                # stlc.parallel executor for the Monte Carlo chunks
+    executor: Any = None                # stlc.parallel executor: δ⁰ grid, Δ_d, Monte Carlo chunks
 
 
 def options_from(kwargs: dict) -> CheckOptions:
@@ -127,8 +127,8 @@ def _run_check(spec, model, opts, progress) -> Certificate:
 
     t0 = time.perf_counter()
     say("bounds")
-    cres = certify_task(task, CertifyOptions(resolution=opts.resolution, dt=opts.dt, cells=opts.cells),
-                        progress=say)
+    cres = certify_task(task, CertifyOptions(resolution=opts.resolution, dt=opts.dt, cells=opts.cells,
+                                             executor=opts.executor), progress=say)
     timings["bounds"] = time.perf_counter() - t0
     conjuncts = list(cres.conjuncts)
     require = opts.require if opts.require is not None else task.spec.require

@@ -129,3 +129,48 @@ def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None) -> Task:
     kernels = compile_kernels(model_obj, spec_ir)
     domain, initial = build_sets(spec_ir, model_obj, kernels)
     return Task(spec_ir, model_obj, kernels, domain, initial, source)
+
+
+_REBUILT = None   # WorkerCache of tasks rebuilt in worker processes (made on first use)
+
+
+def task_recipe(task: Task) -> bytes:
+    """The task as worker processes rebuild it: ``pickle((spec IR, model))``.
+
+    Compiled kernels are code objects made at run time and do not pickle; every worker
+    recompiles them (:func:`task_from_recipe`), identically, so workers compute exactly what
+    this process computes.
+    """
+    import pickle
+
+    from .errors import UsageError
+
+    try:
+        return pickle.dumps((task.spec, task.model), protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception as exc:  # noqa: BLE001 - any pickling failure means the same thing
+        raise UsageError(f"this model cannot be sent to worker processes ({type(exc).__name__}: {exc})",
+                         hint="run without --workers/--scheduler, or define the model in YAML "
+                              "or with module-level Python functions") from None
+
+
+def task_from_recipe(recipe: bytes) -> Task:
+    """The :class:`Task` of :func:`task_recipe`, rebuilt once per process and cached: kernels
+    recompiled with :func:`stlc.symbolic.compile_kernels`, domain and X₀ by :func:`build_sets`."""
+    import hashlib
+    import pickle
+
+    from .parallel import WorkerCache
+
+    global _REBUILT
+    if _REBUILT is None:
+        _REBUILT = WorkerCache()
+
+    def build() -> Task:
+        from .symbolic import compile_kernels
+
+        spec, model = pickle.loads(recipe)
+        kernels = compile_kernels(model, spec)
+        domain, initial = build_sets(spec, model, kernels)
+        return Task(spec, model, kernels, domain, initial, spec.source)
+
+    return _REBUILT.get(hashlib.sha256(recipe).digest(), build)

@@ -146,7 +146,7 @@ def test_monte_carlo_progress_with_executor(segway, pool):
 def test_unpicklable_model_is_a_usage_error():
     from types import SimpleNamespace
 
-    from stlc.validate.montecarlo import _recipe
+    from stlc.task import task_recipe as _recipe
 
     with pytest.raises(UsageError, match="cannot be sent to worker processes"):
         _recipe(SimpleNamespace(spec=None, model=lambda x: x))

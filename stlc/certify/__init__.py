@@ -19,6 +19,8 @@ from typing import Any
 
 from ..results import Assumption, ConjunctResult
 from ..spec.fragments import DELTA0, DELTA1, MONITOR_ONLY, classify
+from . import delta0 as _delta0
+from . import delta1 as _delta1
 from .delta0 import Delta0Options, certify_delta0
 from .delta1 import Delta1Options, certify_delta1, choose_ellipsoid, compute_rates
 
@@ -30,6 +32,10 @@ class CertifyOptions:
     cells: int = 0
     delta0: Delta0Options = field(default_factory=Delta0Options)
     delta1: Delta1Options = field(default_factory=Delta1Options)
+    # an executor of stlc.parallel.get_executor for the δ⁰ grid passes and the Δ_d nominal
+    # simulations (None: serial); the results are the same bit for bit on any executor
+    executor: Any = None
+    time_budget_s: float | None = None   # per grid pass / set of nominal simulations
 
 
 @dataclass(frozen=True)
@@ -90,8 +96,18 @@ def certify_task(task, opts: CertifyOptions | None = None, *, progress=None) -> 
         opts.delta1.dt = opts.dt
     if opts.cells:
         opts.delta1.cells = opts.cells
+    if opts.executor is not None:
+        opts.delta0.executor = opts.delta1.executor = opts.executor
+    if opts.time_budget_s is not None:
+        opts.delta0.time_budget_s = opts.delta1.time_budget_s = opts.time_budget_s
     timings: dict[str, float] = {}
     conjs = classify(task.spec.formula)
+    # memory / time budgets of every grid and set of nominal simulations, before any work
+    for c in conjs:
+        if c.fragment == DELTA0:
+            _delta0.preflight(c, task, opts.delta0)
+        if c.fragment != MONITOR_ONLY:
+            _delta1.preflight(c, task, opts.delta1)
     results: list[ConjunctResult] = []
     rates = None
     ell_note = ""

@@ -41,6 +41,8 @@ initial state in S (Theorem 1 applied to the barriers defining S).
 
 from __future__ import annotations
 
+import hashlib
+import pickle
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
@@ -48,9 +50,11 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from ..parallel import WorkerCache, is_serial
 from ..results import Assumption, ConjunctResult
 from ..spec import ir
 from ..spec.fragments import Conjunct
+from ..task import task_from_recipe, task_recipe
 from ..spec.printer import print_expr
 from . import grid as G
 from . import sound
@@ -129,7 +133,12 @@ def _subst_h(alpha: ir.Expr, h: ir.Expr) -> ir.Expr:
 
 @dataclass
 class GridStats:
-    """Per barrier and γ: the grid minimum of q and its flat index; plus counts."""
+    """Per barrier and γ: the grid minimum of q and its flat index; plus counts.
+
+    The stats of disjoint parts of a grid merge exactly (:meth:`merge`): per key the smaller
+    value wins, and on equal values the smaller flat index; counts add.  So the stats of a grid
+    do not depend on how it was cut into chunks, nor on the order in which the parts arrive.
+    """
 
     gammas: tuple[float, ...]
     best: dict[tuple[int, int], tuple[float, int]] = field(default_factory=dict)
@@ -138,17 +147,79 @@ class GridStats:
     zero_grad_boundary: int = 0
     total: int = 0
 
+    def offer(self, key: tuple[int, int], cand: tuple[float, int]) -> None:
+        prev = self.best.get(key)
+        if prev is None or cand[0] < prev[0] or (cand[0] == prev[0] and cand[1] < prev[1]):
+            self.best[key] = cand
 
-def grid_estimate(barriers: Sequence[Barrier], members: Sequence[Callable], f_cl, ax, *,
-                  gammas: Sequence[float], chunk: int = G.DEFAULT_CHUNK, boundary_tol: float = 1e-9) -> GridStats:
-    """Chunked evaluation of q_b(γ) = (∇b·f + α_b(b))/‖∇b‖ on the grid points of S.
+    def merge(self, part: "GridStats") -> "GridStats":
+        """Fold the stats of a disjoint part of the grid into these (exact; see the class)."""
+        self.total += part.total
+        self.points_in_set += part.points_in_set
+        self.zero_grad_inside += part.zero_grad_inside
+        self.zero_grad_boundary += part.zero_grad_boundary
+        for key, cand in part.best.items():
+            self.offer(key, cand)
+        return self
 
-    S = {x on the grid : m(x) ≥ 0 for every membership function m}.  Linear α: q = A + γ B with
-    A = ∇b·f/‖∇b‖ and B = b/‖∇b‖, so one pass gives every γ of the sweep.
+
+@dataclass(frozen=True)
+class GridSource:
+    """What a worker process needs to rebuild a barrier list that cannot be pickled.
+
+    Barriers hold compiled kernels (code made at run time), so a worker rebuilds them from the
+    task's recipe ``pickle((spec IR, model))`` (:func:`task_recipe`), the
+    conjunct (its literals), and the region barriers: ``region`` is None (the literals alone),
+    ``"faces"`` or ``"lyapunov"`` with ``ellipsoid`` = (P, x*, c).  ``labels`` are the labels of
+    the barrier list the caller holds; a worker checks that its rebuilt list has the same ones.
     """
-    st = GridStats(tuple(gammas))
-    gam = np.asarray(gammas, float)
-    for start, X in G.grid_chunks(ax, chunk):
+
+    recipe: bytes
+    conj: Conjunct
+    region: str | None = None
+    ellipsoid: Ellipsoid | None = None
+    labels: tuple[str, ...] = ()
+
+
+def grid_source(conj: Conjunct, task, barriers: Sequence[Barrier], region: str | None = None,
+                ellipsoid: Ellipsoid | None = None, executor: Any = None) -> GridSource | None:
+    """The :class:`GridSource` of ``barriers`` for a parallel executor; None for a serial one
+    (the serial path pickles nothing)."""
+    if is_serial(executor):
+        return None
+    return GridSource(task_recipe(task), conj, region, ellipsoid, tuple(b.label for b in barriers))
+
+
+# worker-side cache of rebuilt barrier lists (the tasks themselves: stlc.task.task_from_recipe)
+_BARRIERS = WorkerCache()
+
+
+def _worker_barriers(key: bytes, blob: bytes) -> tuple[list[Barrier], list[Callable], Callable]:
+    def build():
+        src: GridSource = pickle.loads(blob)
+        task = task_from_recipe(src.recipe)
+        bars = literal_barriers(src.conj, task)
+        if src.region is not None:
+            bars = bars + region_barriers(src.region, task, src.ellipsoid)
+        labels = tuple(b.label for b in bars)
+        if src.labels and labels != src.labels:
+            from ..errors import InternalError
+            raise InternalError(f"a worker rebuilt the barriers {labels}, the caller has {src.labels}")
+        return bars, _member_fns(bars), task.kernels.f_cl
+
+    return _BARRIERS.get(key, build)
+
+
+def _grid_part(barriers: Sequence[Barrier], members: Sequence[Callable], f_cl, ax, gam: NDArray,
+               start: int, stop: int, chunk: int, boundary_tol: float) -> GridStats:
+    """The stats of the grid points of flat indices ``[start, stop)``, ``chunk`` at a time.
+
+    ``start`` is a multiple of ``chunk``, so the blocks are those of the serial pass over the
+    whole grid: every array has the same shape and content as there, hence the same bits.
+    """
+    st = GridStats(tuple(float(g) for g in gam))
+    for s in range(start, stop, chunk):
+        X = G.points(ax, s, min(stop, s + chunk))
         st.total += X.shape[0]
         inside = np.ones(X.shape[0], bool)
         for m in members:
@@ -177,14 +248,93 @@ def grid_estimate(barriers: Sequence[Barrier], members: Sequence[Callable], f_cl
                     gidx = range(len(gam))
                 q = np.where(zero[:, None], np.inf, q)
             for gi in gidx:
-                key = (bi, gi)
                 # row positions map back to flat grid indices: exact, chunk-independent argmin
                 col = np.where(np.isnan(q[:, gi]), np.inf, q[:, gi])
                 j = int(np.argmin(col))
-                cand = (float(col[j]), int(start + idx[j]))
-                prev = st.best.get(key)
-                if prev is None or cand[0] < prev[0] or (cand[0] == prev[0] and cand[1] < prev[1]):
-                    st.best[key] = cand
+                st.offer((bi, gi), (float(col[j]), int(s + idx[j])))
+    return st
+
+
+def _grid_chunk(chunk_index: int, payload: tuple) -> GridStats:
+    """Worker function of :func:`grid_estimate`: ``payload = (key, blob, ax, gammas, start, stop,
+    chunk, boundary_tol)``, ``blob`` a pickled :class:`GridSource` and ``key`` its sha256."""
+    key, blob, ax, gam, start, stop, chunk, tol = payload
+    barriers, members, f_cl = _worker_barriers(key, blob)
+    return _grid_part(barriers, members, f_cl, ax, gam, start, stop, chunk, tol)
+
+
+# Rough cost of one (point, barrier) of the grid pass, for the time-budget estimate only.
+GRID_SECONDS_PER_POINT = 4e-7
+
+
+def _grid_budget(shape: Sequence[int], n_gammas: int, n_barriers: int, chunk: int, workers: int,
+                 time_budget_s: float | None) -> None:
+    """:func:`stlc.parallel.estimate_and_check` for a grid pass: the memory of one chunk (per
+    worker) and, with ``time_budget_s``, the time of the whole pass."""
+    from ..parallel import estimate_and_check
+
+    total = 1
+    for k in shape:
+        total *= int(k)
+    n = len(shape)
+    # per point of a chunk: X, F, ∇b (n floats each), membership and h, ‖∇b‖, A, B and masks (~8),
+    # and q, its cleaned column and the masked copy per γ (3 per γ)
+    estimate_and_check(min(chunk, total), 8.0 * (3 * n + 8 + 3 * n_gammas),
+                       what=f"δ⁰ grid {' × '.join(str(int(k)) for k in shape)} = {total:,} points, "
+                            f"chunks of {chunk:,}",
+                       total_points=total * max(1, n_barriers), seconds_per_point=GRID_SECONDS_PER_POINT,
+                       time_budget_seconds=time_budget_s, workers=workers)
+
+
+def preflight(conj: Conjunct, task, opts: "Delta0Options") -> None:
+    """Refuse, before any stage runs, a δ⁰ grid that would exceed the memory or time budget
+    (the grid of the paper's estimate over the domain; the region passes use the same
+    resolution over boxes no larger)."""
+    n = len(task.state_names)
+    r = opts.resolution or default_resolution(n)
+    workers = 1 if is_serial(opts.executor) else int(getattr(opts.executor, "workers", 1) or 1)
+    _grid_budget([r] * n, len(opts.gammas), len(conj.omega), int(opts.chunk), workers, opts.time_budget_s)
+
+
+def grid_estimate(barriers: Sequence[Barrier], members: Sequence[Callable], f_cl, ax, *,
+                  gammas: Sequence[float], chunk: int = G.DEFAULT_CHUNK, boundary_tol: float = 1e-9,
+                  executor: Any = None, source: GridSource | None = None,
+                  time_budget_s: float | None = None) -> GridStats:
+    """Chunked evaluation of q_b(γ) = (∇b·f + α_b(b))/‖∇b‖ on the grid points of S.
+
+    S = {x on the grid : m(x) ≥ 0 for every membership function m}.  Linear α: q = A + γ B with
+    A = ∇b·f/‖∇b‖ and B = b/‖∇b‖, so one pass gives every γ of the sweep.
+
+    With a parallel ``executor`` (:func:`stlc.parallel.get_executor`) and the barriers'
+    ``source`` (:func:`grid_source`), runs of consecutive chunks go to the module-level
+    :func:`_grid_chunk` through :func:`stlc.parallel.map_chunks`, and the parts are merged by
+    :meth:`GridStats.merge` (min, smallest flat index on ties; counts summed): the result is
+    bit-for-bit that of the serial pass.  Before any work,
+    :func:`stlc.parallel.estimate_and_check` refuses a chunk that would exceed the per-worker
+    memory budget, or a grid whose estimated time exceeds ``time_budget_s``.
+    """
+    from ..errors import UsageError
+    from ..parallel import map_chunks
+
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise UsageError(f"the grid chunk must be an integer ≥ 1, got {chunk!r}")
+    chunk = int(chunk)
+    gam = np.asarray(gammas, float)
+    total = G.size(ax)
+    parallel = not is_serial(executor) and source is not None
+    workers = int(getattr(executor, "workers", 1) or 1) if parallel else 1
+    _grid_budget([len(a) for a in ax], len(gam), len(barriers), chunk, workers, time_budget_s)
+    if not parallel:
+        return _grid_part(barriers, members, f_cl, ax, gam, 0, total, chunk, boundary_tol)
+    blob = pickle.dumps(source, protocol=pickle.HIGHEST_PROTOCOL)
+    key = hashlib.sha256(blob).digest()
+    n_chunks = -(-total // chunk)
+    per_task = max(1, n_chunks // (8 * workers))      # ~8 tasks per worker: balance vs overhead
+    step = per_task * chunk
+    payloads = ((key, blob, ax, gam, s, min(total, s + step), chunk, boundary_tol)
+                for s in range(0, total, step))
+    st = GridStats(tuple(float(g) for g in gam))
+    map_chunks(_grid_chunk, payloads, executor, on_result=lambda i, part: st.merge(part))
     return st
 
 
@@ -240,6 +390,8 @@ class Delta0Options:
     c_candidates: int = 4
     landscape: int = 41
     chunk: int = G.DEFAULT_CHUNK
+    executor: Any = None         # stlc.parallel executor for the grid passes (None: serial)
+    time_budget_s: float | None = None   # refuse a grid pass estimated to take longer
 
 
 def default_resolution(n: int, budget: int = 300_000) -> int:
@@ -323,7 +475,9 @@ def certify_delta0(conj: Conjunct, task, opts: Delta0Options, *, L_f_sound: floa
     # ---------------------------------------------------------------- paper estimate on C_ω
     ax = G.axes(dom.lo, dom.hi, r)
     members = _member_fns(lits)
-    st = grid_estimate(lits, members, K.f_cl, ax, gammas=opts.gammas, chunk=opts.chunk)
+    st = grid_estimate(lits, members, K.f_cl, ax, gammas=opts.gammas, chunk=opts.chunk,
+                       executor=opts.executor, source=grid_source(conj, task, lits, executor=opts.executor),
+                       time_budget_s=opts.time_budget_s)
     details["points_in_safe_set"] = st.points_in_set
     curve = _best_gamma_curve(st, len(lits), lits)
     auto = any(b.alpha_fn is None for b in lits)
@@ -408,12 +562,13 @@ def _g_gradient(b: Barrier, task) -> tuple[ir.Expr, ...] | None:
 
 
 def _certify_on(barriers: list[Barrier], region_label: str, task, opts: Delta0Options,
-                root_lo, root_hi, r: int) -> tuple[float | None, dict]:
+                root_lo, root_hi, r: int, source: GridSource | None = None) -> tuple[float | None, dict]:
     """min over barriers of (max over the top γ of) a sound lower bound of min_S q_b."""
     names = task.state_names
     members = _member_fns(barriers)
     ax = G.axes(root_lo, root_hi, r)
-    st = grid_estimate(barriers, members, task.kernels.f_cl, ax, gammas=opts.gammas, chunk=opts.chunk)
+    st = grid_estimate(barriers, members, task.kernels.f_cl, ax, gammas=opts.gammas, chunk=opts.chunk,
+                       executor=opts.executor, source=source, time_budget_s=opts.time_budget_s)
     region = sound.Region(names, np.asarray(root_lo, float), np.asarray(root_hi, float),
                           tuple(b.h_expr for b in barriers), region_label)
     per_barrier = []
@@ -515,7 +670,8 @@ def _certified(conj, task, lits, opts, r, L_f_sound):
     candidates: list[tuple[str, float | None, dict, list[Assumption]]] = []
     order = [spec.region] if spec.region not in (None, "auto") else ["inside", "faces", "lyapunov"]
     if spec.invariant:
-        v, info = _certify_on(lits, "assumed invariant", task, opts, dom.lo, dom.hi, r)
+        v, info = _certify_on(lits, "assumed invariant", task, opts, dom.lo, dom.hi, r,
+                              grid_source(conj, task, lits, executor=opts.executor))
         a = [Assumption("invariance", "assumed", "`assume invariant`: trajectories are taken to stay in "
                         "the domain X, as the paper does")]
         ok, why = _initial_in(lits, task, None, opts)
@@ -528,14 +684,16 @@ def _certified(conj, task, lits, opts, r, L_f_sound):
                 if not ok:
                     candidates.append(("inside", None, {"why": why}, [Assumption("invariance", "violated", why)]))
                     continue
-                v, info = _certify_on(lits, "C_ω", task, opts, dom.lo, dom.hi, r)
+                v, info = _certify_on(lits, "C_ω", task, opts, dom.lo, dom.hi, r,
+                                      grid_source(conj, task, lits, executor=opts.executor))
                 a = [Assumption("invariance", "verified", "C_ω lies strictly inside the domain: " + why)]
                 ok0, why0 = _initial_in(lits, task, None, opts)
                 a.append(Assumption("initial set in certified set", "verified" if ok0 else "violated", why0))
                 candidates.append(("inside", v, {**info, "set": "C_ω"}, a))
             elif kind == "faces":
                 bars = lits + region_barriers("faces", task, None)
-                v, info = _certify_on(bars, "C_ω with the domain faces as barriers", task, opts, dom.lo, dom.hi, r)
+                v, info = _certify_on(bars, "C_ω with the domain faces as barriers", task, opts, dom.lo, dom.hi, r,
+                                      grid_source(conj, task, bars, "faces", executor=opts.executor))
                 a = [Assumption("invariance", "verified" if (v is not None and v >= 0) else "violated",
                                 "the domain's faces are barriers of the certificate"
                                 + ("" if (v is not None and v >= 0) else f"; their bound is negative ({v:.4g})"
@@ -544,7 +702,7 @@ def _certified(conj, task, lits, opts, r, L_f_sound):
                 a.append(Assumption("initial set in certified set", "verified" if ok0 else "violated", why0))
                 candidates.append(("faces", v, {**info, "set": "C_ω (faces of X as barriers)"}, a))
             elif kind == "lyapunov":
-                cand = _lyapunov_candidate(lits, task, opts, r)
+                cand = _lyapunov_candidate(lits, task, opts, r, conj)
                 candidates.append(cand)
     # the best candidate whose conditions all hold
     best = None
@@ -587,7 +745,7 @@ def _certified(conj, task, lits, opts, r, L_f_sound):
     return v, None, details, notes + a
 
 
-def _lyapunov_candidate(lits, task, opts, r):
+def _lyapunov_candidate(lits, task, opts, r, conj=None):
     cands = lyapunov_matrices(task)
     if not cands:
         return ("lyapunov", None, {"why": "the controller has no Lyapunov matrix P"},
@@ -619,8 +777,10 @@ def _lyapunov_candidate(lits, task, opts, r):
             lo, hi = ell.bounding_box()
             lo, hi = np.maximum(lo, task.domain.lo), np.minimum(hi, task.domain.hi)
             ax = G.axes(lo, hi, r)
+            src = None if conj is None else grid_source(conj, task, bars, "lyapunov", ell, opts.executor)
             st = grid_estimate(bars, _member_fns(bars), task.kernels.f_cl, ax, gammas=opts.gammas,
-                               chunk=opts.chunk)
+                               chunk=opts.chunk, executor=opts.executor, source=src,
+                               time_budget_s=opts.time_budget_s)
             est = min(max(st.best.get((bi, gi), (-np.inf, -1))[0] for gi in range(len(opts.gammas)))
                       for bi in range(len(bars)))
             if best is None or est > best[0]:
@@ -629,7 +789,8 @@ def _lyapunov_candidate(lits, task, opts, r):
     # the root box must cover the ellipsoid soundly: widen the float bounding box slightly
     w = 1e-9 * np.maximum(1.0, np.abs(hi - lo))
     lo, hi = np.maximum(lo - w, task.domain.lo), np.minimum(hi + w, task.domain.hi)
-    v, info = _certify_on(bars, f"C_ω ∩ E(c={c:.4g})", task, opts, lo, hi, r)
+    v, info = _certify_on(bars, f"C_ω ∩ E(c={c:.4g})", task, opts, lo, hi, r,
+                          None if conj is None else grid_source(conj, task, bars, "lyapunov", ell, opts.executor))
     a = [Assumption("invariance", "verified",
                     f"certificate on C_ω ∩ E_c, E_c = {{(x-x*)ᵀP(x-x*) <= {c:.4g}}} ⊆ X with P = {label} "
                     f"(c in [{c0:.4g}, {cmax:.4g}]); the ellipsoid is a barrier of the certificate")]

@@ -57,9 +57,11 @@ from numpy.typing import NDArray
 
 from ..numerics.robustness import robustness
 from ..numerics.simulate import simulate
+from ..parallel import WorkerCache, is_serial
 from ..results import Assumption, ConjunctResult
 from ..spec import ir
 from ..spec.fragments import Conjunct
+from ..task import task_from_recipe, task_recipe
 from . import grid as G
 from . import sound
 from .regions import Ellipsoid, c_max_in_box, c_min_containing
@@ -74,8 +76,11 @@ class Delta1Options:
     tol: float = 0.02            # relative tolerance of the sound rate bounds
     max_boxes: int = 30_000
     bisect_iters: int = 30
+    linearised: Any = True       # LinearisedOptions, True (its defaults) or False (skip it)
     chunk_floats: int = 4_000_000      # per chunk of cells: T·(n + literals + 2) floats per cell
     cache_floats: int = 16_000_000     # keep all chunks when they fit
+    executor: Any = None               # stlc.parallel executor for the nominal simulations
+    time_budget_s: float | None = None # refuse nominal simulations estimated to take longer
 
 
 @dataclass(frozen=True)
@@ -306,44 +311,160 @@ def _nominal(task, conj, preds, dt, C: NDArray, r_cell: float, m: int) -> _Nomin
     return _Nominal(times, X, C, r_cell, dt, defect, step, signals, inside, m)
 
 
+_CONJ_CACHE = WorkerCache()
+
+
+def _nominal_chunk(chunk_index: int, payload: tuple) -> _Nominal:
+    """Worker function of :class:`_Cells`: ``payload = (key, blob, dt, C, r_cell, m)`` with
+    ``blob = pickle((recipe, conj))`` and ``key`` its sha256.  The task is rebuilt from the
+    recipe once per process (:func:`stlc.task.task_from_recipe`); the literals are those of
+    :func:`_literal_formula`, as in the caller, so the result is the caller's ``_nominal`` of the
+    same cell centres ``C``, bit for bit."""
+    import pickle
+
+
+    key, blob, dt, C, r_cell, m = payload
+
+    def build():
+        recipe, conj = pickle.loads(blob)
+        _, preds = _literal_formula(conj)
+        return task_from_recipe(recipe), conj, preds
+
+    task, conj, preds = _CONJ_CACHE.get(key, build)
+    return _nominal(task, conj, preds, dt, C, r_cell, m)
+
+
+# Rough cost of one (cell, sample) of the nominal simulations with their defect, for the
+# time-budget estimate only.
+NOMINAL_SECONDS_PER_SAMPLE = 2e-6
+
+
 class _Cells:
     """The cells covering the initial box, simulated in chunks of bounded memory.
 
     Chunks are cached when the whole set fits in ``cache_floats``; otherwise a chunk is
     re-simulated when it is needed again (the simulation is deterministic).
+
+    With a parallel ``opts.executor`` the chunks are simulated by the module-level
+    :func:`_nominal_chunk` through :func:`stlc.parallel.map_chunks` — all at once when they are
+    cached, else a window of ``2·workers`` chunks at a time, so that the caller never holds more
+    than a window.  Each chunk is the same cells as in the serial run, simulated by the same
+    (recompiled) kernels: the results are bit-for-bit identical.  The memory of one chunk (per
+    worker) and of the whole set of cells (in this process), and the time if
+    ``opts.time_budget_s`` is set, are checked by :func:`stlc.parallel.estimate_and_check` before
+    anything is simulated.
     """
+
+    @staticmethod
+    def plan(task, conj, n_preds: int, dt: float, opts: "Delta1Options") -> tuple[int, int, int, bool]:
+        """(cells per dimension m, cells N = mⁿ, cells per chunk, cached?), after checking the
+        memory of one chunk (per worker) and of the whole set (here), and the time, against the
+        budgets (:func:`stlc.parallel.estimate_and_check`; a :class:`UsageError` with the
+        estimate otherwise)."""
+        from ..parallel import estimate_and_check
+
+        n = len(task.state_names)
+        m = opts.cells or max(2, int(math.floor(4096 ** (1.0 / n))))
+        N = m ** n
+        T1 = int(round(max(conj.b, 0.0) / dt)) + 2
+        per_cell = T1 * (n + n_preds + 2)
+        per = max(1, int(opts.chunk_floats // per_cell))
+        cached = N * per_cell <= opts.cache_floats
+        executor = None if is_serial(opts.executor) else opts.executor
+        workers = int(getattr(executor, "workers", 1) or 1)
+        # a worker holds one chunk: its states and signals, and as much again in simulation
+        # temporaries and (to ship it back) its pickle
+        estimate_and_check(min(per, N), 16.0 * per_cell,
+                           what=f"Δ_d nominal simulations, chunks of {min(per, N):,} cells × {T1} samples",
+                           total_points=N * T1, seconds_per_point=NOMINAL_SECONDS_PER_SAMPLE,
+                           time_budget_seconds=opts.time_budget_s, workers=workers,
+                           hint="use fewer --cells or a coarser dt, or raise the budget "
+                                "(STLC_MEMORY_BUDGET=8GiB)")
+        # this process: the cell centres, per-cell results (robustness, flags, map) and the
+        # chunks it holds (all of them if cached, else one, or a window of them in parallel)
+        held = N * per_cell if cached else min(N, per * (2 * workers if executor else 1)) * per_cell
+        estimate_and_check(1, 8.0 * (N * (n + 6) + held),
+                           what=f"Δ_d over {N:,} cells ({m} per dimension) of the initial set",
+                           hint="use fewer --cells, or raise the budget (STLC_MEMORY_BUDGET=8GiB)")
+        return m, N, per, cached
 
     def __init__(self, task, conj, preds, dt, opts: "Delta1Options"):
         box = task.initial.box
-        n = len(task.state_names)
-        self.m = opts.cells or max(2, int(math.floor(4096 ** (1.0 / n))))
+        self.m, N, per, cached = self.plan(task, conj, len(preds), dt, opts)
+        self._executor = None if is_serial(opts.executor) else opts.executor
+        self._window = 2 * int(getattr(self._executor, "workers", 1) or 1)
         ax = G.axes(box.lo, box.hi, self.m, centred=True)
         self.centres = G.points(ax, 0, G.size(ax))
         hw = box.width / (2 * self.m)
         self.r_cell = float(np.sqrt(np.sum(hw * hw)))
-        T1 = int(round(max(conj.b, 0.0) / dt)) + 2
-        per_cell = T1 * (n + len(preds) + 2)
-        N = self.centres.shape[0]
-        per = max(1, int(opts.chunk_floats // per_cell))
         self.ranges = [(s0, min(N, s0 + per)) for s0 in range(0, N, per)]
-        self._cache: dict[int, _Nominal] | None = {} if N * per_cell <= opts.cache_floats else None
+        self._cache: dict[int, _Nominal] | None = {} if cached else None
         self._args = (task, conj, preds, dt)
+        self._blob: tuple[bytes, bytes] | None = None
 
     def __len__(self) -> int:
         return len(self.ranges)
 
+    def _shipped(self) -> tuple[bytes, bytes]:
+        if self._blob is None:
+            import hashlib
+            import pickle
+
+
+            task, conj = self._args[0], self._args[1]
+            blob = pickle.dumps((task_recipe(task), conj), protocol=pickle.HIGHEST_PROTOCOL)
+            self._blob = (hashlib.sha256(blob).digest(), blob)
+        return self._blob
+
+    def _simulate(self, idx: list[int]) -> list[_Nominal]:
+        """The chunks ``idx``, in order: here, or on the executor."""
+        if self._executor is None:
+            out = []
+            for i in idx:
+                a, b = self.ranges[i]
+                out.append(_nominal(*self._args, self.centres[a:b], self.r_cell, self.m))
+            return out
+        from ..parallel import map_chunks
+
+        key, blob = self._shipped()
+        dt = self._args[3]
+        payloads = ((key, blob, dt, self.centres[a:b], self.r_cell, self.m)
+                    for a, b in (self.ranges[i] for i in idx))
+        return map_chunks(_nominal_chunk, payloads, self._executor)
+
     def chunk(self, i: int) -> _Nominal:
         if self._cache is not None and i in self._cache:
             return self._cache[i]
-        a, b = self.ranges[i]
-        nom = _nominal(*self._args, self.centres[a:b], self.r_cell, self.m)
+        nom = self._simulate([i])[0]
         if self._cache is not None:
             self._cache[i] = nom
         return nom
 
     def __iter__(self):
-        for i in range(len(self.ranges)):
-            yield self.chunk(i)
+        if self._executor is None:
+            for i in range(len(self.ranges)):
+                yield self.chunk(i)
+            return
+        if self._cache is not None:
+            missing = [i for i in range(len(self.ranges)) if i not in self._cache]
+            if missing:
+                self._cache.update(zip(missing, self._simulate(missing)))
+            for i in range(len(self.ranges)):
+                yield self._cache[i]
+            return
+        for w0 in range(0, len(self.ranges), self._window):
+            window = self._simulate(list(range(w0, min(len(self.ranges), w0 + self._window))))
+            while window:
+                yield window.pop(0)     # let go of each chunk once the caller has it
+
+
+def preflight(conj: Conjunct, task, opts: Delta1Options) -> None:
+    """Refuse, before any stage runs, a conjunct whose nominal simulations would exceed the
+    memory or time budget (see :meth:`_Cells.plan`)."""
+    dt = aligned_dt(conj.a, float(conj.b), opts.dt or 0.01)
+    if dt is not None:
+        _, preds = _literal_formula(conj)
+        _Cells.plan(task, conj, len(preds), dt, opts)
 
 
 def _eval_all(var, cells: _Cells, formula, preds, delta, paper_form=False):
@@ -622,6 +743,18 @@ def certify_delta1(conj: Conjunct, task, opts: Delta1Options, rates: dict[str, R
                 best = (d_tr, key, False)
         else:
             var_notes[key] = note
+    # -------------------------------------------------------------- linearisation at x*
+    if opts.linearised is not False:
+        from .linearised import LinearisedOptions, certify_linearised
+
+        lin_opts = opts.linearised if isinstance(opts.linearised, LinearisedOptions) else None
+        lin = certify_linearised(task, formula, preds, float(conj.a), b, lin_opts)
+        bounds["linearised"] = lin.delta
+        details["linearised"] = lin.detail
+        if lin.delta is None:
+            var_notes["linearised"] = lin.note
+        elif not best[2] and (best[0] is None or lin.delta > best[0]):
+            best = (lin.delta, "linearised", False)
     details["rates"] = {k: _rate_json(r) for k, r in rates.items()}
     details["variants"] = [v.detail for v in variants]
     details["variant_notes"] = var_notes
@@ -634,6 +767,29 @@ def certify_delta1(conj: Conjunct, task, opts: Delta1Options, rates: dict[str, R
         reason = "not certified: " + ("; ".join(f"{k}: {v}" for k, v in var_notes.items()) or
                                       "no variant could be verified")
     # assumptions of the certificate
+    if method == "linearised" and certified is not None:
+        assumptions.extend(_linearised_assumptions(details["linearised"]))
+    else:
+        assumptions.extend(_tube_assumptions(task, variants, method, certified, unbounded, leaving,
+                                             ncell, cells, defect_max, step_max, dt, ellipsoid_note))
+    Dc = min(details["Delta_certified"].values()) if details["Delta_certified"] else None
+    assumptions.append(Assumption(
+        "Delta >= 0", "verified" if (Delta >= 0 and (Dc is None or Dc >= 0 or unbounded or certified)) else "violated",
+        f"nominal robustness over X₀: estimate {Delta:.4g}" + (f", certified lower bound {max(details['Delta_certified'].values()):.4g}"
+                                                              if details["Delta_certified"] else "")))
+    details["time_s"] = time.perf_counter() - t0
+    return ConjunctResult(
+        formula=conj.text, fragment="delta1", theorem="Theorem 2 (delta1)", paper=paper,
+        certified=None if unbounded else certified, unbounded=bool(unbounded), reason=reason,
+        method=method, bounds=bounds, Delta=Delta, L_f=L_f_paper, L_rho=L_rho_paper, b=b,
+        assumptions=tuple(assumptions), details=details)
+
+
+def _tube_assumptions(task, variants, method, certified, unbounded, leaving, ncell, cells,
+                      defect_max, step_max, dt, ellipsoid_note) -> list[Assumption]:
+    """The conditions of the RK4-polyline variants (paper, gronwall, lognorm, contraction)."""
+    spec = task.spec
+    assumptions: list[Assumption] = []
     if certified is not None or unbounded:
         var = next(v for v in variants if method.startswith(v.name))
         assumptions.append(Assumption("lipschitz" if spec.lipschitz is None else "rate", "verified",
@@ -658,17 +814,31 @@ def certify_delta1(conj: Conjunct, task, opts: Delta1Options, rates: dict[str, R
     assumptions.append(Assumption("sampling", "verified",
                                   f"window ends on the sample grid; inter-sample margin L_h·max‖Δx‖ "
                                   f"(max‖Δx‖ = {step_max:.3g}) subtracted"))
-    Dc = min(details["Delta_certified"].values()) if details["Delta_certified"] else None
-    assumptions.append(Assumption(
-        "Delta >= 0", "verified" if (Delta >= 0 and (Dc is None or Dc >= 0 or unbounded or certified)) else "violated",
-        f"nominal robustness over X₀: estimate {Delta:.4g}" + (f", certified lower bound {max(details['Delta_certified'].values()):.4g}"
-                                                              if details["Delta_certified"] else "")))
-    details["time_s"] = time.perf_counter() - t0
-    return ConjunctResult(
-        formula=conj.text, fragment="delta1", theorem="Theorem 2 (delta1)", paper=paper,
-        certified=None if unbounded else certified, unbounded=bool(unbounded), reason=reason,
-        method=method, bounds=bounds, Delta=Delta, L_f=L_f_paper, L_rho=L_rho_paper, b=b,
-        assumptions=tuple(assumptions), details=details)
+    return assumptions
+
+
+def _linearised_assumptions(d: dict) -> list[Assumption]:
+    """The conditions of the linearised tube (:mod:`stlc.certify.linearised`), all verified."""
+    eq = _fmt(d["equilibrium"])
+    widths = _fmt(d["tube_max_half_width"])
+    return [
+        Assumption("rate", "verified",
+                   f"linearisation at x* = {eq} (|f_cl(x*)| <= {d['f_at_equilibrium']:.3g}); the "
+                   "remainder f_cl(x) - A(x - x*) bounded by an interval enclosure of Df_cl - A on "
+                   f"each step's box; e^(At) enclosed rigorously ({d['steps']} steps of {d['step']:.4g})"),
+        Assumption("invariance", "verified",
+                   "the componentwise reach tube closes (first-exit argument, "
+                   f"{d['tube_iterations']} iterations) and stays in the domain X up to the horizon; "
+                   f"largest half-widths {widths}"),
+        Assumption("initial set covered", "verified",
+                   "the tube starts from the box hull of X₀ around x*"),
+        Assumption("integration", "verified",
+                   "no numerical integration: the tube bounds the exact solution by variation of "
+                   "constants"),
+        Assumption("sampling", "verified",
+                   "window ends on the tube's step grid; each step's literal bound (interval "
+                   "arithmetic over the step's box) holds on the whole step"),
+    ]
 
 
 def _variants(task, preds, rates: dict[str, Rates], opts) -> list[_Variant]:

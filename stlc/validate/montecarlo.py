@@ -30,8 +30,6 @@ from __future__ import annotations
 import hashlib
 import math
 import pickle
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any, Callable
@@ -39,7 +37,8 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import UsageError
-from ..parallel import is_serial, map_chunks
+from ..parallel import WorkerCache, is_serial, map_chunks
+from ..task import task_from_recipe, task_recipe
 from ._common import Scorer, downsample_index, grad_norms, pick_dt, set_view, x0_dict
 
 __all__ = ["validate", "FAMILIES"]
@@ -140,40 +139,20 @@ def _simulate_chunk(ctx: _Context, start: int, X0c: np.ndarray) -> _Part:
                  stats["g"], stats["f"])
 
 
-def _recipe(task) -> bytes:
-    """The task as workers rebuild it: ``pickle((spec IR, model))`` (compiled kernels are code
-    objects made at run time and do not pickle; every worker recompiles them, identically)."""
-    try:
-        return pickle.dumps((task.spec, task.model), protocol=pickle.HIGHEST_PROTOCOL)
-    except Exception as exc:  # noqa: BLE001 - any pickling failure means the same thing
-        raise UsageError(f"this model cannot be sent to worker processes ({type(exc).__name__}: {exc})",
-                         hint="run without --workers/--scheduler, or define the model in YAML "
-                              "or with module-level Python functions") from None
-
-
-_CONTEXTS: "OrderedDict[bytes, _Context]" = OrderedDict()
-_CONTEXTS_LOCK = threading.Lock()  # Dask workers with processes=False are threads of one process
+_CONTEXTS = WorkerCache()
 
 
 def _worker_context(recipe: bytes, params: tuple) -> _Context:
-    from ..symbolic import compile_kernels
-
     key = hashlib.sha256(recipe + pickle.dumps(params)).digest()
-    with _CONTEXTS_LOCK:
-        ctx = _CONTEXTS.get(key)
-        if ctx is not None:
-            _CONTEXTS.move_to_end(key)
-            return ctx
+
+    def build() -> _Context:
         family, delta, seed, integrator, H, dt, domain = params
-        spec, model = pickle.loads(recipe)
-        kernels = compile_kernels(model, spec)
-        scorer = Scorer(SimpleNamespace(spec=spec, kernels=kernels))
+        kernels = task_from_recipe(recipe).kernels
+        scorer = Scorer(SimpleNamespace(spec=pickle.loads(recipe)[0], kernels=kernels))
         fam = _family(family, delta, seed, scorer)
-        ctx = _Context(scorer, kernels.f_cl, fam, domain, H, dt, _sim(integrator))
-        _CONTEXTS[key] = ctx
-        while len(_CONTEXTS) > 4:
-            _CONTEXTS.popitem(last=False)
-        return ctx
+        return _Context(scorer, kernels.f_cl, fam, domain, H, dt, _sim(integrator))
+
+    return _CONTEXTS.get(key, build)
 
 
 def _mc_chunk(chunk_index: int, payload: tuple) -> _Part:
@@ -252,7 +231,7 @@ def validate(task, *, delta: float, trials: int = 1000, seed: int = 0, family: s
         for s in starts:
             absorb(_simulate_chunk(ctx, s, X0[s:min(trials, s + chunk)]))
     else:
-        recipe = _recipe(task)
+        recipe = task_recipe(task)
         params = (family, delta, seed, integrator, H, dt, domain)
         payloads = ((recipe, params, s, X0[s:min(trials, s + chunk)]) for s in starts)
         map_chunks(_mc_chunk, payloads, executor, on_result=lambda i, part: absorb(part))
