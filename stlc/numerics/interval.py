@@ -145,6 +145,7 @@ class IntervalResult:
 # --------------------------------------------------------------------------- rounding
 
 
+_RIGOROUS_SAMPLES = 64   # centres per branch-and-bound step evaluated rigorously for pruning
 _EPS = 2.0 ** -52          # ≥ ulp(x)/|x| for every normal x
 _ETA = 2.0 ** -1074        # the smallest subnormal: the ulp of every subnormal and of 0
 _MAX = float(np.finfo(np.float64).max)
@@ -1000,7 +1001,8 @@ def bound_max_fn(fn: IntervalFn, box: Mapping[str, tuple[float, float]], *, tol:
     Algorithm.  Keep a list of boxes covering the root box, each with its enclosure ``[l_k, u_k]``.
     The rigorous lower bound ``L = max_k l(c_k)`` uses ``fn`` on the degenerate boxes at the
     centres ``c_k`` (``l(c) ≤ f(c) ≤ max f``); a box with ``u_k < L`` cannot hold the maximiser
-    and is dropped.  The estimate ``S ≥ L`` is the best of L and, if given, ``sample_fn`` (point
+    and is dropped.  With a ``sample_fn``, only the 64 centres it rates highest in each step are
+    evaluated rigorously (pruning needs a good L, not every centre's).  The estimate ``S ≥ L`` is the best of L and, if given, ``sample_fn`` (point
     values, need not be rigorous, e.g. a compiled kernel) at the centres.  Each iteration bisects,
     along its widest side (measured relative to the root box), up to ``batch`` of the boxes with
     the largest ``u_k`` among those with ``u_k > S + tol`` or not ``ok``.  It stops when
@@ -1023,14 +1025,19 @@ def bound_max_fn(fn: IntervalFn, box: Mapping[str, tuple[float, float]], *, tol:
 
     def sample(lo: NDArray, hi: NDArray):
         c = np.clip(0.5 * lo + 0.5 * hi, lo, hi)
-        plo, phi, pok = evaluate(c, c)
-        rig = np.where(pok, plo, -_INF)
-        est = rig
-        if sample_fn is not None:
-            s = np.asarray(sample_fn({n: c[:, i] for i, n in enumerate(names)}), dtype=float)
-            s = np.broadcast_to(s, rig.shape)
-            est = np.fmax(rig, np.where(np.isfinite(s), s, -_INF))
-        return c, rig, est
+        if sample_fn is None:
+            plo, phi, pok = evaluate(c, c)
+            rig = np.where(pok, plo, -_INF)
+            return c, rig, rig
+        s = np.asarray(sample_fn({n: c[:, i] for i, n in enumerate(names)}), dtype=float)
+        s = np.where(np.isfinite(s), np.broadcast_to(s, (c.shape[0],)), -_INF)
+        # the rigorous point values only prune; take them at the most promising centres alone
+        # (−∞, a valid lower bound, elsewhere): the splitting is driven by the estimate
+        top = np.argsort(-s, kind="stable")[:_RIGOROUS_SAMPLES]
+        rig = np.full(c.shape[0], -_INF)
+        plo, phi, pok = evaluate(c[top], c[top])
+        rig[top] = np.where(pok, plo, -_INF)
+        return c, rig, np.fmax(rig, s)
 
     lo = root_lo[None, :].copy()
     hi = root_hi[None, :].copy()
