@@ -636,3 +636,20 @@ def test_outward_steps_are_at_least_one_ulp():
     assert _up(-np.inf) == -big and _dn(np.inf) == big
     assert _up(np.inf) == np.inf and _dn(-np.inf) == -np.inf
     assert np.isnan(_up(np.nan)) and np.isnan(_dn(np.nan))
+
+
+def test_norm2_lower_is_below_every_member():
+    from stlc.numerics.interval import norm2_lower
+
+    rng = np.random.default_rng(11)
+    c = rng.normal(size=(300, 3, 4))
+    r = np.abs(rng.normal(size=(300, 3, 4))) * rng.choice([0.0, 0.1, 2.0], size=(300, 1, 1))
+    lo, hi = c - r, c + r
+    low = norm2_lower(lo, hi)
+    for _ in range(20):
+        J = lo + (hi - lo) * rng.random(lo.shape)
+        assert np.all(np.linalg.norm(J, 2, axis=(1, 2)) >= low)
+    # exact (up to rounding) for point vectors and the identity
+    v = rng.normal(size=(50, 5, 1))
+    np.testing.assert_allclose(norm2_lower(v, v), np.linalg.norm(v[:, :, 0], axis=1), rtol=1e-14)
+    assert norm2_lower(np.eye(4), np.eye(4)) == pytest.approx(1.0, rel=1e-14)

@@ -79,13 +79,20 @@ def _with_region(region: Region, exprs: Sequence[ir.Expr],
                  extra: Mapping[str, tuple[float, float]] | None):
     prog = iv.compile_interval(*exprs, *region.barriers)
 
-    def evaluate(boxes: Mapping[str, iv.Interval]):
+    def evaluate(boxes: Mapping[str, iv.Interval], *, surely: bool = False):
+        """(values, may the box hold a region point) — and, with ``surely``, whether every
+        point of the box is in the region (each barrier's lower bound ≥ 0)."""
         k = next(iter(boxes.values())).lo.shape[0]
         env: dict[str, object] = _extra_env(extra, k)
         env.update({n: (b.lo, b.hi) for n, b in boxes.items()})
         vals = prog.evaluate(env)
         inside = _membership(vals, len(exprs), len(region.barriers), k)
-        return vals[: len(exprs)], inside
+        if not surely:
+            return vals[: len(exprs)], inside
+        sure = np.ones(k, bool)
+        for r in vals[len(exprs):]:
+            sure &= r.lo >= 0
+        return vals[: len(exprs)], inside, sure
 
     return evaluate
 
@@ -285,7 +292,7 @@ def max_dual_gradient(grad: Sequence[ir.Expr], region: Region, *, Minv_T: NDArra
     evaluate = _with_region(region, list(grad), None)
 
     def fn(boxes):
-        vals, inside = evaluate(boxes)
+        vals, inside, sure = evaluate(boxes, surely=True)
         k = inside.shape[0]
         glo = np.stack([v.lo for v in vals], axis=-1)[:, :, None]   # (k, n, 1)
         ghi = np.stack([v.hi for v in vals], axis=-1)[:, :, None]
@@ -296,9 +303,11 @@ def max_dual_gradient(grad: Sequence[ir.Expr], region: Region, *, Minv_T: NDArra
             glo, ghi = prod.lo, prod.hi
         with np.errstate(all="ignore"):
             up = iv.norm2_upper(glo, ghi, method="frobenius")
+            low = iv.norm2_lower(glo, ghi)
         up = np.where(ok & np.isfinite(up), up, _INF)
         up = np.where(inside, up, -_INF)
-        return np.full(k, -_INF), up, ok
+        # a rigorous value at the centres lets the branch and bound stop at the tolerance
+        return np.where(sure & ok, low, -_INF), up, ok
 
     r = iv.bound_max_fn(fn, region.box(), tol=tol, max_boxes=max_boxes, sample_fn=sample_fn)
     return _to_bound(r, True)
@@ -402,7 +411,7 @@ def lipschitz_bound(h: ir.Expr, grad: Sequence[ir.Expr] | None, names: Sequence[
         k, n = len(rows), len(names)
 
         def fn(boxes, k=k, n=n, evaluate=evaluate):
-            vals, inside = evaluate(boxes)
+            vals, inside, sure = evaluate(boxes, surely=True)
             m = inside.shape[0]
             jlo = np.stack([v.lo for v in vals], axis=-1).reshape(m, k, n)
             jhi = np.stack([v.hi for v in vals], axis=-1).reshape(m, k, n)
@@ -411,9 +420,10 @@ def lipschitz_bound(h: ir.Expr, grad: Sequence[ir.Expr] | None, names: Sequence[
                 Wm = np.broadcast_to(np.asarray(W, float), (m,) + np.shape(W))
                 JT = iv.imatmul(iv.Interval(Wm, Wm), JT)
             up = iv.norm2_upper(JT.lo, JT.hi)
+            low = iv.norm2_lower(JT.lo, JT.hi)
             ok = np.all(np.stack([v.ok for v in vals]), axis=0) | ~inside
             up = np.where(ok & np.isfinite(up), up, _INF)
-            return np.full(m, -_INF), np.where(inside, up, -_INF), ok
+            return np.where(sure & ok, low, -_INF), np.where(inside, up, -_INF), ok
 
         r = iv.bound_max_fn(fn, region.box(), tol=tol, max_boxes=max_boxes)
         total = iv._up(total + iv._up(abs(c) * r.upper))

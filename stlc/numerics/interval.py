@@ -80,7 +80,7 @@ __all__ = [
     "iadd", "isub", "ineg", "imul", "idiv", "isqr", "ipow_int", "ipow", "isqrt", "iexp",
     "ilog", "isin", "icos", "itan", "itanh", "iatan2", "iabs", "imin", "imax", "inorm",
     "BoundResult", "MinBoundResult", "bound_max", "bound_min", "bound_max_fn", "bound_min_fn",
-    "imatmul", "frobenius_upper", "norm2_upper", "LogNormBound", "lognorm_upper",
+    "imatmul", "frobenius_upper", "norm2_upper", "norm2_lower", "LogNormBound", "lognorm_upper",
     "interval_matrix", "expm_enclosure",
 ]
 
@@ -1199,6 +1199,28 @@ def _sum_up(x: NDArray, axis: int) -> NDArray:
     for j in range(1, x.shape[-1]):
         acc = _up(acc + x[..., j])
     return acc
+
+
+def norm2_lower(jlo: NDArray, jhi: NDArray) -> NDArray:
+    """A rigorous lower bound on ``min_{J ∈ [jlo, jhi]} ‖J‖₂`` for matrices ``(…, n, m)``.
+
+    Every entry satisfies ``|J_ij| ≥ mig_ij`` (0 if the interval holds 0, else the smaller end's
+    magnitude), and ``‖J‖₂`` is at least the 2-norm of any column or row, so ``‖J‖₂ ≥ max`` of
+    the column and row norms of the mignitude matrix, rounded down.  Exact for vectors and for
+    point matrices with one non-zero per row or column (e.g. the identity).
+    """
+    jlo = np.asarray(jlo, dtype=np.float64)
+    jhi = np.asarray(jhi, dtype=np.float64)
+    with np.errstate(all="ignore"):
+        mig = np.where((jlo <= 0) & (jhi >= 0), 0.0, np.minimum(np.abs(jlo), np.abs(jhi)))
+        mig = np.where(np.isnan(mig), 0.0, mig)
+        sq = np.maximum(_dn(mig * mig), 0.0)
+        # a float sum of k non-negative terms is within γ_k ≤ (k+1)·2⁻⁵³ of the exact one
+        kc, kr = sq.shape[-2], sq.shape[-1]
+        cols = np.sqrt(np.maximum(_dn(np.sum(sq, axis=-2) * (1 - (kc + 2) * 2.0 ** -52)), 0.0))
+        rows = np.sqrt(np.maximum(_dn(np.sum(sq, axis=-1) * (1 - (kr + 2) * 2.0 ** -52)), 0.0))
+        out = _dn(np.maximum(cols.max(axis=-1), rows.max(axis=-1)))
+    return np.maximum(out, 0.0)
 
 
 def frobenius_upper(jlo: NDArray, jhi: NDArray) -> NDArray:
