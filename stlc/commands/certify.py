@@ -14,6 +14,10 @@ def add_arguments(p) -> None:
     p.add_argument("--cells", metavar="N", type=int, default=0, help="δ¹ cells per dimension over X₀")
     p.add_argument("--dt", metavar="DT", type=float, help="time step of the certification")
     p.add_argument("--require", metavar="DELTA", type=float, help="the bar (overrides `require`)")
+    p.add_argument("--workers", metavar="N", type=int, default=1,
+                   help="run the δ⁰ grid and the Δ_d simulations in N worker processes (results are identical)")
+    p.add_argument("--scheduler", metavar="ADDR",
+                   help="run them on a Dask cluster: tcp://host:port, or `local` (needs stlc[dask])")
 
 
 def run(args) -> int:
@@ -22,9 +26,12 @@ def run(args) -> int:
     from ..pipeline import CheckOptions, command_line, run_check
     from ..report import format_summary
 
-    opts = CheckOptions(require=args.require, trials=0, falsify=False, resolution=args.resolution,
-                        cells=args.cells, dt=args.dt, command=command_line())
-    cert = run_check(args.spec, args.model, opts)
+    from ..parallel import get_executor
+
+    with get_executor(args.workers, args.scheduler) as executor:
+        opts = CheckOptions(require=args.require, trials=0, falsify=False, resolution=args.resolution,
+                            cells=args.cells, dt=args.dt, command=command_line(), executor=executor)
+        cert = run_check(args.spec, args.model, opts)
     if args.json:
         write_json(args.json, cert.to_json(), inputs=[args.spec])
     if args.json != "-":

@@ -37,9 +37,10 @@ def add_arguments(p) -> None:
     p.add_argument("--falsify-budget", metavar="SECONDS", type=float, default=10.0,
                    help="time budget of the falsifier (default 10 s)")
     p.add_argument("--workers", metavar="N", type=int, default=1,
-                   help="run the Monte Carlo chunks in N worker processes (results are identical)")
+                   help="run the δ⁰ grid, the Δ_d simulations and the Monte Carlo chunks in N worker "
+                        "processes (results are identical)")
     p.add_argument("--scheduler", metavar="ADDR",
-                   help="run the Monte Carlo chunks on a Dask cluster: tcp://host:port, or `local` "
+                   help="run the same stages on a Dask cluster: tcp://host:port, or `local` "
                         "(needs stlc[dask])")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
