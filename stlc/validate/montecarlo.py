@@ -104,6 +104,9 @@ class _Part:
     fmax: float
 
 
+STATS_STRIDE = 10   # samples between evaluations of the sampled maxima (see _simulate_chunk)
+
+
 def _simulate_chunk(ctx: _Context, start: int, X0c: np.ndarray) -> _Part:
     """Simulate and score trials ``start, start+1, …`` from the initial states ``X0c``.
 
@@ -115,11 +118,17 @@ def _simulate_chunk(ctx: _Context, start: int, X0c: np.ndarray) -> _Part:
     stats = {"g": 0.0, "f": 0.0}
     buf: dict[int, list] = {j: [] for j in range(len(scorer.kernels))}
 
+    T = int(round(ctx.H / ctx.dt)) if ctx.dt > 0 else 0
+
     def observe(k, t, X):
-        ok = np.isfinite(X).all(axis=1)
         H_ = scorer.h_all(X)
         for j in buf:
             buf[j].append(H_[:, j])
+        # the sampled maxima of ‖f_cl‖ and ‖∇h‖ only feed the reported inter-sample margin (an
+        # estimate); every STATS_STRIDE-th sample and the last one are plenty for that
+        if k % STATS_STRIDE and k < T:
+            return
+        ok = np.isfinite(X).all(axis=1)
         if ok.any():
             Xo = X[ok]
             with np.errstate(all="ignore"):
@@ -283,7 +292,8 @@ def validate(task, *, delta: float, trials: int = 1000, seed: int = 0, family: s
         "intersample_margin": margin,
         "intersample": {"grad_h_max": gmax, "speed_max": speed, "dt": dt,
                         "note": "m = max‖∇h‖·max‖ẋ‖·dt/2 with the maxima sampled on the runs "
-                                "(an estimate) and ‖ẋ‖ ≤ ‖f_cl(x)‖ + δ"},
+                                f"(every {STATS_STRIDE}th sample; "
+                                "an estimate) and ‖ẋ‖ ≤ ‖f_cl(x)‖ + δ"},
         "initial_set": sv.description,
         "trajectories": trajectories,
     }
