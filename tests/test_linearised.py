@@ -117,12 +117,16 @@ def test_tube_contains_the_exact_linear_solution():
 
 @pytest.fixture(scope="module")
 def segway():
+    """The Segway task, the linearised result of G[0,2] mu2 and its tube context."""
     task = load_task("examples/segway.stl")
-    return task, _run(task)
+    c = next(c for c in classify(task.spec.formula) if c.text == "G[0, 2] mu2")
+    f, preds = _literal_formula(c)
+    res = {c.text: certify_linearised(task, f, preds, c.a, c.b)}
+    return task, res, _Context(task, c.a, c.b, LinearisedOptions())
 
 
 def test_segway_mu2_is_certified_above_the_issue_reference(segway):
-    task, res = segway
+    task, res, _ = segway
     r = res["G[0, 2] mu2"]
     assert r.delta is not None and r.delta > 0.1
     assert r.detail["tube_iterations"] >= 1
@@ -134,10 +138,9 @@ def test_segway_mu2_is_certified_above_the_issue_reference(segway):
 def test_segway_simulations_stay_in_the_tube(segway, family):
     """At the certified δ of mu2, trajectories from the corners of X₀ stay in the proved tube
     and satisfy mu2; a test that fails if any enclosure or the first-exit argument were wrong."""
-    task, res = segway
+    task, res, ctx = segway
     r = res["G[0, 2] mu2"]
     c = next(c for c in classify(task.spec.formula) if c.text == "G[0, 2] mu2")
-    ctx = _Context(task, c.a, c.b, LinearisedOptions())
     tb = ctx.tube(r.delta)
     assert tb.ok
     import itertools
