@@ -80,7 +80,9 @@ def _merge_g0(d0: ConjunctResult, d1: ConjunctResult) -> ConjunctResult:
     if d1_ok and (not d0_ok or d1.unbounded or d1.certified > d0.certified):
         return replace(d0, certified=d1.certified, unbounded=d1.unbounded, reason=None,
                        method=f"theorem 2: {d1.method}", bounds=d1.bounds, Delta=d1.Delta,
-                       L_f=d1.L_f, L_rho=d1.L_rho, theorem="Theorem 2 (time-resolved, sound)",
+                       L_f=d1.L_f, L_rho=d1.L_rho,
+                       theorem=("Theorem 2 (linearised tube, sound)" if d1.method == "linearised"
+                                else "Theorem 2 (time-resolved, sound)"),
                        assumptions=d1.assumptions, details=details)
     if not d0_ok and not d1_ok:
         reason = f"{d0.reason}; Theorem 2: {d1.reason or 'no verified variant'}"

@@ -773,10 +773,18 @@ def certify_delta1(conj: Conjunct, task, opts: Delta1Options, rates: dict[str, R
         assumptions.extend(_tube_assumptions(task, variants, method, certified, unbounded, leaving,
                                              ncell, cells, defect_max, step_max, dt, ellipsoid_note))
     Dc = min(details["Delta_certified"].values()) if details["Delta_certified"] else None
-    assumptions.append(Assumption(
-        "Delta >= 0", "verified" if (Delta >= 0 and (Dc is None or Dc >= 0 or unbounded or certified)) else "violated",
-        f"nominal robustness over X₀: estimate {Delta:.4g}" + (f", certified lower bound {max(details['Delta_certified'].values()):.4g}"
-                                                              if details["Delta_certified"] else "")))
+    if method == "linearised" and certified is not None:
+        pess = details["linearised"].get("pessimistic_robustness_at_0")
+        assumptions.append(Assumption(
+            "Delta >= 0", "verified",
+            f"nominal robustness over X₀: estimate {Delta:.4g}; the linearised tube's pessimistic "
+            f"robustness at δ = 0 is {pess:.4g}" if pess is not None else
+            f"nominal robustness over X₀: estimate {Delta:.4g}"))
+    else:
+        assumptions.append(Assumption(
+            "Delta >= 0", "verified" if (Delta >= 0 and (Dc is None or Dc >= 0 or unbounded or certified)) else "violated",
+            f"nominal robustness over X₀: estimate {Delta:.4g}" + (f", certified lower bound {max(details['Delta_certified'].values()):.4g}"
+                                                                  if details["Delta_certified"] else "")))
     details["time_s"] = time.perf_counter() - t0
     return ConjunctResult(
         formula=conj.text, fragment="delta1", theorem="Theorem 2 (delta1)", paper=paper,
@@ -817,13 +825,17 @@ def _tube_assumptions(task, variants, method, certified, unbounded, leaving, nce
     return assumptions
 
 
+def _f_star(v: float) -> str:
+    return "f_cl(x*) = 0 up to rounding" if v < 1e-300 else f"|f_cl(x*)| <= {v:.3g}"
+
+
 def _linearised_assumptions(d: dict) -> list[Assumption]:
     """The conditions of the linearised tube (:mod:`stlc.certify.linearised`), all verified."""
     eq = _fmt(d["equilibrium"])
     widths = _fmt(d["tube_max_half_width"])
     return [
         Assumption("rate", "verified",
-                   f"linearisation at x* = {eq} (|f_cl(x*)| <= {d['f_at_equilibrium']:.3g}); the "
+                   f"linearisation at x* = {eq} ({_f_star(d['f_at_equilibrium'])}); the "
                    "remainder f_cl(x) - A(x - x*) bounded by an interval enclosure of Df_cl - A on "
                    f"each step's box; e^(At) enclosed rigorously ({d['steps']} steps of {d['step']:.4g})"),
         Assumption("invariance", "verified",
