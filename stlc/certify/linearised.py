@@ -303,4 +303,21 @@ def certify_linearised(task, formula: ir.Formula, preds, a: float, b: float,
         "time_s": time.perf_counter() - t0})
     if lo <= 0.0:
         return LinearisedResult(None, f"no δ > 0 verified ({fail_note} at δ = {hi:.3g})", detail)
+    detail["tube"] = tube_summary(ctx, beta)
     return LinearisedResult(lo, "", detail)
+
+
+def tube_summary(ctx: _Context, beta: NDArray, points: int = 200) -> dict:
+    """The proved tube at the certified δ for the report, at most ``points`` samples: each is
+    the largest half-width over a run of consecutive steps, so the band drawn still contains
+    every trajectory (it is the tube of a coarser time grid)."""
+    N1 = beta.shape[0]
+    g = max(1, math.ceil(N1 / points))
+    m = math.ceil(N1 / g)
+    pad = np.concatenate([beta, np.repeat(beta[-1:], m * g - N1, axis=0)], axis=0)
+    hw = pad.reshape(m, g, -1).max(axis=1)
+    t = ctx.times[::g][:m]
+    return {"t": [float(v) for v in t], "step": float(ctx.h * g),
+            "centre": {nm: float(v) for nm, v in zip(ctx.names, ctx.xs)},
+            "half_width": {nm: [float(v) for v in hw[:, i]] for i, nm in enumerate(ctx.names)},
+            "domain": {nm: [float(a), float(b)] for nm, a, b in zip(ctx.names, ctx.domain.lo, ctx.domain.hi)}}

@@ -259,6 +259,46 @@ def robustness_map_plot(data: Mapping, ax=None):
     return ax
 
 
+def tube_plot(data: Mapping, ax=None):
+    """The linearised reach tube proved at the certified δ: per state the band x* ± β(t) that
+    contains every disturbed trajectory from X₀, and the domain's bounds (dashed)."""
+    names = list(_map_keys(data.get("half_width")))
+    n = max(1, len(names))
+    ncols = 2 if n > 1 else 1
+    nrows = math.ceil(n / ncols)
+    fig, axes = _new_axes(ax, nrows, ncols, figsize=(7.2, 1.9 * nrows + 0.6))
+    flat = list(np.atleast_1d(axes).ravel())
+    t = _arr(data.get("t"))
+    step = float(data.get("step") or 0.0)
+    for k, nm in enumerate(names):
+        a = flat[k]
+        c = float(_map_get(data.get("centre"), nm, 0.0))
+        hw = _arr(data["half_width"][nm])
+        # each sample holds on [t_k, t_k + step]: draw it as steps
+        tt = np.repeat(np.append(t, t[-1] + step), 2)[1:-1] if t.size else t
+        hh = np.repeat(hw, 2)
+        a.fill_between(tt, c - hh, c + hh, color="#4c72b0", alpha=0.35, linewidth=0, label="tube")
+        dom = data.get("domain", {}).get(nm) if isinstance(data.get("domain"), Mapping) else None
+        if dom:
+            for v in dom:
+                a.axhline(float(v), color="#c44e52", linestyle="--", linewidth=1.0)
+        a.set_ylabel(_label(nm))
+        a.set_xlabel("t")
+    for a in flat[len(names):]:
+        a.set_visible(False)
+    if flat:
+        flat[0].legend(loc="upper right", frameon=True, framealpha=0.8)
+    return flat if len(flat) > 1 else flat[0]
+
+
+def _map_keys(m: Any) -> list:
+    return list(m.keys()) if isinstance(m, Mapping) else []
+
+
+def _map_get(m: Any, k: str, default: float) -> float:
+    return m.get(k, default) if isinstance(m, Mapping) else default
+
+
 def delta0_gamma_plot(data: Sequence[Sequence[float | None]], ax=None, *, chosen: float | None = None):
     """δ⁰(γ) for α(h) = γ h, γ on a log axis; infeasible points (null) leave gaps; the δ = 0
     line and (optionally) the γ used are marked."""
@@ -375,6 +415,7 @@ PLOTS = {
     "robustness_map_plot": robustness_map_plot,
     "delta0_gamma_plot": delta0_gamma_plot,
     "counterexample_plot": counterexample_plot,
+    "tube_plot": tube_plot,
     "interval_plot": interval_plot,
 }
 
@@ -435,4 +476,4 @@ def inline_svg(svg: str, prefix: str) -> str:
 
 __all__ = ["histogram_plot", "trajectories_plot", "landscape_plot", "robustness_map_plot",
            "delta0_gamma_plot", "counterexample_plot", "interval_plot", "PLOTS", "style",
-           "figure_svg", "render_svg", "render_file", "inline_svg"]
+           "figure_svg", "render_svg", "render_file", "inline_svg", "tube_plot"]

@@ -759,6 +759,18 @@ def figure_requests(doc: Mapping) -> list[dict]:
             "Robustness of the undisturbed closed loop over a 2-D slice of the initial set; its minimum "
             "is the Δ of Theorem 2, and the white curve (if any) is ρ = 0.",
             "robustness_map_plot", rmap, "" if rmap.get("values") else "not available: the certificate records no robustness map"))
+    for i, c in enumerate(conj):
+        if not str(c.get("method") or "").endswith("linearised"):
+            continue
+        det = _map(c.get("details"))
+        tube = _map(_map(det.get("linearised")).get("tube")) or _map(
+            _map(_map(_map(det.get("theorem2")).get("details")).get("linearised")).get("tube"))
+        figs.append(_fig(
+            f"tube-{i}", f"Linearised reach tube of conjunct {i}: {c.get('formula')}",
+            "The box tube x* ± β(t) proved at the certified δ (linearisation at the equilibrium with an "
+            "interval remainder): every trajectory from X₀ under every disturbance with ‖d‖ ≤ δ stays in "
+            "the band; dashed lines are the domain's bounds.",
+            "tube_plot", tube, "" if tube.get("half_width") else "not available: the certificate records no tube"))
     fals = doc.get("falsification")
     ce = _map(fals).get("counterexample") if isinstance(fals, Mapping) else None
     figs.append(_fig(
