@@ -44,18 +44,7 @@ def segway():
     return load_task("examples/segway.stl")
 
 
-@pytest.fixture(scope="module")
-def pool():
-    with get_executor(workers=2) as ex:
-        yield ex
-
-
-@pytest.fixture(scope="module")
-def dask_local():
-    if not HAVE_DASK:
-        pytest.skip("distributed is not installed (pip install 'stlc[dask]')")
-    with get_executor(workers=2, scheduler="local", processes=False) as ex:
-        yield ex
+# the `pool` and `dask_local` fixtures are in conftest.py
 
 
 def _executors(request, names):

@@ -22,15 +22,10 @@ from stlc.certify.delta0 import (GAMMAS, Delta0Options, GridStats, _lyapunov_ell
 from stlc.certify.delta1 import (Delta1Options, _Cells, _literal_formula, aligned_dt, certify_delta1,
                                  choose_ellipsoid, compute_rates)
 from stlc.errors import UsageError
-from stlc.parallel import SerialExecutor, get_executor
+from stlc.parallel import SerialExecutor
 from stlc.spec.fragments import classify
 from stlc.task import load_task
 
-try:
-    import distributed  # noqa: F401
-    HAVE_DASK = True
-except ImportError:
-    HAVE_DASK = False
 
 
 @pytest.fixture(scope="module")
@@ -49,18 +44,7 @@ def di_rates(di):
     return compute_rates(di, Delta1Options(), ell), note
 
 
-@pytest.fixture(scope="module")
-def pool():
-    with get_executor(workers=2) as ex:
-        yield ex
-
-
-@pytest.fixture(scope="module")
-def dask_local():
-    if not HAVE_DASK:
-        pytest.skip("distributed is not installed (pip install 'stlc[dask]')")
-    with get_executor(workers=2, scheduler="local", processes=False) as ex:
-        yield ex
+# the `pool` and `dask_local` fixtures are in conftest.py
 
 
 @pytest.fixture(params=["pool", "dask_local"])

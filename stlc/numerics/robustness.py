@@ -328,6 +328,34 @@ def _pred_label(pred: ir.Pred) -> str:
     return f"'{pred.name}'" if pred.name else "an inline comparison"
 
 
+def _distinct_postorder(formula: ir.Formula, descend: Callable[[ir.Formula], bool] | None = None
+                        ) -> tuple[list[ir.Formula], dict[int, int]]:
+    """Distinct nodes (by identity) in children-first order, and how often each is used as a
+    child, with an explicit stack.  ``descend(node)`` False stops the walk below ``node``."""
+    order: list[ir.Formula] = []
+    uses: dict[int, int] = {}
+    seen: set[int] = set()
+    stack: list[tuple[ir.Formula, bool]] = [(formula, False)]
+    while stack:
+        node, expanded = stack.pop()
+        if expanded:
+            order.append(node)
+            continue
+        if id(node) in seen:
+            continue
+        if not isinstance(node, ir.FORMULA_TYPES):
+            raise UsageError(f"not a formula: {type(node).__name__}")
+        seen.add(id(node))
+        stack.append((node, True))
+        if descend is not None and not descend(node):
+            continue
+        for ch in reversed(ir.formula_children(node)):
+            uses[id(ch)] = uses.get(id(ch), 0) + 1
+            if id(ch) not in seen:
+                stack.append((ch, False))
+    return order, uses
+
+
 def robustness(formula: ir.Formula, times: NDArray, signals: SignalSource, *,
                batch: int | None = None, binding: bool = False) -> Robustness:
     """ρ(formula) at every sample of a batch of traces (semantics in the module docstring).
@@ -353,25 +381,7 @@ def robustness(formula: ir.Formula, times: NDArray, signals: SignalSource, *,
     tol = time_tolerance(t)
 
     # distinct nodes (by identity) in children-first order, with their use counts
-    order: list[ir.Formula] = []
-    uses: dict[int, int] = {}
-    seen: set[int] = set()
-    stack: list[tuple[ir.Formula, bool]] = [(formula, False)]
-    while stack:
-        node, expanded = stack.pop()
-        if expanded:
-            order.append(node)
-            continue
-        if id(node) in seen:
-            continue
-        if not isinstance(node, ir.FORMULA_TYPES):
-            raise UsageError(f"not a formula: {type(node).__name__}")
-        seen.add(id(node))
-        stack.append((node, True))
-        for ch in reversed(ir.formula_children(node)):
-            uses[id(ch)] = uses.get(id(ch), 0) + 1
-            if id(ch) not in seen:
-                stack.append((ch, False))
+    order, uses = _distinct_postorder(formula)
 
     # predicate signals first: they fix the batch size
     pred_sig: dict[int, NDArray] = {}
@@ -485,24 +495,7 @@ def robustness_at_start(formula: ir.Formula, times: NDArray, signals: SignalSour
     """
     t = _check_times(times)
     tol = time_tolerance(t)
-    order: list[ir.Formula] = []
-    stack: list[tuple[ir.Formula, bool]] = [(formula, False)]
-    seen: set[int] = set()
-    while stack:
-        node, expanded = stack.pop()
-        if expanded:
-            order.append(node)
-            continue
-        if id(node) in seen:
-            continue
-        if not isinstance(node, ir.FORMULA_TYPES):
-            raise UsageError(f"not a formula: {type(node).__name__}")
-        seen.add(id(node))
-        stack.append((node, True))
-        if isinstance(node, (ir.Not, ir.And, ir.Or)):
-            for ch in reversed(ir.formula_children(node)):
-                if id(ch) not in seen:
-                    stack.append((ch, False))
+    order, _ = _distinct_postorder(formula, lambda node: isinstance(node, (ir.Not, ir.And, ir.Or)))
 
     def full(f: ir.Formula) -> NDArray:
         return robustness(f, t, signals, batch=batch).signal
