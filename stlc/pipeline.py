@@ -37,6 +37,7 @@ class CheckOptions:
     seed: int = 0
     resolution: int = 0                 # δ⁰ grid points per dimension (0: automatic)
     cells: int = 0                      # δ¹ cells per dimension over X₀ (0: automatic)
+    metric: str = "lyapunov"            # the contraction variant's metric: lyapunov or optimised
     dt: float | None = None             # certification time step (0/None: automatic)
     falsify: bool = True
     falsify_budget: float = 10.0        # seconds
@@ -128,6 +129,7 @@ def _run_check(spec, model, opts, progress) -> Certificate:
     t0 = time.perf_counter()
     say("bounds")
     cres = certify_task(task, CertifyOptions(resolution=opts.resolution, dt=opts.dt, cells=opts.cells,
+                                             metric=opts.metric,
                                              executor=opts.executor), progress=say)
     timings["bounds"] = time.perf_counter() - t0
     conjuncts = list(cres.conjuncts)
@@ -193,7 +195,7 @@ def _run_check(spec, model, opts, progress) -> Certificate:
             reason = f"certified δ = {cres.delta:.4g} is below the requirement {require:g}"
 
     settings = {
-        "spec_file": task.source, "resolution": opts.resolution or None, "cells": opts.cells or None,
+        "spec_file": task.source, "resolution": opts.resolution or None, "cells": opts.cells or None, "metric": opts.metric,
         "dt_certification": opts.dt, "dt_simulation": default_dt(task), "trials": opts.trials,
         "family": opts.family, "falsify": opts.falsify, "falsify_budget_s": opts.falsify_budget,
         "seed": opts.seed, "bounds_timings": cres.timings,

@@ -36,6 +36,11 @@ class CertifyOptions:
     # simulations (None: serial); the results are the same bit for bit on any executor
     executor: Any = None
     time_budget_s: float | None = None   # per grid pass / set of nominal simulations
+    # the contraction variant's metric: "lyapunov" (the best of the controller's Lyapunov and
+    # Riccati ellipsoids by a sampled estimate) or "optimised" (stlc.certify.metric: P's Cholesky
+    # factor and c searched on a sampled surrogate; a few seconds more).  Either way μ_P is
+    # proved soundly on the chosen ellipsoid.
+    metric: str = "lyapunov"
 
 
 @dataclass(frozen=True)
@@ -102,6 +107,9 @@ def certify_task(task, opts: CertifyOptions | None = None, *, progress=None) -> 
         opts.delta0.executor = opts.delta1.executor = opts.executor
     if opts.time_budget_s is not None:
         opts.delta0.time_budget_s = opts.delta1.time_budget_s = opts.time_budget_s
+    if opts.metric not in ("lyapunov", "optimised"):
+        from ..errors import UsageError
+        raise UsageError(f"unknown metric {opts.metric!r}", hint="one of lyapunov, optimised")
     timings: dict[str, float] = {}
     conjs = classify(task.spec.formula)
     # memory / time budgets of every grid and set of nominal simulations, before any work
@@ -119,7 +127,14 @@ def certify_task(task, opts: CertifyOptions | None = None, *, progress=None) -> 
         nonlocal rates, ell_note, t_rates
         if rates is None:
             t0 = time.perf_counter()
-            ell, ell_note = choose_ellipsoid(task)
+            ell = None
+            if opts.metric == "optimised":
+                from .metric import optimise_ellipsoid
+
+                ell, ell_note, _ = optimise_ellipsoid(task, seed=0)
+            if ell is None:
+                ell, note = choose_ellipsoid(task)
+                ell_note = f"{ell_note}; {note}" if ell_note else note
             rates = compute_rates(task, opts.delta1, ell)
             t_rates = time.perf_counter() - t0
         return rates

@@ -14,6 +14,9 @@ def add_arguments(p) -> None:
     p.add_argument("--cells", metavar="N", type=int, default=0, help="δ¹ cells per dimension over X₀")
     p.add_argument("--dt", metavar="DT", type=float, help="time step of the certification")
     p.add_argument("--require", metavar="DELTA", type=float, help="the bar (overrides `require`)")
+    p.add_argument("--metric", choices=("lyapunov", "optimised"), default="lyapunov",
+                   help="the contraction variant's metric: the best Lyapunov ellipsoid (default) or one "
+                        "optimised on a sampled surrogate (a few seconds more; μ_P is proved either way)")
     p.add_argument("--workers", metavar="N", type=int, default=1,
                    help="run the δ⁰ grid and the Δ_d simulations in N worker processes (results are identical)")
     p.add_argument("--scheduler", metavar="ADDR",
@@ -30,7 +33,8 @@ def run(args) -> int:
 
     with get_executor(args.workers, args.scheduler) as executor:
         opts = CheckOptions(require=args.require, trials=0, falsify=False, resolution=args.resolution,
-                            cells=args.cells, dt=args.dt, command=command_line(), executor=executor)
+                            cells=args.cells, dt=args.dt, command=command_line(), executor=executor,
+                            metric=args.metric)
         cert = run_check(args.spec, args.model, opts)
     if args.json:
         write_json(args.json, cert.to_json(), inputs=[args.spec])

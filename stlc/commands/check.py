@@ -36,6 +36,9 @@ def add_arguments(p) -> None:
     p.add_argument("--no-falsify", dest="falsify", action="store_false", help="skip falsification")
     p.add_argument("--falsify-budget", metavar="SECONDS", type=float, default=10.0,
                    help="time budget of the falsifier (default 10 s)")
+    p.add_argument("--metric", choices=("lyapunov", "optimised"), default="lyapunov",
+                   help="the contraction variant's metric: the best Lyapunov ellipsoid (default) or one "
+                        "optimised on a sampled surrogate (a few seconds more; μ_P is proved either way)")
     p.add_argument("--workers", metavar="N", type=int, default=1,
                    help="run the δ⁰ grid, the Δ_d simulations and the Monte Carlo chunks in N worker "
                         "processes (results are identical)")
@@ -114,6 +117,7 @@ def run(args) -> int:
     with get_executor(args.workers, args.scheduler) as executor:
         opts = CheckOptions(require=args.require, trials=args.trials, delta=args.delta, seed=args.seed,
                             resolution=args.resolution, cells=args.cells, dt=args.dt, falsify=args.falsify,
+                            metric=args.metric,
                             falsify_budget=args.falsify_budget, command=command_line(), executor=executor)
         cert = run_check(args.spec, args.model, opts, progress=progress)
     write_outputs(cert, args)
