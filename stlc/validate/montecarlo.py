@@ -156,10 +156,10 @@ def _worker_context(recipe: bytes, params: tuple) -> _Context:
 
     def build() -> _Context:
         family, delta, seed, integrator, H, dt, domain = params
-        kernels = task_from_recipe(recipe).kernels
-        scorer = Scorer(SimpleNamespace(spec=pickle.loads(recipe)[0], kernels=kernels))
+        task = task_from_recipe(recipe)
+        scorer = Scorer(SimpleNamespace(spec=task.spec, kernels=task.kernels))
         fam = _family(family, delta, seed, scorer)
-        return _Context(scorer, kernels.f_cl, fam, domain, H, dt, _sim(integrator))
+        return _Context(scorer, task.kernels.f_cl, fam, domain, H, dt, _sim(integrator))
 
     return _CONTEXTS.get(key, build)
 
