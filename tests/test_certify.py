@@ -172,3 +172,32 @@ def test_user_alpha_line_is_used_and_reported_as_assumed():
     assert c.certified is not None and 0.98 <= c.certified <= 1.0 + 1e-12
     assert any(a.name == "class-K alpha" and a.status == "assumed" for a in c.assumptions) or \
         c.method.startswith("theorem 2")
+
+
+SAT_1D = """
+name: sat1
+description: x' = sat(-2x) with |u| <= 1
+states:
+  - {{name: x, min: -{w}, max: {w}}}
+inputs:
+  - {{name: u, min: -1.0, max: 1.0}}
+dynamics:
+  x: u
+controller:
+  type: expression
+  u: "-2*x"
+"""
+
+
+@pytest.mark.parametrize("w, expect_max", [(0.4, -2.0), (1.0, 0.0)])
+def test_saturation_slope_is_resolved_per_box(w, expect_max):
+    """Df_cl = −2·s with the slope s = sat'(−2x): on |x| ≤ 0.4 the law stays inside ±1, so s = 1
+    on every box and μ₂ = −2 is proved (a static s ∈ [0, 1] could only prove 0); on |x| ≤ 1 the
+    loop saturates (Df = 0 for |x| > 0.5) and the bound must cover 0."""
+    from stlc.certify.delta1 import compute_rates
+
+    t = task_of(SAT_1D.format(w=w), "predicate p = 1 - abs(x) >= 0\ninitial x in [-0.1, 0.1]\n"
+                                    "spec = G[0,1] p\n")
+    mu = compute_rates(t, Delta1Options(), None)["X"].mu2
+    assert mu.value >= expect_max - 1e-9                   # sound: the true maximum is expect_max
+    assert mu.value <= expect_max + 0.05                   # and sharp

@@ -60,6 +60,7 @@ from numpy.typing import NDArray
 
 from ..numerics import interval as iv
 from ..spec import ir
+from .sound import SaturationSlopes
 
 _U = 2.0 ** -53
 _TINY = 1e-290
@@ -102,7 +103,7 @@ class _Context:
         self.n = n
         self.domain = task.domain
         self.opts = opts
-        self.extra = {s.var: (0.0, 1.0) for s in K.saturation}
+        self.extra = SaturationSlopes(K.saturation)     # per-box slopes in jac_dev
         ctrl = getattr(task.model, "controller", None)
         eq = dict(getattr(ctrl, "equilibrium", None) or ())
         self.xs = np.array([float(eq.get(nm, 0.0)) for nm in self.names])
@@ -154,6 +155,7 @@ class _Context:
         env: dict[str, Any] = {nm: (lo[:, i], hi[:, i]) for i, nm in enumerate(self.names)}
         M = beta.shape[0]
         env.update({k: (np.full(M, a), np.full(M, b)) for k, (a, b) in self.extra.items()})
+        env.update(self.extra.ranges(env, M))
         res = self.jprog.evaluate(env)
         n = self.n
         Jlo = np.stack([r.lo for r in res], axis=-1).reshape(M, n, n)

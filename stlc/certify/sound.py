@@ -11,8 +11,9 @@ Saturation slopes (free variables ``dsat_*`` of the IR Jacobian) are given the i
 
 from __future__ import annotations
 
+from collections import abc
 from dataclasses import dataclass
-from typing import Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -59,6 +60,52 @@ class Bound:
                 f"{self.sampled:.6g}, gap {self.gap:.3g}")
 
 
+class SaturationSlopes(abc.Mapping):
+    """The saturation slopes ``dsat_u`` of a Jacobian, with their range *per box*.
+
+    As a mapping it is the static range ``var → (0, 1)`` (valid everywhere).  On boxes,
+    :meth:`ranges` sharpens it from an interval enclosure of the unsaturated law k(x): the slope
+    is 1 on a box where ``lo < k < hi`` holds throughout (sat is the identity there), 0 where k
+    lies strictly beyond one limit throughout (sat is constant), and [0, 1] otherwise (a kink:
+    the Clarke Jacobian is the hull of both branches, and the Jacobian is affine in the slope).
+    A law that cannot be evaluated on the boxes keeps [0, 1].
+    """
+
+    def __init__(self, saturation: Sequence[Any]) -> None:
+        self.sat = tuple(saturation)
+        self._prog = iv.compile_interval(*[s.law for s in self.sat]) if self.sat else None
+
+    def __getitem__(self, key: str) -> tuple[float, float]:
+        for s in self.sat:
+            if s.var == key:
+                return (0.0, 1.0)
+        raise KeyError(key)
+
+    def __iter__(self):
+        return iter(s.var for s in self.sat)
+
+    def __len__(self) -> int:
+        return len(self.sat)
+
+    def ranges(self, env: Mapping[str, object], k: int) -> dict[str, tuple]:
+        if self._prog is None:
+            return {}
+        if any(nm not in env for nm in self._prog.names):
+            return _extra_env(dict(self), k)
+        vals = self._prog.evaluate({nm: env[nm] for nm in self._prog.names})
+        out: dict[str, tuple] = {}
+        for s, r in zip(self.sat, vals):
+            lo_lim = -_INF if s.lo is None else float(s.lo)
+            hi_lim = _INF if s.hi is None else float(s.hi)
+            lo = np.broadcast_to(r.lo, (k,))
+            hi = np.broadcast_to(r.hi, (k,))
+            ok = np.broadcast_to(r.ok, (k,))
+            inside = ok & (lo > lo_lim) & (hi < hi_lim)
+            beyond = ok & ((hi < lo_lim) | (lo > hi_lim))
+            out[s.var] = (np.where(inside, 1.0, 0.0), np.where(beyond, 0.0, 1.0))
+        return out
+
+
 def _extra_env(extra: Mapping[str, tuple[float, float]] | None, k: int) -> dict[str, tuple]:
     out = {}
     for n, (a, b) in (extra or {}).items():
@@ -85,6 +132,8 @@ def _with_region(region: Region, exprs: Sequence[ir.Expr],
         k = next(iter(boxes.values())).lo.shape[0]
         env: dict[str, object] = _extra_env(extra, k)
         env.update({n: (b.lo, b.hi) for n, b in boxes.items()})
+        if isinstance(extra, SaturationSlopes):
+            env.update(extra.ranges(env, k))
         vals = prog.evaluate(env)
         inside = _membership(vals, len(exprs), len(region.barriers), k)
         if not surely:
