@@ -195,7 +195,7 @@ def compute_rates(task, opts: Delta1Options, ellipsoid: Ellipsoid | None) -> dic
     out: dict[str, Rates] = {}
     if K.jac_f_cl_expr is None:
         return out
-    extra = sound.SaturationSlopes(K.saturation)       # slopes per box (static [0, 1] elsewhere)
+    extra = sound.SaturationSlopes(K.saturation, dict(getattr(task.model, "parameters", ()) or ()))
     dom = sound.Region(task.state_names, task.domain.lo, task.domain.hi, (), "domain X")
     L = sound.max_matrix_measure(K.jac_f_cl_expr, dom, "norm", tol=0.05, max_boxes=opts.max_boxes,
                                  extra=extra, sample_fn=_jac_sample_fn(task, "norm"))

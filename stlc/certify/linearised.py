@@ -103,7 +103,7 @@ class _Context:
         self.n = n
         self.domain = task.domain
         self.opts = opts
-        self.extra = SaturationSlopes(K.saturation)     # per-box slopes in jac_dev
+        self.extra = SaturationSlopes(K.saturation, dict(getattr(task.model, "parameters", ()) or ()))
         ctrl = getattr(task.model, "controller", None)
         eq = dict(getattr(ctrl, "equilibrium", None) or ())
         self.xs = np.array([float(eq.get(nm, 0.0)) for nm in self.names])

@@ -71,8 +71,9 @@ class SaturationSlopes(abc.Mapping):
     A law that cannot be evaluated on the boxes keeps [0, 1].
     """
 
-    def __init__(self, saturation: Sequence[Any]) -> None:
+    def __init__(self, saturation: Sequence[Any], parameters: Mapping[str, float] | None = None) -> None:
         self.sat = tuple(saturation)
+        self.parameters = dict(parameters or {})
         self._prog = iv.compile_interval(*[s.law for s in self.sat]) if self.sat else None
 
     def __getitem__(self, key: str) -> tuple[float, float]:
@@ -90,9 +91,10 @@ class SaturationSlopes(abc.Mapping):
     def ranges(self, env: Mapping[str, object], k: int) -> dict[str, tuple]:
         if self._prog is None:
             return {}
-        if any(nm not in env for nm in self._prog.names):
+        known = {**{nm: np.float64(v) for nm, v in self.parameters.items()}, **env}
+        if any(nm not in known for nm in self._prog.names):
             return _extra_env(dict(self), k)
-        vals = self._prog.evaluate({nm: env[nm] for nm in self._prog.names})
+        vals = self._prog.evaluate({nm: known[nm] for nm in self._prog.names})
         out: dict[str, tuple] = {}
         for s, r in zip(self.sat, vals):
             lo_lim = -_INF if s.lo is None else float(s.lo)
