@@ -181,22 +181,25 @@ states:
   - {{name: x, min: -{w}, max: {w}}}
 inputs:
   - {{name: u, min: -1.0, max: 1.0}}
+parameters: {{k: 2.0}}
 dynamics:
   x: u
 controller:
   type: expression
-  u: "-2*x"
+  u: "{law}"
 """
 
 
+@pytest.mark.parametrize("law", ["-2*x", "-k*x"])
 @pytest.mark.parametrize("w, expect_max", [(0.4, -2.0), (1.0, 0.0)])
-def test_saturation_slope_is_resolved_per_box(w, expect_max):
+def test_saturation_slope_is_resolved_per_box(w, expect_max, law):
     """Df_cl = −2·s with the slope s = sat'(−2x): on |x| ≤ 0.4 the law stays inside ±1, so s = 1
     on every box and μ₂ = −2 is proved (a static s ∈ [0, 1] could only prove 0); on |x| ≤ 1 the
-    loop saturates (Df = 0 for |x| > 0.5) and the bound must cover 0."""
+    loop saturates (Df = 0 for |x| > 0.5) and the bound must cover 0.  A law through a model
+    parameter (k = 2) is resolved the same way."""
     from stlc.certify.delta1 import compute_rates
 
-    t = task_of(SAT_1D.format(w=w), "predicate p = 1 - abs(x) >= 0\ninitial x in [-0.1, 0.1]\n"
+    t = task_of(SAT_1D.format(w=w, law=law), "predicate p = 1 - abs(x) >= 0\ninitial x in [-0.1, 0.1]\n"
                                     "spec = G[0,1] p\n")
     mu = compute_rates(t, Delta1Options(), None)["X"].mu2
     assert mu.value >= expect_max - 1e-9                   # sound: the true maximum is expect_max
