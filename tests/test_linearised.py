@@ -196,7 +196,7 @@ def test_robustness_negative_at_zero_is_not_certified():
 
 def test_convolution_matches_a_plain_double_loop():
     """The Toeplitz-product convolution of the tube (a fast path) against the definition
-    Σ_{m ≤ k} h U_m ĝ_{k−m}, ĝ_j = max(g_j, g_{j−1}), in plain Python; it may only be larger."""
+    Σ_{m ≤ k} h U_m ĝ_{k−m}, ĝ_j = max(g_j, g_{j−1}, g_{j−2}), in plain Python; it may only be larger."""
     task = load_task("predicate p = 1.5 - abs(x) >= 0\ninitial x in [-1, 1]\nspec = G[0,0.3] p\n",
                      model_from_text(DECAY_1D, source="decay1.yaml"))
     ctx = _Context(task, 0.0, 0.3, LinearisedOptions(h=0.01))
@@ -210,7 +210,8 @@ def test_convolution_matches_a_plain_double_loop():
             acc = 0.0
             for m in range(k + 1):
                 for j in range(n):
-                    gh = max(g[k - m, j], g[k - m - 1, j] if k - m >= 1 else 0.0)
+                    gh = max(g[k - m, j], g[k - m - 1, j] if k - m >= 1 else 0.0,
+                             g[k - m - 2, j] if k - m >= 2 else 0.0)
                     acc += ctx.Uh[m, i, j] * gh
             slow[k, i] = acc
     assert np.all(fast >= slow)

@@ -21,8 +21,9 @@ variation of constants,
   ``|e^{As}| ≤ e^{|A|s}`` entrywise (compare the series), so ``U_m = |[e^{At_m}]| · e^{|A|h}``
   with both exponentials enclosed rigorously (:func:`stlc.numerics.interval.expm_enclosure`);
 * ``ρ_m,i = ‖row_i U_m‖₂ ≥ ‖row_i e^{Aτ}‖₂``, so ``|(e^{Aτ} d)_i| ≤ ρ_m,i δ`` (Cauchy–Schwarz);
-* ``ĝ_j = max(g_j on step j, g_j on step j − 1)``: for τ in step m and t in step k the time
-  ``t − τ`` lies in steps ``k − m − 1`` and ``k − m``;
+* ``ĝ_j = max(g on steps j, j − 1, j − 2)``: for τ in step m and t in step k the time
+  ``t − τ`` lies in steps ``k − m − 1`` and ``k − m`` (and, by the rounding of the float grid
+  times, possibly an ulp into step ``k − m − 2``);
 * ``|g(x)| ≤ |f_cl(x*)| + |[Df_cl](B) − A| · β`` on the box ``B = x* ± β`` by the mean value
   theorem along the segment from x* to x (which lies in B), with ``[Df_cl](B)`` an interval
   enclosure of the Jacobian over B.
@@ -182,7 +183,10 @@ class _Context:
         from scipy.linalg import toeplitz
 
         N1 = self.N + 1
-        gh = np.maximum(g, np.concatenate([np.zeros((1, self.n)), g[:-1]], axis=0))
+        z = np.zeros((1, self.n))
+        # steps k−m and k−m−1, and k−m−2 for the ulp by which float grid times t_k − t_{m+1}
+        # may fall below t_{k−m−1}
+        gh = np.maximum.reduce([g, np.concatenate([z, g[:-1]]), np.concatenate([z, z, g[:-2]])[:g.shape[0]]])
         # raise subnormal bounds (one-ulp roundings of exact zeros) to 1e-290: still upper
         # bounds, and subnormal operands make BLAS two orders of magnitude slower
         gh = np.where((gh > 0) & (gh < _TINY), _TINY, gh)
