@@ -215,23 +215,13 @@ def test_segway_beats_todays_choice():
 def test_certify_task_uses_the_optimised_metric_when_asked():
     """`metric="optimised"` reaches the contraction variant: the ellipsoid it proves μ_P on is
     the optimiser's (X₀ ⊆ E ⊆ X), μ_P is proved on it, and an unknown metric is a UsageError."""
+    from test_certify import DECAY_2D, task_of
+
     from stlc.certify import CertifyOptions, certify_task
     from stlc.errors import UsageError
-    from stlc.model.schema import model_from_text
-    from stlc.task import load_task
 
-    model = model_from_text("""
-name: decay2
-description: x' = -x in the plane
-states:
-  - {name: x1, min: -2.0, max: 2.0}
-  - {name: x2, min: -2.0, max: 2.0}
-dynamics:
-  x1: -x1
-  x2: -x2
-""", source="decay2.yaml")
-    task = load_task("predicate p = 1.5 - norm(x1, x2) >= 0\ninitial x1 in [-0.5, 0.5]\n"
-                     "initial x2 in [-0.5, 0.5]\nspec = G[0,2] p\n", model)
+    task = task_of(DECAY_2D, "predicate p = 1.5 - norm(x1, x2) >= 0\ninitial x1 in [-0.5, 0.5]\n"
+                             "initial x2 in [-0.5, 0.5]\nspec = G[0,2] p\n")
     res = certify_task(task, CertifyOptions(metric="optimised"))
     (c,) = res.conjuncts
     rates = c.details["theorem2"]["details"]["rates"]["E"]
