@@ -155,8 +155,8 @@ def test_segway_simulations_stay_in_the_tube(segway, family):
         fam = make_family(family, r.delta, seed=7)
     sim = simulate(K.f_cl, X0, c.b, ctx.h / 4, disturbance=fam, record="full")
     k = np.minimum((sim.times / ctx.h + 1e-9).astype(int), ctx.N)
-    dev = np.abs(sim.states - ctx.xs)                    # (trials, T+1, n)
-    assert np.all(dev <= tb.beta[k][None, :, :])
+    dev = sim.states - ctx.xs                            # (trials, T+1, n)
+    assert np.all(dev <= tb.hi[k][None, :, :]) and np.all(dev >= tb.lo[k][None, :, :])
     h = K.for_pred(c.omega[0].pred).h(sim.states.reshape(-1, X0.shape[1]))
     assert np.all(h >= 0)
 
@@ -216,3 +216,15 @@ def test_convolution_matches_a_plain_double_loop():
             slow[k, i] = acc
     assert np.all(fast >= slow)
     np.testing.assert_allclose(fast, slow, rtol=1e-12)
+
+
+def test_offset_initial_set_uses_the_asymmetric_linear_part():
+    """ẋ = −x + d from x₀ ∈ [0.9, 1] with G[0,2] (x + 0.5 ≥ 0): the worst case is x₀ = 0.9 and
+    d = −δ, x(2) = 0.9e⁻² − δ(1 − e⁻²), so δ* = (0.5 + 0.9e⁻²)/(1 − e⁻²).  A tube symmetric
+    about x* = 0 would start at −1 < −0.5 and prove nothing."""
+    task = load_task("predicate p = x + 0.5 >= 0\ninitial x in [0.9, 1]\nspec = G[0,2] p\n",
+                     model_from_text(DECAY_1D, source="decay1.yaml"))
+    (r,) = _run(task, LinearisedOptions(h=0.005)).values()
+    exact = (0.5 + 0.9 * math.exp(-2)) / (1 - math.exp(-2))
+    assert r.delta is not None
+    assert 0.98 * exact <= r.delta <= exact

@@ -145,7 +145,8 @@ def _with_tube(doc: dict, tube: dict) -> dict:
 def test_linearised_certificate_shows_its_tube():
     t = [0.0, 0.5, 1.0, 1.5]
     tube = {"t": t, "step": 0.5, "centre": {"x": 0.0, "v": 0.0},
-            "half_width": {"x": [0.1, 0.2, 0.3, 0.35], "v": [0.1, 0.15, 0.2, 0.22]},
+            "lower": {"x": [-0.1, -0.2, -0.3, -0.35], "v": [-0.1, -0.15, -0.2, -0.22]},
+            "upper": {"x": [0.1, 0.25, 0.3, 0.4], "v": [0.1, 0.15, 0.2, 0.22]},
             "domain": {"x": [-1.0, 1.0], "v": [-1.0, 1.0]}}
     text = report_html.render_html(_with_tube(load("certified"), tube), source_name="t.json")
     figs = _figures(text)
@@ -154,7 +155,7 @@ def test_linearised_certificate_shows_its_tube():
     assert len(svgs) == 1 and len(list(svgs[0].iter(f"{SVG}path"))) > 10
     assert "Linearised reach tube of conjunct 1" in text
     # a certificate whose tube is malformed gets a note, not a crash
-    bad = _with_tube(load("certified"), {"t": [0.0], "half_width": {"x": "oops"}})
+    bad = _with_tube(load("certified"), {"t": [0.0], "lower": {"x": "oops"}, "upper": {"x": "oops"}})
     text = report_html.render_html(bad, source_name="t.json")
     assert "fig-tube-1" in _figures(text) and "not available" in text
 

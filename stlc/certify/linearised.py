@@ -12,10 +12,14 @@ variation of constants,
 
     x(t) − x* = e^{At}(x₀ − x*) + ∫₀ᵗ e^{Aτ} (g(x(t − τ)) + d(t − τ)) dτ.
 
-**Componentwise bound.**  With ``w₀ = max(|lo − x*|, |hi − x*|)`` over the initial box and
-``|·|`` taken entrywise, for ``t`` in the step ``[t_k, t_{k+1}]`` of a grid ``t_k = k h``:
+**Componentwise bound.**  With ``|·|`` taken entrywise, for ``t`` in the step ``[t_k, t_{k+1}]``
+of a grid ``t_k = k h``:
 
-    |x(t) − x*| ≤ U_k w₀ + δ Σ_{m ≤ k} h ρ_m + Σ_{m ≤ k} h U_m ĝ_{k−m},
+    x(t) − x* ∈ L_k ± r_k,     r_k = δ Σ_{m ≤ k} h ρ_m + Σ_{m ≤ k} h U_m ĝ_{k−m},
+
+* ``L_k ∋ e^{Aτ}(x₀ − x*)`` for every τ in the step and x₀ in X₀'s box: the interval product
+  ``[e^{At_k}] · (I ± (e^{|A|h} − I)) · (X₀ − x*)`` (``e^{Aτ} = e^{At_k} e^{As}`` and
+  ``|e^{As} − I| ≤ e^{|A|h} − I``), asymmetric where X₀ is not centred at x*;
 
 * ``U_m ≥ |e^{Aτ}|`` for every ``τ ∈ [t_m, t_{m+1}]``: ``e^{Aτ} = e^{At_m} e^{A(τ − t_m)}`` and
   ``|e^{As}| ≤ e^{|A|s}`` entrywise (compare the series), so ``U_m = |[e^{At_m}]| · e^{|A|h}``
@@ -24,19 +28,19 @@ variation of constants,
 * ``ĝ_j = max(g on steps j, j − 1, j − 2)``: for τ in step m and t in step k the time
   ``t − τ`` lies in steps ``k − m − 1`` and ``k − m`` (and, by the rounding of the float grid
   times, possibly an ulp into step ``k − m − 2``);
-* ``|g(x)| ≤ |f_cl(x*)| + |[Df_cl](B) − A| · β`` on the box ``B = x* ± β`` by the mean value
-  theorem along the segment from x* to x (which lies in B), with ``[Df_cl](B)`` an interval
-  enclosure of the Jacobian over B.
+* ``|g(x)| ≤ |f_cl(x*)| + |[Df_cl](B) − A| · β`` with ``β ≥ |x − x*|`` on the step's box, by
+  the mean value theorem along the segment from x* to x, where B is the hull of the box and x*
+  (it holds the segment) and ``[Df_cl](B)`` an interval enclosure of the Jacobian over B.
 
-**The tube is proved by a first-exit argument.**  Given half-widths ``β_k`` (a box ``B_k`` per
-step), compute the right-hand side ``β'_k`` with ``g`` bounded on ``B_j``.  If ``β'_k < β_k`` for
-every k, the trajectory never leaves the tube: at the first time t* it would, it lies in
-``x* ± β'_k`` (the bound only uses ``x(s) ∈ B(s)`` for ``s < t*``), strictly inside ``B_k``, and by
-continuity it stays inside a little longer — a contradiction.  β is found by the monotone
-iteration ``β ← max(β, 1.02 β')`` from the linear part.  The tube must also lie in the domain X
+**The tube is proved by a first-exit argument.**  Given radii ``r_k`` (a box
+``B_k = x* + L_k ± r_k`` per step), compute the right-hand side ``r'_k`` with ``g`` bounded on
+``B_j``.  If ``r'_k < r_k`` for every k, the trajectory never leaves the tube: at the first time
+t* it would, it lies in ``x* + L_k ± r'_k`` (the bound only uses ``x(s) ∈ B(s)`` for ``s < t*``),
+strictly inside ``B_k``, and by continuity it stays inside a little longer — a contradiction.
+r is found by the monotone iteration ``r ← max(r, 1.02 r')`` from the disturbance term.  The tube must also lie in the domain X
 (where the model is trusted) and every interval evaluation must be defined on it.
 
-**Robustness.**  Each literal ℓ is bounded below on ``x* ± β'_k`` by interval arithmetic; that
+**Robustness.**  Each literal ℓ is bounded below on ``x* + L_k ± r'_k`` by interval arithmetic; that
 value holds on the whole step ``[t_k, t_{k+1}]``.  A negation-free formula's robustness is
 monotone in its literals, so ρ of these pessimistic signals (window ends on the grid) being
 ≥ 0 proves the conjunct for every disturbance of norm ≤ δ.  The certified δ is the largest
@@ -77,12 +81,20 @@ class LinearisedOptions:
 
 @dataclass
 class Tube:
-    """The result of one tube proof at one δ: half-widths ``beta[k]`` valid on ``[t_k, t_{k+1}]``."""
+    """The result of one tube proof at one δ: ``x(t) − x* ∈ [lo[k], hi[k]]`` on ``[t_k, t_{k+1}]``
+    (``beta = max(|lo|, |hi|)``, the half-widths around x*)."""
 
     ok: bool
-    beta: NDArray | None
+    lo: NDArray | None
+    hi: NDArray | None
     iterations: int
     reason: str = ""
+
+    @property
+    def beta(self) -> NDArray | None:
+        if self.lo is None or self.hi is None:
+            return None
+        return np.maximum(-self.lo, self.hi)
 
 
 @dataclass
@@ -143,18 +155,28 @@ class _Context:
         self.Uh_cols = [np.ascontiguousarray(self.Uh[:, :, j]) for j in range(n)]   # BLAS wants these
         rho = iv._up(np.sqrt(iv._sum_up(iv._up(U * U), 2)))                   # (N+1, n)
         self.cum_rho = _cumsum_up(iv._up(rho * hp))                               # δ-term, (N+1, n)
+        # the linear part e^{Aτ}(x₀ − x*) over step k and x₀ ∈ X₀'s box, as an interval:
+        # e^{Aτ} = e^{At_k} e^{As} with e^{As} ∈ I ± (e^{|A|h'} − I) entrywise
         box = task.initial.box
-        self.w0 = np.maximum(iv._up(np.abs(box.lo - self.xs)), iv._up(np.abs(box.hi - self.xs)))
-        self.init = iv._sum_up(iv._up(U * self.w0[None, None, :]), 2)          # (N+1, n)
+        V = iv.Interval(iv._dn(box.lo - self.xs), iv._up(box.hi - self.xs))
+        Sm = np.maximum(iv._up(S - np.eye(n)), 0.0)                             # ≥ |e^{As} − I|
+        magV = np.maximum(np.abs(V.lo), np.abs(V.hi))
+        spread = iv._sum_up(iv._up(Sm * magV[None, :]), 1)                       # (n,)
+        W = iv.Interval(iv._dn(V.lo - spread), iv._up(V.hi + spread))
+        L = iv.imatmul(E, iv.Interval(np.broadcast_to(W.lo[:, None], (N + 1, n, 1)).copy(),
+                                      np.broadcast_to(W.hi[:, None], (N + 1, n, 1)).copy()))
+        self.lin_lo, self.lin_hi = L.lo[:, :, 0], L.hi[:, :, 0]                 # (N+1, n)
         self.conv_factor = 1.0 + 4.0 * (N + 2) * _U
         self.evaluations = 0
 
     # ------------------------------------------------------------------ pieces
-    def jac_dev(self, beta: NDArray) -> tuple[NDArray, NDArray]:
-        """``max |[Df_cl](x* ± β_k) − A|`` entrywise per step (rounded up) and the ok flags."""
-        lo, hi = self._boxes(beta)
+    def jac_dev(self, off_lo: NDArray, off_hi: NDArray) -> tuple[NDArray, NDArray]:
+        """``max |[Df_cl](B_k) − A|`` entrywise per step (rounded up) and the ok flags, on the box
+        B_k = x* + [min(off_lo, 0), max(off_hi, 0)]: it holds the segment from x* to every point
+        of the tube's box, which the mean value theorem needs."""
+        lo, hi = self._boxes(np.minimum(off_lo, 0.0), np.maximum(off_hi, 0.0))
         env: dict[str, Any] = {nm: (lo[:, i], hi[:, i]) for i, nm in enumerate(self.names)}
-        M = beta.shape[0]
+        M = off_lo.shape[0]
         env.update({k: (np.full(M, a), np.full(M, b)) for k, (a, b) in self.extra.items()})
         env.update(self.extra.ranges(env, M))
         res = self.jprog.evaluate(env)
@@ -168,11 +190,11 @@ class _Context:
         self.evaluations += 1
         return D, ok & np.all(np.isfinite(D), axis=(1, 2))
 
-    def _boxes(self, beta: NDArray) -> tuple[NDArray, NDArray]:
-        return iv._dn(self.xs - beta), iv._up(self.xs + beta)
+    def _boxes(self, off_lo: NDArray, off_hi: NDArray) -> tuple[NDArray, NDArray]:
+        return iv._dn(self.xs + off_lo), iv._up(self.xs + off_hi)
 
-    def in_domain(self, beta: NDArray) -> NDArray:
-        lo, hi = self._boxes(beta)
+    def in_domain(self, off_lo: NDArray, off_hi: NDArray) -> NDArray:
+        lo, hi = self._boxes(off_lo, off_hi)
         return np.all((lo >= self.domain.lo) & (hi <= self.domain.hi), axis=1)
 
     def convolve(self, g: NDArray) -> NDArray:
@@ -198,39 +220,43 @@ class _Context:
             out = iv._up(out + iv._up(c * self.conv_factor))
         return out
 
-    def literal_lower(self, lit_h: ir.Expr, beta: NDArray) -> NDArray:
-        """A lower bound of the literal on each step's box (−∞ where not defined)."""
+    def literal_lower(self, lit_h: ir.Expr, tube: Tube) -> NDArray:
+        """A lower bound of the literal on each step's box of the tube (−∞ where not defined)."""
         prog = self.lit_progs.get(lit_h)
         if prog is None:
             prog = self.lit_progs[lit_h] = iv.compile_interval(lit_h)
-        lo, hi = self._boxes(beta)
+        lo, hi = self._boxes(tube.lo, tube.hi)
         env: dict[str, Any] = {nm: (lo[:, i], hi[:, i]) for i, nm in enumerate(self.names)}
-        M = beta.shape[0]
+        M = lo.shape[0]
         env.update({k: (np.full(M, a), np.full(M, b)) for k, (a, b) in self.extra.items()})
         r = prog.evaluate(env)[0]
         return np.where(r.ok & ~np.isnan(r.lo), r.lo, -np.inf)
 
     # ------------------------------------------------------------------ the proof
     def tube(self, delta: float) -> Tube:
-        base = iv._up(self.init + iv._up(self.cum_rho * delta))
-        beta = iv._up(base * self.opts.inflate + 1e-12)
+        """Prove the tube at δ: the linear part [lin_lo, lin_hi] plus a symmetric part ±r with
+        r = δ Σ h ρ + Σ h U ĝ (module docstring), by the monotone iteration on r."""
+        base = iv._up(self.cum_rho * delta)
+        r = iv._up(base * self.opts.inflate + 1e-12)
         for it in range(1, self.opts.max_iter + 1):
-            inside = self.in_domain(beta)
+            off_lo, off_hi = iv._dn(self.lin_lo - r), iv._up(self.lin_hi + r)
+            inside = self.in_domain(off_lo, off_hi)
             if not np.all(inside):
                 k = int(np.argmin(inside))
-                return Tube(False, None, it, f"the tube leaves the domain X at t = {self.times[k]:.3g}")
-            D, ok = self.jac_dev(beta)
+                return Tube(False, None, None, it, f"the tube leaves the domain X at t = {self.times[k]:.3g}")
+            D, ok = self.jac_dev(off_lo, off_hi)
             if not np.all(ok):
                 k = int(np.argmin(ok))
-                return Tube(False, None, it, f"Df_cl is not defined on the tube at t = {self.times[k]:.3g}")
+                return Tube(False, None, None, it, f"Df_cl is not defined on the tube at t = {self.times[k]:.3g}")
+            beta = np.maximum(np.maximum(-off_lo, off_hi), 0.0)       # ≥ |x − x*| on the box
             g = iv._up(self.f_star[None, :] + iv._sum_up(iv._up(D * beta[:, None, :]), 2))
             new = iv._up(base + self.convolve(g))
             if not np.all(np.isfinite(new)):
-                return Tube(False, None, it, "the remainder bound is not finite")
-            if np.all(new < beta):
-                return Tube(True, new, it)
-            beta = np.maximum(beta, iv._up(new * self.opts.inflate))
-        return Tube(False, None, self.opts.max_iter,
+                return Tube(False, None, None, it, "the remainder bound is not finite")
+            if np.all(new < r):
+                return Tube(True, iv._dn(self.lin_lo - new), iv._up(self.lin_hi + new), it)
+            r = np.maximum(r, iv._up(new * self.opts.inflate))
+        return Tube(False, None, None, self.opts.max_iter,
                     f"the tube iteration did not close in {self.opts.max_iter} steps")
 
 
@@ -265,7 +291,7 @@ def certify_linearised(task, formula: ir.Formula, preds, a: float, b: float,
         tb = ctx.tube(delta)
         if not tb.ok:
             return False, -math.inf, tb
-        sig = {p: ctx.literal_lower(lit.h, tb.beta)[None, :] for p, lit in preds}
+        sig = {p: ctx.literal_lower(lit.h, tb)[None, :] for p, lit in preds}
         rho = float(rho_at_zero(formula, ctx.times, sig)[0])
         return rho >= 0, rho, tb
 
@@ -309,21 +335,28 @@ def certify_linearised(task, formula: ir.Formula, preds, a: float, b: float,
         "time_s": time.perf_counter() - t0})
     if lo <= 0.0:
         return LinearisedResult(None, f"no δ > 0 verified ({fail_note} at δ = {hi:.3g})", detail)
-    detail["tube"] = tube_summary(ctx, beta)
+    detail["tube"] = tube_summary(ctx, good_tb)
     return LinearisedResult(lo, "", detail)
 
 
-def tube_summary(ctx: _Context, beta: NDArray, points: int = 200) -> dict:
+def tube_summary(ctx: _Context, tube: Tube, points: int = 200) -> dict:
     """The proved tube at the certified δ for the report, at most ``points`` samples: each is
-    the largest half-width over a run of consecutive steps, so the band drawn still contains
-    every trajectory (it is the tube of a coarser time grid)."""
-    N1 = beta.shape[0]
+    the hull of the boxes of a run of consecutive steps, so the band drawn still contains every
+    trajectory (it is the tube of a coarser time grid)."""
+    lo = ctx.xs + tube.lo
+    hi = ctx.xs + tube.hi
+    N1 = lo.shape[0]
     g = max(1, math.ceil(N1 / points))
     m = math.ceil(N1 / g)
-    pad = np.concatenate([beta, np.repeat(beta[-1:], m * g - N1, axis=0)], axis=0)
-    hw = pad.reshape(m, g, -1).max(axis=1)
+
+    def grouped(a: NDArray, red) -> NDArray:
+        pad = np.concatenate([a, np.repeat(a[-1:], m * g - N1, axis=0)], axis=0)
+        return red(pad.reshape(m, g, -1), axis=1)
+
+    glo, ghi = grouped(lo, np.min), grouped(hi, np.max)
     t = ctx.times[::g][:m]
     return {"t": [float(v) for v in t], "step": float(ctx.h * g),
             "centre": {nm: float(v) for nm, v in zip(ctx.names, ctx.xs)},
-            "half_width": {nm: [float(v) for v in hw[:, i]] for i, nm in enumerate(ctx.names)},
+            "lower": {nm: [float(v) for v in glo[:, i]] for i, nm in enumerate(ctx.names)},
+            "upper": {nm: [float(v) for v in ghi[:, i]] for i, nm in enumerate(ctx.names)},
             "domain": {nm: [float(a), float(b)] for nm, a, b in zip(ctx.names, ctx.domain.lo, ctx.domain.hi)}}

@@ -260,9 +260,9 @@ def robustness_map_plot(data: Mapping, ax=None):
 
 
 def tube_plot(data: Mapping, ax=None):
-    """The linearised reach tube proved at the certified δ: per state the band x* ± β(t) that
-    contains every disturbed trajectory from X₀, and the domain's bounds (dashed)."""
-    names = list(_map_keys(data.get("half_width")))
+    """The linearised reach tube proved at the certified δ: per state the band [lower, upper](t)
+    that contains every disturbed trajectory from X₀, and the domain's bounds (dashed)."""
+    names = list(_map_keys(data.get("upper")))
     n = max(1, len(names))
     ncols = 2 if n > 1 else 1
     nrows = math.ceil(n / ncols)
@@ -272,12 +272,15 @@ def tube_plot(data: Mapping, ax=None):
     step = float(data.get("step") or 0.0)
     for k, nm in enumerate(names):
         a = flat[k]
-        c = float(_map_get(data.get("centre"), nm, 0.0))
-        hw = _arr(data["half_width"][nm])
+        lo = _arr(data["lower"][nm])
+        hi = _arr(data["upper"][nm])
+        c = _map_get(data.get("centre"), nm, None)
         # each sample holds on [t_k, t_k + step]: draw it as steps
         tt = np.repeat(np.append(t, t[-1] + step), 2)[1:-1] if t.size else t
-        hh = np.repeat(hw, 2)
-        a.fill_between(tt, c - hh, c + hh, color="#4c72b0", alpha=0.35, linewidth=0, label="tube")
+        a.fill_between(tt, np.repeat(lo, 2), np.repeat(hi, 2), color="#4c72b0", alpha=0.35,
+                       linewidth=0, label="tube")
+        if c is not None:
+            a.axhline(float(c), color="#4c72b0", linewidth=0.8, linestyle=":")
         dom = data.get("domain", {}).get(nm) if isinstance(data.get("domain"), Mapping) else None
         if dom:
             for v in dom:
@@ -295,7 +298,7 @@ def _map_keys(m: Any) -> list:
     return list(m.keys()) if isinstance(m, Mapping) else []
 
 
-def _map_get(m: Any, k: str, default: float) -> float:
+def _map_get(m: Any, k: str, default: Any) -> Any:
     return m.get(k, default) if isinstance(m, Mapping) else default
 
 

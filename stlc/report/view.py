@@ -767,10 +767,10 @@ def figure_requests(doc: Mapping) -> list[dict]:
             _map(_map(_map(det.get("theorem2")).get("details")).get("linearised")).get("tube"))
         figs.append(_fig(
             f"tube-{i}", f"Linearised reach tube of conjunct {i}: {c.get('formula')}",
-            "The box tube x* ± β(t) proved at the certified δ (linearisation at the equilibrium with an "
-            "interval remainder): every trajectory from X₀ under every disturbance with ‖d‖ ≤ δ stays in "
-            "the band; dashed lines are the domain's bounds.",
-            "tube_plot", tube, "" if tube.get("half_width") else "not available: the certificate records no tube"))
+            "The box tube proved at the certified δ (linearisation at the equilibrium x*, dotted, with "
+            "an interval remainder): every trajectory from X₀ under every disturbance with ‖d‖ ≤ δ "
+            "stays in the band; dashed lines are the domain's bounds.",
+            "tube_plot", tube, "" if tube.get("upper") else "not available: the certificate records no tube"))
     fals = doc.get("falsification")
     ce = _map(fals).get("counterexample") if isinstance(fals, Mapping) else None
     figs.append(_fig(
