@@ -16,7 +16,6 @@ Verdict:
 
 from __future__ import annotations
 
-import os
 import platform
 import sys
 import time
@@ -24,7 +23,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Callable
 
 from .errors import UsageError
-from .results import Certificate, ConjunctResult
+from .results import Certificate
 
 
 @dataclass

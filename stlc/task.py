@@ -77,28 +77,30 @@ class Task:
         return self.domain.names
 
 
+def _narrow(names, lo: NDArray, hi: NDArray, lines, source, what: str, outer: str, hint: str):
+    """Copies of ``lo, hi`` with each ``(name, (a, b))`` of ``lines`` applied; an interval that
+    leaves ``[lo, hi]`` is a :class:`SpecError` naming ``what`` and ``outer``."""
+    lo, hi = lo.copy(), hi.copy()
+    for name, (a, b) in lines:
+        i = names.index(name)
+        if a < lo[i] or b > hi[i]:
+            raise SpecError(f"{what} {name} in [{a:g}, {b:g}] is not inside {outer} "
+                            f"[{lo[i]:g}, {hi[i]:g}]", where=source, hint=hint)
+        lo[i], hi[i] = a, b
+    return lo, hi
+
+
 def build_sets(spec: ir.Spec, model, kernels) -> tuple[Box, InitialSet]:
     from .spec import print_expr
 
     names = tuple(model.state_names)
     lo = np.array([float(s.lo) for s in model.states])
     hi = np.array([float(s.hi) for s in model.states])
-    for name, (a, b) in spec.domain:
-        i = names.index(name)
-        if a < lo[i] or b > hi[i]:
-            raise SpecError(f"domain {name} in [{a:g}, {b:g}] is not inside the model's box "
-                            f"[{lo[i]:g}, {hi[i]:g}]", where=spec.source,
-                            hint="a `domain` line may only narrow the model's state box")
-        lo[i], hi[i] = a, b
+    lo, hi = _narrow(names, lo, hi, spec.domain, spec.source, "domain", "the model's box",
+                     "a `domain` line may only narrow the model's state box")
     domain = Box(names, lo, hi)
-    ilo, ihi = lo.copy(), hi.copy()
-    for name, (a, b) in spec.initial_box:
-        i = names.index(name)
-        if a < lo[i] or b > hi[i]:
-            raise SpecError(f"initial {name} in [{a:g}, {b:g}] is not inside the domain "
-                            f"[{lo[i]:g}, {hi[i]:g}]", where=spec.source,
-                            hint="the initial set must lie in the domain X")
-        ilo[i], ihi[i] = a, b
+    ilo, ihi = _narrow(names, lo, hi, spec.initial_box, spec.source, "initial", "the domain",
+                       "the initial set must lie in the domain X")
     cons = tuple(k.g for k in kernels.initial)
     strict = tuple(k.constraint.strict for k in kernels.initial)
     texts = tuple(f"{print_expr(k.constraint.expr)} {'>' if k.constraint.strict else '>='} 0"

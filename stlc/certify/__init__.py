@@ -18,7 +18,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ..results import Assumption, ConjunctResult
-from ..spec.fragments import DELTA0, DELTA1, MONITOR_ONLY, classify
+from ..spec.fragments import DELTA0, MONITOR_ONLY, classify
 from . import delta0 as _delta0
 from . import delta1 as _delta1
 from .delta0 import Delta0Options, certify_delta0

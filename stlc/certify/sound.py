@@ -219,10 +219,9 @@ def min_quotient(grad: Sequence[ir.Expr], h: ir.Expr, f: Sequence[ir.Expr], gamm
         vals, inside = evaluate(boxes)
         G, H, D = vals[:3]
         if centred:
-            names = list(boxes)
             k = inside.shape[0]
             env_c: dict[str, object] = _extra_env(extra, k)
-            mids, rads = {}, {}
+            mids = {}
             for nm, b in boxes.items():
                 c = np.clip(0.5 * b.lo + 0.5 * b.hi, b.lo, b.hi)
                 mids[nm] = c

@@ -66,7 +66,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Mapping, NamedTuple, Sequence, Union
+from typing import Callable, Mapping, NamedTuple, Sequence, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -1015,7 +1015,6 @@ def bound_max_fn(fn: IntervalFn, box: Mapping[str, tuple[float, float]], *, tol:
     if max_boxes < 1:
         raise UsageError(f"max_boxes must be >= 1, got {max_boxes}")
     names, root_lo, root_hi = _read_root_box(box)
-    d = len(names)
     scale = root_hi - root_lo
     scale = np.where(scale > 0, scale, 1.0)
 

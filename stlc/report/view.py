@@ -582,7 +582,7 @@ def falsification_line(fals: Mapping, *, plain: bool = False) -> str:
         return (f"smallest violating ‖d‖ found = {num(d, plain=plain)}, robustness "
                 f"{num(ce.get('robustness'), plain=plain)}{how}")
     cap = fals.get("cap")
-    return (f"no violating disturbance found" + (f" with ‖d‖ ≤ {num(cap, plain=plain)}" if is_number(cap) else "")
+    return ("no violating disturbance found" + (f" with ‖d‖ ≤ {num(cap, plain=plain)}" if is_number(cap) else "")
             + how)
 
 

@@ -44,7 +44,7 @@ import numpy as np
 import sympy
 from sympy.printing.numpy import NumPyPrinter
 
-from ..errors import InternalError, ModelError, SpecError, UsageError, did_you_mean
+from ..errors import InternalError, SpecError, did_you_mean
 from ..spec import ir
 from .expr import NotRepresentable, from_sympy, make_symbols, number, to_sympy
 

@@ -313,7 +313,6 @@ def _representatives(task, scorer, fam, X0, rho, blew, sv, H, dt, sim, keep, dom
     """Re-simulate the worst, a nominal and a few typical trials alone, fully recorded."""
     if keep <= 0:
         return []
-    trials = rho.size
     order_key = np.where(np.isfinite(rho), rho, -np.inf)  # blown-up trials are the worst
     worst = int(np.argmin(order_key))
     picks: list[tuple[str, int | None]] = [("worst", worst)]
