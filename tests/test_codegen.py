@@ -323,7 +323,7 @@ def test_source_is_kept_hashed_and_in_linecache():
     g = k.f_cl.__globals__
     assert g["numpy"] is np
     assert {key for key in g if not callable(g[key]) or key == "numpy"} <= {
-        "numpy", "__builtins__", "__name__", "__doc__", "STATES", "MODEL", "PREDICATES"}
+        "numpy", "__builtins__", "__name__", "__doc__", "STATES", "PREDICATES"}
     # deterministic: the same inputs give the same text
     assert compile_kernels(m, parse_spec(SEGWAY_SPEC, m.signature())).sha256 == k.sha256
     with pytest.raises(ValueError, match="shape"):
@@ -346,8 +346,9 @@ def test_standalone_module_via_cli(tmp_path, capsys):
     assert main(["compile", str(spec_file), "-o", str(out)]) == 0
     text = out.read_text()
     head = text.split('"""')[1]
-    # the header names the spec by file name only, so the kernel hash is the same in any checkout
-    assert "stlc version: " in head and "spec:  task.stl" in head and "segway" in head
+    # no user text in the source: neither the spec's file name nor the model's name, so the
+    # kernel (and its hash) is the same for the same model and predicates wherever they live
+    assert "stlc version: " in head and "task.stl" not in text and "segway" not in text
     assert str(tmp_path) not in text
     mod = _import(out)
     m = load_model("segway")
@@ -360,6 +361,7 @@ def test_standalone_module_via_cli(tmp_path, capsys):
         np.testing.assert_array_equal(getattr(mod, f"grad_h_{p}")(X), k.predicate(p).grad_h(X))
         np.testing.assert_array_equal(getattr(mod, f"alpha_{p}")(X[:, 0]), k.predicate(p).alpha(X[:, 0]))
     assert mod.STATES == ("x", "v", "theta", "dtheta")
+    assert mod.PREDICATES == ("mu1", "mu2", "p1", "p2")
     # only numpy is imported by the module
     imports = [ln for ln in text.splitlines() if ln.startswith(("import ", "from "))]
     assert imports == ["import numpy"]

@@ -25,18 +25,26 @@ H(a-b)·da + H(b-a)·db with H(0) = 1/2 (the average at a tie); the gradient of 
 
 **Generated code.**  Everything is emitted as one Python module (``Kernels.source``) that needs
 only numpy.  It is compiled with :func:`compile` and executed in a fresh namespace that holds
-only ``numpy`` — this is text produced by our own printer from IR that our grammar parsed, never
-user text — and registered in :mod:`linecache`, so tracebacks and ``inspect.getsource`` show
+only ``numpy``, and registered in :mod:`linecache`, so tracebacks and ``inspect.getsource`` show
 it.  ``stlc compile`` writes the same text to a file.
+
+**No user text in the source.**  The module is built from our printer's output of IR that our
+grammar parsed, and from names that pass :func:`safe_identifier` (ASCII letters, digits and
+``_``, checked here, not trusted from the loader).  Model names, descriptions, origins, file
+names and any other user text never enter it: they travel beside the module as data
+(:class:`Kernels` fields).  The only literal text is ``STATES`` and ``PREDICATES``, written with
+``repr()`` of tuples of plain ``str`` built from safe identifiers.  Docstrings name predicates
+by their index into ``PREDICATES`` — a ``repr()`` inside a triple-quoted docstring would not
+be safe.  ``tests/test_security.py`` runs every known injection vector through ``check``,
+``compile``, ``certify`` and worker processes.
 """
 
 from __future__ import annotations
 
-import os
-
 import hashlib
 import keyword
 import linecache
+import re
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Sequence
 
@@ -156,7 +164,13 @@ class _Printer(NumPyPrinter):
         self._names = names
 
     def _print_Symbol(self, expr):
-        return self._names.get(expr, expr.name)
+        name = self._names.get(expr)
+        if name is not None:
+            return name
+        if _CSE_NAME.fullmatch(expr.name):   # our CSE temporaries
+            return expr.name
+        # every other symbol must have been given a safe local name: never print a user's name
+        raise InternalError("a symbol without a local name reached the code printer")
 
     def _print_Float(self, expr):
         return repr(float(expr))
@@ -201,16 +215,29 @@ class _Printer(NumPyPrinter):
         return f"numpy.abs({self._print(expr.args[0])})"
 
 
-_RESERVED = {"numpy", "X", "out", "h", "N", "ValueError", "None", "True", "False"}
+_RESERVED = {"numpy", "X", "out", "h", "N", "ValueError", "None", "True", "False", "STATES",
+             "PREDICATES"}
+_CSE_NAME = re.compile(r"_t[0-9]+")
+_SAFE_IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
+
+
+def safe_identifier(name: object) -> bool:
+    """True for a name that may appear in generated source as an identifier: a plain ``str`` of
+    ASCII letters, digits and ``_`` (starting with a letter, at most 64 characters), not a Python
+    keyword and not one of the module's own names.  Non-ASCII identifiers are refused too:
+    Python NFKC-normalises them, so two different names could become one variable."""
+    return (type(name) is str and _SAFE_IDENT.fullmatch(name) is not None
+            and not keyword.iskeyword(name) and name not in _RESERVED)
 
 
 def _local_names(names: Sequence[str], prefix: str) -> list[str]:
     """Python-safe local variable names: the name itself when safe, else ``_<prefix><i>``."""
-    out = []
-    for i, n in enumerate(names):
-        ok = n.isidentifier() and not n.startswith("_") and not keyword.iskeyword(n) and n not in _RESERVED
-        out.append(n if ok else f"_{prefix}{i}")
-    return out
+    return [n if safe_identifier(n) else f"_{prefix}{i}" for i, n in enumerate(names)]
+
+
+def _plain(name: object) -> str:
+    """An exact ``str`` copy (a ``str`` subclass could override ``__repr__``)."""
+    return str.__str__(str(name))
 
 
 # --------------------------------------------------------------------------- closed loop
@@ -341,8 +368,8 @@ class _Emitter:
             lines.append(f"    {u} = numpy.clip({r}, {_bound(lo, '-numpy.inf')}, {_bound(hi, 'numpy.inf')})")
             if with_slope and cl.slope[i] in used:
                 cond = " & ".join(c for c in (
-                    f"({r} >= {lo!r})" if lo is not None else "",
-                    f"({r} <= {hi!r})" if hi is not None else "") if c)
+                    f"({r} >= {float(lo)!r})" if lo is not None else "",
+                    f"({r} <= {float(hi)!r})" if hi is not None else "") if c)
                 lines.append(f"    _d{i} = ({cond}).astype(numpy.float64)  # unsaturated branch, kinks included")
         return lines
 
@@ -454,9 +481,16 @@ def _stlc_version() -> str:
         return "unknown"
 
 
-def _ident(name: str) -> str:
-    return name if name.isidentifier() and not keyword.iskeyword(name) else "".join(
-        c if c.isalnum() or c == "_" else "_" for c in name)
+def _function_ids(names: Sequence[str]) -> list[str]:
+    """The suffix of each predicate's functions (``h_<id>``): the name when it is a safe
+    identifier, else its index, made unique."""
+    out: list[str] = []
+    for i, n in enumerate(names):
+        fid = n if safe_identifier(n) else str(i)
+        while fid in out:
+            fid = f"{fid}_{i}"
+        out.append(fid)
+    return out
 
 
 def compile_kernels(model, spec: ir.Spec | None = None) -> Kernels:
@@ -525,7 +559,9 @@ def compile_kernels(model, spec: ir.Spec | None = None) -> Kernels:
 
     # predicates
     pred_meta = []
-    for pname, pred, generated in _spec_predicates(spec):
+    spec_preds = _spec_predicates(spec)
+    fids = _function_ids([pn for pn, _, _ in spec_preds])
+    for k_pred, ((pname, pred, generated), fid) in enumerate(zip(spec_preds, fids)):
         what = f"predicate '{pname}'"
         _check_names(pred.expr, allowed, what, spec_src)
         h_s = to_sympy(pred.expr, ns, values)
@@ -541,16 +577,16 @@ def compile_kernels(model, spec: ir.Spec | None = None) -> Kernels:
             _check_names(a, ["h"] + [p for p, _ in model.parameters], f"alpha for '{pname}'", spec_src)
             a_ir = a
         a_s = to_sympy(a_ir, {"h": em.h_sym}, values)
-        fid = _ident(pname)
+        ref = f"PREDICATES[{k_pred}]"
         chunks.append(em.function(
-            f"h_{fid}", f"Predicate {pname}: h(X) (N,); the predicate holds where h >= 0.",
+            f"h_{fid}", f"Predicate {ref}: h(X) (N,); the predicate holds where h >= 0.",
             [("out[:]", h_s)], "numpy.empty(X.shape[0])"))
         g_out = [(f"out[:, {j}]", g) for j, g in enumerate(grad) if g != 0]
         chunks.append(em.function(
             f"grad_h_{fid}", f"Gradient of h_{fid}: (N, {n}) -> (N, {n}).", g_out,
             f"numpy.zeros((X.shape[0], {n}))", with_slope=True))
         chunks.append(em.function(
-            f"alpha_{fid}", f"Class-K function alpha(h) for {pname}" + (
+            f"alpha_{fid}", f"Class-K function alpha(h) for {ref}" + (
                 " (the linear default; the spec asked for 'auto')" if auto else
                 " (the default alpha(h) = h)" if a is None else "") + ".",
             [("out[...]", a_s)], "numpy.empty(h.shape)", arg="h"))
@@ -576,13 +612,12 @@ def compile_kernels(model, spec: ir.Spec | None = None) -> Kernels:
                 [("out[:]", g_s)], "numpy.empty(X.shape[0])"))
             init_meta.append((f"initial_{k}", c))
 
-    version = _stlc_version()
-    # the file name only: the generated source (and its hash) must not depend on where the
-    # checkout lives, so the same spec and model give the same kernel everywhere
-    header = _header(model, os.path.basename(spec_src), version, pred_meta, init_meta, cl is not None)
+    # no user text in the header (module docstring): the same model and predicates give the
+    # same source, whatever the model, spec or file is called and wherever it lives
+    header = _header(model, _stlc_version(), pred_meta, init_meta, cl is not None, em.state_locals)
     source = header + "\n\n" + "\n\n".join(chunks)
     digest = hashlib.sha256(source.encode("utf-8")).hexdigest()
-    filename = f"<stlc-kernels {model.name} {digest[:12]}>"
+    filename = f"<stlc-kernels {digest[:12]}>"
     namespace = _compile(source, filename)
 
     if cl is not None:
@@ -615,14 +650,16 @@ def compile_kernels(model, spec: ir.Spec | None = None) -> Kernels:
     )
 
 
-def _header(model, spec_src, version, preds, inits, symbolic) -> str:
+def _header(model, version, preds, inits, symbolic, state_locals) -> str:
+    """The module docstring and data.  Only our own text, safe identifiers and ``repr()`` of
+    plain strings (``STATES``, ``PREDICATES``) appear here; see the module docstring."""
+    if not _SAFE_VERSION.fullmatch(version):
+        version = "unknown"
     lines = [
-        '"""Kernels generated by stlc — numpy only; do not edit (regenerate with `stlc compile`).',
+        '"""Kernels generated by stlc; numpy only; do not edit (regenerate with `stlc compile`).',
         "",
         f"stlc version: {version}",
-        f"spec:  {spec_src}",
-        f"model: {model.name} ({model.origin})",
-        f"states, the columns of X in order: {', '.join(model.state_names)}",
+        "The columns of X are the states, in the order of STATES.",
         "",
         "Every function takes a batch X of shape (N, n) (alpha_* take h of any shape).",
     ]
@@ -635,18 +672,21 @@ def _header(model, spec_src, version, preds, inits, symbolic) -> str:
             ]
     else:
         lines += ["f_cl and its Jacobian come from the Python model and are not in this file."]
-    for pn, _, gen, fid, *_ in preds:
-        lines.append(f"  predicate {pn}{' (inline)' if gen else ''}: h_{fid}(X), grad_h_{fid}(X), alpha_{fid}(h)")
+    for i, (_, _, gen, fid, *_rest) in enumerate(preds):
+        lines.append(f"  predicate PREDICATES[{i}]{' (inline)' if gen else ''}: "
+                     f"h_{fid}(X), grad_h_{fid}(X), alpha_{fid}(h)")
     for nm, _ in inits:
         lines.append(f"  initial constraint: {nm}(X)")
     lines.append('"""')
     lines.append("")
     lines.append("import numpy")
     lines.append("")
-    lines.append(f"STATES = {tuple(model.state_names)!r}")
-    lines.append(f"MODEL = {model.name!r}")
-    lines.append(f"PREDICATES = {tuple(p[0] for p in preds)!r}")
+    lines.append(f"STATES = {tuple(_plain(s) for s in model.state_names)!r}")
+    lines.append(f"PREDICATES = {tuple(_plain(p[0]) for p in preds)!r}")
     return "\n".join(lines)
+
+
+_SAFE_VERSION = re.compile(r"[0-9A-Za-z.+_-]{1,40}")
 
 
 def _compile(source: str, filename: str) -> dict[str, Any]:

@@ -1,0 +1,160 @@
+"""Regressions of the security review (issue "Security and robustness"), one test per defect.
+
+D1: user text must never run as code.  The kernel module is generated and ``exec``-ed; before the
+fix its docstring held the model's ``name:``, the ``--model`` path and the spec's file name as
+they were, so a ``\"\"\"`` closed the docstring and what followed ran.  Every vector below is
+run through ``check``, ``certify``, ``compile`` and worker processes, and must create no file.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stlc.cli import main
+from stlc.symbolic import compile_kernels
+
+MARK = "PWNED"
+# the payload closes a docstring, a string of either quote and a comment, then creates MARK
+PAYLOAD = f'x"""+str(__import__("os").system("touch {MARK}"))+"""\'\'\'+open("{MARK}","w").close()#'
+
+MODEL_TMPL = """\
+name: {name}
+description: {name}
+source: {name}
+states:
+  - {{name: x, min: -2, max: 2}}
+dynamics:
+  x: -x
+"""
+
+
+def _yaml_str(s: str) -> str:
+    """A double-quoted YAML scalar holding ``s`` exactly."""
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+@pytest.fixture
+def hostile(tmp_path, monkeypatch):
+    """A folder holding a hostile model file and spec files with hostile names; cwd is there."""
+    monkeypatch.chdir(tmp_path)
+    model = tmp_path / "m.yaml"
+    model.write_text(MODEL_TMPL.format(name=_yaml_str(PAYLOAD)))
+    body = "predicate p = 1 - x >= 0\ninitial x in [-0.5, 0.5]\nspec = G[0,1] p\n"
+    specs = [tmp_path / "plain.stl"]
+    specs[0].write_text(body)
+    try:
+        evil = tmp_path / (PAYLOAD.replace("/", "_") + ".stl")
+        evil.write_text(body)
+        specs.append(evil)
+    except OSError:  # a file system that refuses the name has nothing to attack
+        pass
+    return tmp_path, model, specs
+
+
+def _no_mark(folder: Path) -> None:
+    assert not (folder / MARK).exists(), "user text was executed"
+    assert not list(folder.rglob(MARK))
+
+
+def test_D1_kernel_source_holds_no_user_text(hostile):
+    from stlc.model import load_model
+    from stlc.spec import parse_spec
+
+    folder, model_path, specs = hostile
+    m = load_model(str(model_path))
+    assert m.name == PAYLOAD
+    for spec in specs:
+        k = compile_kernels(m, parse_spec(spec, m.signature()))
+        assert PAYLOAD not in k.source and '"""+' not in k.source
+        assert spec.name not in k.source and str(model_path) not in k.source
+        # the only user names in the source are identifiers and repr() of plain strings
+        for line in k.source.splitlines():
+            assert MARK not in line
+    _no_mark(folder)
+
+
+@pytest.mark.parametrize("command", ["check", "certify", "compile", "simulate", "falsify", "parse"])
+def test_D1_no_code_runs_from_names(hostile, command, capsys):
+    folder, model_path, specs = hostile
+    for spec in specs:
+        args = [command, str(spec), "--model", str(model_path)]
+        if command == "check":
+            args += ["--trials", "16", "--falsify-budget", "1", "--json", str(folder / "c.json")]
+        elif command == "certify":
+            args += ["--json", str(folder / "c.json")]
+        elif command == "compile":
+            args += ["-o", str(folder / "k.py")]
+        elif command == "simulate":
+            args += ["--delta", "0.1", "--trials", "16"]
+        elif command == "falsify":
+            args += ["--falsify-budget", "1"]
+        rc = main(args)
+        capsys.readouterr()
+        assert rc in (0, 1), f"{command} {spec.name}: exit {rc}"
+        _no_mark(folder)
+    if command == "compile":
+        text = (folder / "k.py").read_text()
+        assert PAYLOAD not in text
+
+
+def test_D1_no_code_runs_in_workers(hostile, capsys):
+    folder, model_path, specs = hostile
+    for spec in specs:
+        rc = main(["simulate", str(spec), "--model", str(model_path), "--delta", "0.1", "--trials", "64",
+                   "--workers", "2"])
+        capsys.readouterr()
+        assert rc in (0, 1)
+        _no_mark(folder)
+
+
+def test_D1_model_line_resolving_to_a_local_file(hostile, capsys):
+    """``pytest --stlc`` on a repository: a spec's ``model`` line may name a file in the folder."""
+    folder, model_path, _ = hostile
+    spec = folder / "local.stl"
+    spec.write_text("model m.yaml\npredicate p = 1 - x >= 0\nspec = G[0,1] p\n")
+    rc = main(["check", str(spec), "--trials", "8", "--no-falsify"])
+    capsys.readouterr()
+    assert rc in (0, 1, 2)
+    _no_mark(folder)
+
+
+@settings(max_examples=60, deadline=None)
+@given(name=st.text(st.characters(blacklist_categories=("Cc", "Cs")), min_size=1, max_size=40)
+       .filter(lambda t: t.strip() and "\ufeff" not in t))
+def test_D1_no_model_name_reaches_the_source(name):
+    """Whatever the model is called, the generated module is the same text."""
+    from stlc.model import model_from_text
+
+    m = model_from_text(MODEL_TMPL.format(name=_yaml_str(name)))
+    ref = model_from_text(MODEL_TMPL.format(name="reference"))
+    assert compile_kernels(m, None).source == compile_kernels(ref, None).source
+
+
+def test_D1_unicode_state_names_cannot_collide():
+    """Python NFKC-normalises identifiers: the ligature 'ﬁ' and 'fi' would be one variable."""
+    import numpy as np
+
+    from stlc.model.registry import python_model
+
+    class M:
+        states = ["ﬁ", "fi"]
+        bounds = [(-1, 1), (-1, 1)]
+
+        @staticmethod
+        def f_cl(X):
+            return np.stack([-X[:, 0], -2 * X[:, 1]], axis=1)
+
+    m = python_model(M(), origin="test")
+    from stlc.spec import Signature, parse_spec
+
+    spec = parse_spec("spec = G[0,1] (1 - fi >= 0)", Signature({"fi": "state", "ﬁ": "state"}))
+    k = compile_kernels(m, spec)
+    X = np.array([[0.5, -0.25]])
+    # h = 1 - fi reads the second column, not the first
+    np.testing.assert_allclose(k.predicates[0].h(X), [1.25])
+    assert os.path.basename(k.filename).startswith("<stlc-kernels ")
