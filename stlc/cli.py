@@ -19,6 +19,10 @@ from typing import Sequence
 from . import __version__
 from .errors import EXIT_INPUT, EXIT_INTERNAL, StlcError
 
+#: top-level import name -> the distribution to reinstall (the required dependencies)
+DEPENDENCIES = {"lark": "lark", "numpy": "numpy", "scipy": "scipy", "sympy": "sympy", "jinja2": "jinja2",
+                "matplotlib": "matplotlib", "yaml": "pyyaml", "markupsafe": "jinja2"}
+
 #: subcommand modules, in the order ``stlc --help`` lists them
 COMMANDS = ("parse", "models", "compile", "monitor", "simulate", "falsify", "certify", "check", "report")
 
@@ -72,10 +76,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
-    except Exception as exc:  # an internal error: a bug in stlc, not in the input
+    except ImportError as exc:
+        missing = (getattr(exc, "name", None) or "").split(".")[0]
+        if missing not in DEPENDENCIES:
+            return _internal(exc, debug)
         if debug:
             traceback.print_exc()
-        sys.stderr.write(f"stlc: internal error: {type(exc).__name__}: {exc}\n"
-                         "hint: this is a bug in stlc; rerun with --debug for the traceback and "
-                         "report it\n")
-        return EXIT_INTERNAL
+        sys.stderr.write(f"stlc: missing dependency '{missing}' — reinstall with "
+                         f"pip install stlc (or pip install {DEPENDENCIES[missing]})\n"
+                         "hint: this is an installation problem, not an input error in your files\n")
+        return EXIT_INPUT
+    except Exception as exc:  # an internal error: a bug in stlc, not in the input
+        return _internal(exc, debug)
+
+
+def _internal(exc: BaseException, debug: bool) -> int:
+    if debug:
+        traceback.print_exc()
+    sys.stderr.write(f"stlc: internal error: {type(exc).__name__}: {exc}\n"
+                     "hint: this is a bug in stlc; rerun with --debug for the traceback and "
+                     "report it\n")
+    return EXIT_INTERNAL

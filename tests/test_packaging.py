@@ -1,14 +1,22 @@
 """Build a wheel, install it into a fresh venv, and run the CLI from outside the checkout.
 
 A data file that is not packaged (grammar, models, templates, examples) fails here, not for a user.
-The venv sees the outer site-packages for the third-party dependencies (so the test needs no
-network), but stlc itself comes only from the wheel, and the checkout is not on sys.path.
+
+The venv is isolated from the *base* interpreter (``system_site_packages=False``: when pytest runs
+inside a venv, a venv with system site packages would see the base interpreter's packages, not
+those of the venv running the tests, and pass or fail by what the base happens to hold).  The
+third-party dependencies come from the interpreter running the tests, through a ``.pth`` file
+naming its site-packages (so the test needs no network); stlc itself comes only from the wheel,
+installed first on the path, and the checkout is not on sys.path.  A test asserts where ``lark``
+and ``numpy`` resolve from inside the venv.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
+import site
+import sysconfig
 import subprocess
 import sys
 import venv
@@ -34,14 +42,60 @@ def installed(tmp_path_factory):
     assert r.returncode == 0, r.stdout + r.stderr
     (wheel,) = dist.glob("stlc-*.whl")
     env_dir = work / "venv"
-    venv.EnvBuilder(with_pip=False, system_site_packages=True).create(env_dir)
+    venv.EnvBuilder(with_pip=False, system_site_packages=False, symlinks=os.name != "nt").create(env_dir)
     py = env_dir / ("Scripts" if os.name == "nt" else "bin") / "python"
-    r = subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--quiet", str(wheel)],
-                       capture_output=True, text=True)
+    inner_site = Path(subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+                                     capture_output=True, text=True, check=True).stdout.strip())
+    # the dependencies: the site-packages of the interpreter running the tests (a venv in CI)
+    (inner_site / "_stlc_test_deps.pth").write_text("\n".join(outer_site_dirs()) + "\n")
+    # the outer pip installs into the inner interpreter (which has no pip of its own)
+    r = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "--quiet",
+                        str(wheel)], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
     run_dir = work / "elsewhere"
     run_dir.mkdir()
-    return {"wheel": wheel, "python": py, "bin": py.parent, "cwd": run_dir}
+    return {"wheel": wheel, "python": py, "bin": py.parent, "cwd": run_dir, "site": inner_site}
+
+
+def outer_site_dirs() -> list[str]:
+    """The site-packages of the interpreter running the tests (purelib, platlib)."""
+    paths = {sysconfig.get_path("purelib"), sysconfig.get_path("platlib")}
+    return sorted(p for p in paths if p and Path(p).is_dir())
+
+
+def test_dependencies_never_come_from_the_base_interpreter(installed):
+    """lark and numpy resolve from the test interpreter's site-packages or the venv's, never from
+    the base interpreter's site-packages (unless the tests themselves run on the base)."""
+    code = "import lark, numpy, stlc; print(lark.__file__); print(numpy.__file__); print(stlc.__file__)"
+    out = subprocess.run([str(installed["python"]), "-I", "-c", code], capture_output=True, text=True,
+                         cwd=installed["cwd"])
+    assert out.returncode == 0, out.stderr
+    lark_file, numpy_file, stlc_file = out.stdout.split()
+    allowed = [Path(p).resolve() for p in outer_site_dirs()] + [installed["site"].resolve()]
+    for f in (lark_file, numpy_file):
+        assert any(Path(f).resolve().is_relative_to(a) for a in allowed), (f, allowed)
+    if sys.prefix != sys.base_prefix:
+        base = {Path(p).resolve() for p in site.getsitepackages([sys.base_prefix])}
+        for f in (lark_file, numpy_file):
+            assert not any(Path(f).resolve().is_relative_to(b) for b in base), f
+    assert Path(stlc_file).resolve().is_relative_to(installed["site"].resolve())
+
+
+def test_missing_dependency_is_an_install_error_not_a_bug(installed, tmp_path):
+    """Without lark on the path the CLI says which dependency is missing and exits 2."""
+    shadow = tmp_path / "shadow"
+    (shadow / "lark").mkdir(parents=True)
+    (shadow / "lark" / "__init__.py").write_text("raise ModuleNotFoundError(\"No module named 'lark'\", "
+                                                 "name='lark')\n")
+    example = installed["cwd"] / "segway_dep.stl"
+    shutil.copy(ROOT / "examples" / "segway.stl", example)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["PYTHONPATH"] = str(shadow)
+    r = subprocess.run([str(installed["bin"] / "stlc"), "parse", str(example)], capture_output=True, text=True,
+                       cwd=installed["cwd"], env=env)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "missing dependency 'lark'" in r.stderr and "pip install" in r.stderr
+    assert "internal error" not in r.stderr and "Traceback" not in r.stderr
 
 
 def _run(inst, *args):

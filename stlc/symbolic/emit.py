@@ -395,15 +395,17 @@ class _Emitter:
                     if u in used or self.cl.slope[i] in used:
                         used_all |= self.cl.law[i].free_symbols
             lines += self._unpack(used_all, xs)
-            lines += ctrl
-            lines.append(f"    out = {alloc}")
+            inner = [c[4:] for c in ctrl]
         else:
             lines.append("    h = numpy.asarray(h, dtype=numpy.float64)")
-            lines.append(f"    out = {alloc}")
-        for s, e in reps:
-            lines.append(f"    {self.p(s)} = {self.p(e)}")
-        for (target, _), e in zip(outputs, reduced):
-            lines.append(f"    {target} = {self.p(e)}")
+            inner = []
+        inner.append(f"out = {alloc}")
+        inner += [f"{self.p(s)} = {self.p(e)}" for s, e in reps]
+        inner += [f"{target} = {self.p(e)}" for (target, _), e in zip(outputs, reduced)]
+        # singular points (∇‖x‖ at 0, a pole, a law's division) give inf/NaN by design and every
+        # caller handles non-finite values: no floating-point warning reaches the user
+        lines.append("    with numpy.errstate(all='ignore'):")
+        lines += [f"        {b}" for b in inner]
         lines.append("    return out")
         return "\n".join(lines) + "\n"
 
