@@ -158,3 +158,90 @@ def test_D1_unicode_state_names_cannot_collide():
     # h = 1 - fi reads the second column, not the first
     np.testing.assert_allclose(k.predicates[0].h(X), [1.25])
     assert os.path.basename(k.filename).startswith("<stlc-kernels ")
+
+
+# --------------------------------------------------------------------------- D2, D15: YAML
+
+BOMB = """\
+a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]
+b: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]
+c: &c [*b, *b, *b, *b, *b, *b, *b, *b, *b]
+d: &d [*c, *c, *c, *c, *c, *c, *c, *c, *c]
+e: &e [*d, *d, *d, *d, *d, *d, *d, *d, *d]
+f: &f [*e, *e, *e, *e, *e, *e, *e, *e, *e]
+g: &g [*f, *f, *f, *f, *f, *f, *f, *f, *f]
+h: &h [*g, *g, *g, *g, *g, *g, *g, *g, *g]
+i: &i [*h, *h, *h, *h, *h, *h, *h, *h, *h]
+name: bomb
+states: [{name: x, min: -1, max: 1}]
+dynamics: {x: -x}
+"""
+
+
+def _model_error(text: str):
+    from stlc.errors import ModelError
+    from stlc.model import model_from_text
+
+    with pytest.raises(ModelError) as info:
+        model_from_text(text, source="m.yaml")
+    return info.value
+
+
+def test_D2_alias_bomb_is_refused_before_expansion():
+    import resource
+    import time
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t0 = time.perf_counter()
+    err = _model_error(BOMB)
+    assert time.perf_counter() - t0 < 5.0
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200_000   # KiB
+    assert "expands to more than" in err.message
+    assert err.span is not None and err.span.line >= 1
+    assert "m.yaml:" in err.render()
+
+
+def test_D2_many_aliases_and_recursive_aliases_are_refused():
+    many = "x: &x 1\nl: [" + ", ".join(["*x"] * 200) + "]\nname: m\nstates: [{name: x, min: -1, max: 1}]\n"
+    assert "aliases" in _model_error(many).message
+    assert "recursive alias" in _model_error("a: &a [*a]\n").message
+
+
+def test_D2_a_few_aliases_still_work():
+    from stlc.model import model_from_text
+
+    m = model_from_text("name: m\nstates:\n  - &s {name: x, min: -1, max: 1}\n  - {<<: *s, name: y}\n"
+                        "dynamics: {x: -x, y: -y}\n")
+    assert [(s.name, s.lo, s.hi) for s in m.states] == [("x", -1.0, 1.0), ("y", -1.0, 1.0)]
+
+
+def test_D15_duplicate_keys_are_an_error_naming_both_lines():
+    text = ("name: m\nstates:\n  - {name: p, min: -1, max: 1}\n  - {name: v, min: -1, max: 1}\n"
+            "dynamics: {p: v, v: -p, p: -p}\n")
+    err = _model_error(text)
+    assert "duplicate key 'p'" in err.message and "first at line 5" in err.message
+    assert err.span.line == 5
+    err = _model_error("name: a\nname: b\nstates: []\n")
+    assert "duplicate key 'name'" in err.message and err.span.line == 2
+
+
+@pytest.mark.parametrize("text,what", [
+    ("name: m\nx: " + "[" * 5000 + "]" * 5000 + "\n", "nested more than"),
+    ("name: m\nstates: [{name: x, min: " + "9" * 5000 + ", max: 1}]\n", "too long"),
+    ("name: m\nstates: [{name: x, min: -1, max: 1}]\ndynamics: {x: " + "1" * 200 + "}\n", "too long"),
+])
+def test_D9_hostile_yaml_is_an_input_error(text, what):
+    assert what in _model_error(text).message
+
+
+def test_D9_a_device_or_huge_file_is_not_read(tmp_path):
+    from stlc.errors import ModelError
+    from stlc.model.schema import load_yaml_model
+
+    with pytest.raises(ModelError, match="not a regular file"):
+        load_yaml_model("/dev/zero")
+    big = tmp_path / "big.yaml"
+    with open(big, "wb") as fh:
+        fh.truncate(2 << 20)
+    with pytest.raises(ModelError, match="at most"):
+        load_yaml_model(big)

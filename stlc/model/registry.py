@@ -48,14 +48,14 @@ def builtin_names() -> list[str]:
 
 def builtin_summaries() -> list[tuple[str, str]]:
     """(name, description) of every built-in model, read without building controllers."""
-    import yaml
+    from . import yaml_safe
 
     out = []
     for n in builtin_names():
         try:
-            data = yaml.safe_load(_resources.read_text("models", n + ".yaml")) or {}
+            data = yaml_safe.safe_values(_resources.read_text("models", n + ".yaml")) or {}
             desc = str(data.get("description", "")).strip() if isinstance(data, dict) else ""
-        except yaml.YAMLError:
+        except (yaml_safe.YAMLError, yaml_safe.YamlInputError):
             desc = "(unreadable)"
         out.append((n, desc))
     return out

@@ -13,9 +13,10 @@ A model file describes the closed loop ``ẋ = f(x, sat(k(x)))``::
              or {type: linear, K: [[...]], equilibrium: {...}}
              or {type: expression, <input>: "<expression in states and parameters>", ...}
 
-Loading never runs code: the text is read with ``yaml.safe_load`` (values) and
-``yaml.compose(..., Loader=yaml.SafeLoader)`` (node positions only, no object construction), and
-every expression is parsed by the spec grammar (:func:`stlc.spec.parse_expression`) into the IR.
+Loading never runs code: the text is read by :func:`stlc.model.yaml_safe.load` (PyYAML's safe
+loader behind checks of size, depth, aliases, long numbers and duplicate keys, with node
+positions collected without expanding aliases), and every expression is parsed by the spec
+grammar (:func:`stlc.spec.parse_expression`) into the IR.
 """
 
 from __future__ import annotations
@@ -191,31 +192,12 @@ def format_path(path: KeyPath) -> str:
 
 
 class _Marks:
-    """Positions of YAML nodes by key path, from ``yaml.compose`` (no object construction)."""
+    """Positions of YAML nodes by key path, collected by :func:`stlc.model.yaml_safe.load` from
+    the node graph without expanding aliases and without constructing objects."""
 
-    def __init__(self, text: str) -> None:
-        import yaml
-
-        self.pos: dict[KeyPath, tuple[int, int, str | None]] = {}
-        self.key_pos: dict[KeyPath, tuple[int, int]] = {}
-        try:
-            root = yaml.compose(text, Loader=yaml.SafeLoader)
-        except yaml.YAMLError:
-            return
-        if root is None:
-            return
-        stack: list[tuple[KeyPath, Any]] = [((), root)]
-        while stack:
-            path, node = stack.pop()
-            self.pos[path] = (node.start_mark.line + 1, node.start_mark.column + 1, getattr(node, "style", None))
-            if isinstance(node, yaml.MappingNode):
-                for k, v in node.value:
-                    key = k.value if isinstance(k, yaml.ScalarNode) else str(k.value)
-                    self.key_pos[path + (key,)] = (k.start_mark.line + 1, k.start_mark.column + 1)
-                    stack.append((path + (key,), v))
-            elif isinstance(node, yaml.SequenceNode):
-                for i, v in enumerate(node.value):
-                    stack.append((path + (i,), v))
+    def __init__(self, pos: dict | None = None, key_pos: dict | None = None) -> None:
+        self.pos: dict[KeyPath, tuple[int, int, str | None]] = pos or {}
+        self.key_pos: dict[KeyPath, tuple[int, int]] = key_pos or {}
 
     def span(self, path: KeyPath, source: str, text: str) -> Span | None:
         p = self.pos.get(path) or self.key_pos.get(path)
@@ -225,10 +207,10 @@ class _Marks:
 
 
 class _Ctx:
-    def __init__(self, source: str, text: str) -> None:
+    def __init__(self, source: str, text: str, marks: _Marks | None = None) -> None:
         self.source = source
         self.text = text
-        self.marks = _Marks(text)
+        self.marks = marks or _Marks()
 
     def error(self, path: KeyPath, message: str, hint: str | None = None, *, at_key: bool = False) -> ModelError:
         kp = format_path(path)
@@ -379,8 +361,23 @@ def load_yaml_model(path: str | Path, *, origin: str | None = None, text: str | 
     """Read and validate a YAML model file.  Every problem is a :class:`ModelError`."""
     source = str(path)
     if text is None:
+        from .yaml_safe import MAX_BYTES
+
+        p = Path(path)
         try:
-            text = Path(path).read_text(encoding="utf-8")
+            if p.exists() and not p.is_file():
+                raise ModelError(f"'{source}' is not a regular file", where=source,
+                                 hint="give the path of a .yaml model file")
+            size = p.stat().st_size
+        except FileNotFoundError:
+            raise ModelError(f"model file '{source}' does not exist", where=source) from None
+        except OSError as exc:
+            raise ModelError(f"cannot read model file '{source}': {exc.strerror}", where=source) from None
+        if size > MAX_BYTES:
+            raise ModelError(f"the model file has {size:,} bytes; a model file may have at most "
+                             f"{MAX_BYTES:,}", where=source, hint="is this really a model file?")
+        try:
+            text = p.read_text(encoding="utf-8")
         except FileNotFoundError:
             raise ModelError(f"model file '{source}' does not exist", where=source) from None
         except (OSError, UnicodeDecodeError) as exc:
@@ -390,17 +387,21 @@ def load_yaml_model(path: str | Path, *, origin: str | None = None, text: str | 
 
 def model_from_text(text: str, *, source: str = "<string>", origin: str | None = None) -> Model:
     """Validate the YAML text of a model (see the module docstring for the schema)."""
-    import yaml
+    from . import yaml_safe
 
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
+        loaded = yaml_safe.load(text)
+    except yaml_safe.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         span = Span(mark.line + 1, mark.column + 1, source=source, text=text) if mark else None
         raise ModelError(f"invalid YAML: {problem}", span=span, where=source,
                          hint="check indentation and quoting; expressions containing ':' or '#' need quotes") from None
-    ctx = _Ctx(source, text)
+    except yaml_safe.YamlInputError as exc:
+        span = Span(exc.line, exc.column, source=source, text=text) if exc.line else None
+        raise ModelError(exc.message, span=span, where=source, hint=exc.hint) from None
+    data = loaded.data
+    ctx = _Ctx(source, text, _Marks(loaded.pos, loaded.key_pos))
     if not isinstance(data, dict):
         raise ctx.error((), f"a model file is a mapping with keys {', '.join(TOP_KEYS)}; got {_show(data)}")
     _check_keys(ctx, (), data, TOP_KEYS, "a model file")
