@@ -258,14 +258,16 @@ def monitor(spec: SpecLike, trace_or_arrays: TraceLike) -> MonitorResult:
     values: dict[int, NDArray] = {}
     for pred in _distinct_preds(formula):
         v = np.broadcast_to(np.asarray(evaluate_pred(pred, env), dtype=np.float64), (T,))
-        nan = np.isnan(v)
-        if nan.any():
-            k = int(np.flatnonzero(nan)[0])
-            raise TraceError(f"the predicate '{_pred_label(pred)}' is undefined (NaN) at "
+        bad = ~np.isfinite(v)
+        if bad.any():
+            # a value that is not a finite number never satisfies anything: it is an input error
+            k = int(np.flatnonzero(bad)[0])
+            what = "undefined (NaN)" if np.isnan(v[k]) else f"infinite ({v[k]:+g})"
+            raise TraceError(f"the predicate '{_pred_label(pred)}' is {what} at "
                              f"t = {times[k]:g} (sample {k} of '{trace.path}')",
                              span=pred.span, where=trace.path,
-                             hint="a function is used outside its domain there, e.g. sqrt or "
-                             "log of a negative value")
+                             hint="a function is used outside its domain there: a division by "
+                                  "zero, sqrt or log of a negative value, or an overflow")
         values[id(pred)] = v
 
     def signal_of(pred: ir.Pred) -> NDArray:

@@ -63,6 +63,36 @@ def exprs(pool: Sequence[str] = NAMES, *, max_leaves: int = 8, total: bool = Tru
     return st.recursive(leaves, extend, max_leaves=max_leaves)
 
 
+def constants_finite(e) -> bool:
+    """True when every name-free sub-expression of ``e`` is a finite real number (the spec
+    lowering rejects the others, e.g. ``0/0`` or ``sqrt(-1)``, as input errors)."""
+    from stlc.spec.lower import _eval_node
+
+    vals: dict[int, object] = {}
+    ok = True
+
+    def one(n, kids):
+        nonlocal ok
+        if isinstance(n, ir.Var) or any(k is None for k in kids):
+            return None
+        try:
+            v = _eval_node(n, list(kids))
+        except (ArithmeticError, ValueError):
+            ok = False
+            return None
+        if isinstance(v, complex) or not math.isfinite(v):
+            ok = False
+            return None
+        return v
+
+    ir.fold_expr(e, one)
+    return ok
+
+
+def formula_constants_finite(f) -> bool:
+    return all(constants_finite(p.expr) for p in ir.predicates(f))
+
+
 def preds(pool: Sequence[str] = NAMES, *, named: bool = True, **expr_kw) -> st.SearchStrategy[ir.Pred]:
     """A predicate ``expr >= 0`` (sometimes strict), with a generated name or none."""
     return st.builds(

@@ -245,3 +245,134 @@ def test_D9_a_device_or_huge_file_is_not_read(tmp_path):
         fh.truncate(2 << 20)
     with pytest.raises(ModelError, match="at most"):
         load_yaml_model(big)
+
+
+# --------------------------------------------------------------------------- D7, D9: specs
+
+def test_D7_chained_lets_are_refused_quickly_with_a_location():
+    import time
+
+    from stlc.errors import SpecError
+    from stlc.spec import Signature, parse_spec
+
+    lines = ["let a0 = x"] + [f"let a{k} = a{k - 1} * a{k - 1}" for k in range(1, 26)]
+    text = "\n".join(lines) + "\npredicate p = a25 >= 0\nspec = G[0,1] p\n"
+    assert len(text) < 700
+    t0 = time.perf_counter()
+    with pytest.raises(SpecError) as info:
+        parse_spec(text, Signature({"x": "state"}), source="bomb.stl")
+    assert time.perf_counter() - t0 < 2.0
+    err = info.value
+    assert "nodes once its `let`s are inlined" in err.message
+    assert err.span is not None and err.span.line <= 26
+    assert err.render().startswith("bomb.stl:")
+
+
+def test_D7_shared_lets_within_the_bound_still_work():
+    from stlc.spec import Signature, parse_spec
+
+    lines = ["let a0 = x"] + [f"let a{k} = a{k - 1} * a{k - 1}" for k in range(1, 8)]
+    spec = parse_spec("\n".join(lines) + "\npredicate p = a7 >= 0\nspec = G[0,1] p\n",
+                      Signature({"x": "state"}))
+    # the IR is a DAG: the two operands of every product are one object
+    e = spec.predicate("p").expr
+    assert e.left is e.right
+
+
+def test_D7_long_conjunction_chains_are_linear():
+    import time
+
+    from stlc.spec import Signature, parse_spec
+
+    def parse(n):
+        text = "predicate p = x >= 0\nspec = " + " & ".join(["F[0,1] p"] * n) + "\n"
+        t0 = time.perf_counter()
+        spec = parse_spec(text, Signature({"x": "state"}))
+        return time.perf_counter() - t0, spec
+
+    t1, s1 = parse(2000)
+    t2, s2 = parse(8000)
+    assert len(s2.formula.args) == 8000
+    assert t2 < 8 * t1 + 1.0   # 4× the operands: linear is 4×, quadratic would be 16×
+
+
+@pytest.mark.parametrize("expr,why", [
+    ("1/0 - x", "division by zero"),
+    ("1e308*10 - x", "overflows"),
+    ("10^400 - x", "overflows"),
+    ("sqrt(-1) - x", "outside the domain"),
+    ("log(0) + x", "outside the domain"),
+    ("(-8)^(1/3) + x", "complex"),
+    ("exp(1000) - x", "overflows"),
+])
+def test_D9_non_finite_constants_are_input_errors_with_a_location(expr, why):
+    from stlc.errors import SpecError
+    from stlc.spec import Signature, parse_spec
+
+    with pytest.raises(SpecError) as info:
+        parse_spec(f"predicate p = {expr} >= 0\nspec = G[0,1] p\n", Signature({"x": "state"}),
+                   source="c.stl")
+    err = info.value
+    assert "not a finite real number" in err.message and why in err.message, err.message
+    assert err.span.line == 1 and err.span.column >= 15
+    assert "^" in err.render()
+
+
+def test_D9_huge_and_device_spec_files_are_refused(tmp_path):
+    from stlc.errors import SpecError
+    from stlc.spec import parse_spec
+
+    with pytest.raises(SpecError, match="not a regular file"):
+        parse_spec(Path("/dev/zero"))
+    big = tmp_path / "big.stl"
+    with open(big, "wb") as fh:
+        fh.truncate(3 << 20)
+    with pytest.raises(SpecError, match="at most"):
+        parse_spec(big)
+
+
+# --------------------------------------------------------------------------- D8, D13
+
+def _run(tmp_path, text, *extra, model="segway"):
+    spec = tmp_path / "t.stl"
+    spec.write_text(f"model {model}\n{text}")
+    return main(["check", str(spec), "--trials", "8", "--no-falsify", "--json", str(tmp_path / "c.json"),
+                 *extra])
+
+
+def test_D8_atan2_with_a_constant_is_not_an_internal_error(tmp_path, capsys):
+    rc = _run(tmp_path, "predicate p = atan2(theta, 2) + 0.5 >= 0\nspec = G[0,1] p\n")
+    err = capsys.readouterr().err
+    assert rc in (0, 1), err
+    assert "internal error" not in err
+
+
+def test_D8_sympy_atan_maps_back_to_the_ir():
+    import sympy
+
+    from stlc.spec import ir
+    from stlc.symbolic.expr import from_sympy
+
+    x = sympy.Symbol("x", real=True)
+    e = from_sympy(sympy.atan(x / 2))
+    assert isinstance(e, ir.Call) and e.fn == "atan2" and e.args[1] == ir.Num(1.0)
+
+
+def test_D13_complex_predicates_are_input_errors(tmp_path, capsys):
+    rc = _run(tmp_path, "predicate p = sqrt(-theta^2 - 1) >= 0\nspec = G[0,1] p\n")
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert "t.stl:2:1: error: predicate 'p' is not a real-valued function" in err
+
+
+def test_D13_monitor_never_calls_a_non_finite_value_satisfied(tmp_path, capsys):
+    spec = tmp_path / "n.stl"
+    trace = tmp_path / "n.csv"
+    trace.write_text("time,theta\n0,0.1\n0.5,0.2\n1,0.3\n")
+    for text in ("spec = G[0,1] (1/(theta - theta) >= 0)\n", "spec = G[0,1] (0/(theta - theta) >= 0)\n",
+                 "spec = F[0,1] (theta - 1 >= 0) | (log(theta - 1) >= 0)\n"):
+        spec.write_text(text)
+        rc = main(["monitor", str(spec), str(trace)])
+        err = capsys.readouterr().err
+        assert rc == 2, (text, err)
+        assert f"{spec}:1:" in err and ("infinite" in err or "NaN" in err)

@@ -8,10 +8,11 @@ import sys
 import time
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from stlc.errors import SpecError
+from strategies import constants_finite, formula_constants_finite
 from stlc.spec import Signature, classify, ir, parse_expression, parse_spec, print_formula, print_spec
 
 FREE = Signature.free()
@@ -184,6 +185,7 @@ def _spec_of(f: ir.Formula) -> ir.Spec:
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(formulas)
 def test_roundtrip_formula(f):
+    assume(formula_constants_finite(f))
     spec = _spec_of(f)
     text = print_spec(spec)
     assert parse_spec(text, FREE) == spec, text
@@ -193,6 +195,7 @@ def test_roundtrip_formula(f):
 @given(exprs)
 def test_roundtrip_expression(e):
     from stlc.spec import print_expr
+    assume(constants_finite(e))
     assert parse_expression(print_expr(e), names=None) == e
 
 

@@ -17,6 +17,9 @@ from .lower import Signature, lower_expression, lower_file
 from .parse import parse_expression_ast, parse_file
 from .printer import print_expr, print_formula, print_spec
 
+#: the largest spec file read (a spec is text a person writes; a 10,000-line spec is ~300 KB)
+MAX_SPEC_BYTES = 2 << 20
+
 __all__ = ["parse_spec", "parse_expression", "read_spec_text", "Signature", "classify", "certifiable",
            "Conjunct", "print_spec", "print_formula", "print_expr", "ir"]
 
@@ -30,6 +33,13 @@ def read_spec_text(text_or_path: str | os.PathLike) -> tuple[str, str]:
     ):
         path = Path(text_or_path)
         try:
+            if path.exists() and not path.is_file() and not path.is_dir():
+                raise SpecError(f"'{path}' is not a regular file", where=str(path),
+                                hint="give the path of a .stl spec file")
+            size = path.stat().st_size
+            if size > MAX_SPEC_BYTES:
+                raise SpecError(f"the spec file has {size:,} bytes; a spec may have at most "
+                                f"{MAX_SPEC_BYTES:,}", where=str(path), hint="is this really a spec file?")
             data = path.read_bytes()
         except FileNotFoundError:
             raise SpecError(f"spec file '{path}' does not exist", where=str(path),
@@ -45,7 +55,11 @@ def read_spec_text(text_or_path: str | os.PathLike) -> tuple[str, str]:
             raise SpecError("the spec file is not valid UTF-8 text", where=f"{path}:{line}",
                             hint="save the file as UTF-8") from None
         return text, str(path)
-    return str(text_or_path), "<string>"
+    text = str(text_or_path)
+    if len(text) > MAX_SPEC_BYTES:
+        raise SpecError(f"the spec has {len(text):,} characters; a spec may have at most "
+                        f"{MAX_SPEC_BYTES:,}", where="<string>", hint="split the task into smaller specs")
+    return text, "<string>"
 
 
 def parse_spec(text_or_path: str | os.PathLike, signature: Signature | None = None, *,
@@ -54,6 +68,7 @@ def parse_spec(text_or_path: str | os.PathLike, signature: Signature | None = No
     text, src = read_spec_text(text_or_path)
     if source is not None:
         src = source
+
     if "\x00" in text:
         raise SpecError("the spec contains a NUL byte", where=src, hint="is this a binary file?")
     return lower_file(parse_file(text, src), signature)

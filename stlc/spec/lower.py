@@ -29,6 +29,12 @@ _FN_USAGE = {"atan2": "write atan2(y, x)", "norm": "write norm(a, b, ...) with a
              "min": "write min(a, b, ...)", "max": "write max(a, b, ...)"}
 _BINOP = {"add": "+", "sub": "-", "mul": "*", "div": "/", "pow": "^"}
 
+#: the largest expression, in nodes once every `let` is inlined (a `let` used twice in the next
+#: one doubles the size: 25 such lines would make 33 million nodes)
+MAX_EXPR_NODES = 50_000
+#: the largest sum of the expanded sizes of every expression of one spec
+MAX_TOTAL_NODES = 500_000
+
 
 @dataclass(frozen=True)
 class Signature:
@@ -67,6 +73,8 @@ class _Lowerer:
         self.source = source
         self.text = text
         self.lets: dict[str, ir.Expr] = {}
+        self._infos: dict[int, tuple[ir.Expr, int, float | None]] = {}
+        self._total_nodes = 0
         self.preds: dict[str, ir.Pred] = {}
         self.pred_spans: dict[str, Span | None] = {}
 
@@ -102,8 +110,61 @@ class _Lowerer:
                     stack.append((ch, False))
                 continue
             kids = [out.pop(id(ch)) for ch in n.children]
-            out[id(n)] = self._expr_node(n, kids, extra)
+            r = self._expr_node(n, kids, extra)
+            self._check_expr(r, kids, n)
+            out[id(n)] = r
         return out[id(node)]
+
+    def _account(self, e: ir.Expr, span: Span | None) -> None:
+        """Add an expression's expanded size to the spec's total, which is bounded."""
+        self._total_nodes += self._info(e)[0]
+        if self._total_nodes > MAX_TOTAL_NODES:
+            raise self.err(f"the spec's expressions have more than {MAX_TOTAL_NODES:,} nodes in all once "
+                           "their `let`s are inlined", span, "split the task into smaller specs")
+
+    def _info(self, e: ir.Expr) -> tuple[int, float | None]:
+        """(expanded size, constant value or None) of an IR node made by this lowering."""
+        rec = self._infos.get(id(e))
+        if rec is not None and rec[0] is e:
+            return rec[1], rec[2]
+        if isinstance(e, ir.Num):
+            return 1, e.value
+        if isinstance(e, ir.Var):
+            return 1, None
+        # a node not made here (should not happen): count it the slow way, once
+        size = sum(1 for _ in _walk(e))
+        return size, None
+
+    def _check_expr(self, r: ir.Expr, kids: list[ir.Expr], n: Node) -> None:
+        """Bound the expanded size and check every constant sub-expression is a finite real
+        number, at the span of the node that first breaks either rule."""
+        if id(r) in self._infos and self._infos[id(r)][0] is r:
+            return          # a `let`, already checked where it was defined
+        infos = [self._info(c) for c in kids]
+        size = 1 + sum(i[0] for i in infos)
+        if size > MAX_EXPR_NODES:
+            raise self.err(f"this expression has more than {MAX_EXPR_NODES:,} nodes once its `let`s "
+                           "are inlined", n.span,
+                           "a `let` that uses another `let` twice doubles its size; write the "
+                           "expression more directly")
+        const = None
+        if isinstance(r, ir.Num):
+            const = r.value
+        elif kids and all(i[1] is not None for i in infos) and not isinstance(r, ir.Var):
+            try:
+                const = _eval_node(r, [i[1] for i in infos])
+            except (ArithmeticError, ValueError) as exc:
+                const = math.nan
+                why = ("overflow" if isinstance(exc, OverflowError) else
+                       "float division by zero" if isinstance(exc, ZeroDivisionError) else
+                       str(exc) or type(exc).__name__)
+            else:
+                why = "complex" if isinstance(const, complex) else "overflow"
+            if isinstance(const, complex) or not math.isfinite(const):
+                raise self.err(f"this constant is not a finite real number ({_why(why)})", n.span,
+                               "check divisions by zero, overflowing powers and products, and "
+                               "sqrt, log or fractional powers of negative numbers")
+        self._infos[id(r)] = (r, size, const)
 
     def _expr_node(self, n: Node, kids: list[ir.Expr], extra: Mapping[str, str] | None) -> ir.Expr:
         k = n.kind
@@ -169,6 +230,8 @@ class _Lowerer:
             h = lhs if _is_zero(rhs) else ir.BinOp("-", lhs, rhs, node.span)
         else:
             h = rhs if _is_zero(lhs) else ir.BinOp("-", rhs, lhs, node.span)
+        if h is not lhs and h is not rhs:
+            self._check_expr(h, [h.left, h.right], node)
         return h, node.kind in ("gt", "lt")
 
     # ------------------------------------------------------------------ formulas
@@ -185,6 +248,7 @@ class _Lowerer:
 
     def formula(self, node: Node) -> ir.Formula:
         out: dict[int, ir.Formula] = {}
+        chains: dict[int, list[Node]] = {}
         stack: list[tuple[Node, bool]] = [(node, False)]
         while stack:
             n, done = stack.pop()
@@ -207,6 +271,25 @@ class _Lowerer:
             if k in ARITH_KINDS:
                 raise self.err("expected a formula here, found an arithmetic expression", n.span,
                                "compare it with a threshold, e.g. `... >= 0`, or name a predicate")
+            if k in ("and_", "or_"):
+                # a chain a & b & c ... parses left-nested; lower it as one n-ary node, since
+                # building it pairwise would copy the flattened operands at every step
+                if not done:
+                    ops = []
+                    cur = n
+                    while cur.kind == k:
+                        ops.append(cur.children[1])
+                        cur = cur.children[0]
+                    ops.append(cur)
+                    ops.reverse()
+                    chains[id(n)] = ops
+                    stack.append((n, True))
+                    for ch in reversed(ops):
+                        stack.append((ch, False))
+                else:
+                    kids = [out.pop(id(ch)) for ch in chains.pop(id(n))]
+                    out[id(n)] = (ir.mk_and if k == "and_" else ir.mk_or)(kids, n.span)
+                continue
             sub = [ch for ch in n.children if ch.kind != "range"]
             if not done and sub:
                 stack.append((n, True))
@@ -313,6 +396,7 @@ class _Lowerer:
             elif k == "predicate_stmt":
                 fresh(st.name or "", st)
                 h, strict = self.comparison(st.body[0], f"predicate '{st.name}'")
+                self._account(h, st.span)
                 self.preds[st.name or ""] = ir.Pred(h, strict, st.name, st.span)
                 self.pred_spans[st.name or ""] = st.name_span
             elif k == "alpha_stmt":
@@ -323,6 +407,7 @@ class _Lowerer:
                 box_line(st, initial_box, "initial")
             elif k == "initial_constraint":
                 h, strict = self.comparison(st.body[0], "an `initial` constraint")
+                self._account(h, st.span)
                 constraints.append(ir.Constraint(h, strict, st.span))
             elif k == "assume_lipschitz":
                 once("assume lipschitz", st, "state the constant once")
@@ -393,34 +478,52 @@ class _Lowerer:
 _CONST_FN = {
     "abs": abs, "sqrt": math.sqrt, "exp": math.exp, "log": math.log, "sin": math.sin,
     "cos": math.cos, "tan": math.tan, "tanh": math.tanh, "atan2": math.atan2,
-    "min": min, "max": max, "norm": lambda *a: math.sqrt(sum(v * v for v in a)),
+    "min": lambda *a: min(a), "max": lambda *a: max(a), "norm": lambda *a: math.sqrt(sum(v * v for v in a)),
 }
+
+
+def _eval_node(n: ir.Expr, vals: list[float]) -> float | complex:
+    """One step of constant evaluation: ``n`` applied to its children's values."""
+    if isinstance(n, ir.Num):
+        return n.value
+    if isinstance(n, ir.Neg):
+        return -vals[0]
+    if isinstance(n, ir.BinOp):
+        a, b = vals
+        if n.op == "+":
+            return a + b
+        if n.op == "-":
+            return a - b
+        if n.op == "*":
+            return a * b
+        if n.op == "/":
+            return a / b
+        return float(a) ** b
+    if isinstance(n, ir.Call):
+        return float(_CONST_FN[n.fn](*vals))
+    raise ValueError(f"name in a constant: {n}")
+
+
+def _why(why: str) -> str:
+    return {"float division by zero": "division by zero", "math domain error": "outside the domain of "
+            "a function", "complex": "a complex value", "overflow": "it overflows"}.get(why, why)
+
+
+def _walk(e: ir.Expr):
+    stack = [e]
+    while stack:
+        node = stack.pop()
+        yield node
+        stack.extend(ir.expr_children(node))
 
 
 def _eval_const(e: ir.Expr) -> float:
     """Evaluate a name-free expression on floats."""
     def one(n, vals):
-        if isinstance(n, ir.Num):
-            return n.value
-        if isinstance(n, ir.Neg):
-            return -vals[0]
-        if isinstance(n, ir.BinOp):
-            a, b = vals
-            if n.op == "+":
-                return a + b
-            if n.op == "-":
-                return a - b
-            if n.op == "*":
-                return a * b
-            if n.op == "/":
-                return a / b
-            r = float(a) ** b
-            if isinstance(r, complex):
-                raise ValueError("complex result")
-            return r
-        if isinstance(n, ir.Call):
-            return float(_CONST_FN[n.fn](*vals))
-        raise ValueError(f"name in a constant: {n}")
+        r = _eval_node(n, vals)
+        if isinstance(r, complex):
+            raise ValueError("complex result")
+        return r
 
     return float(ir.fold_expr(e, one))
 

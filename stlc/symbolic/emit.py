@@ -52,7 +52,7 @@ import numpy as np
 import sympy
 from sympy.printing.numpy import NumPyPrinter
 
-from ..errors import InternalError, SpecError, did_you_mean
+from ..errors import InternalError, ModelError, SpecError, did_you_mean
 from ..spec import ir
 from .expr import NotRepresentable, from_sympy, make_symbols, number, to_sympy
 
@@ -156,6 +156,10 @@ class Kernels:
 # --------------------------------------------------------------------------- the printer
 
 
+class _NotReal(Exception):
+    """The printer met the imaginary unit: the expression is not a real function."""
+
+
 class _Printer(NumPyPrinter):
     """NumPy printer with our local names, exact floats, fast small powers and 2-ary min/max."""
 
@@ -210,6 +214,11 @@ class _Printer(NumPyPrinter):
 
     def _print_Heaviside(self, expr):
         return f"numpy.heaviside({self._print(expr.args[0])}, 0.5)"
+
+    def _print_ImaginaryUnit(self, expr):
+        # sympy rewrites e.g. sqrt(-x^2 - 1) as I*sqrt(x^2 + 1): a function that is never real.
+        # numpy would compute it in complex and the float output would drop the imaginary part.
+        raise _NotReal()
 
     def _print_Abs(self, expr):
         return f"numpy.abs({self._print(expr.args[0])})"
@@ -269,6 +278,10 @@ def _closed_loop(model) -> _ClosedLoop:
     law_map = dict(model.controller.law)
     law = [to_sympy(law_map[u], sym, values) for u in model.input_names]
     f = [to_sympy(e, sym, values) for _, e in model.dynamics]
+    for (name, e), fs in zip(model.dynamics, f):
+        _check_real(fs, f"dynamics.{name}", getattr(e, "span", None), model.origin, ModelError)
+    for u, ks in zip(model.input_names, law):
+        _check_real(ks, f"the control law of {u}", getattr(law_map[u], "span", None), model.origin, ModelError)
     bounds = [(u.lo, u.hi) for u in model.inputs]
     return _ClosedLoop(xs, us, raw, slope, law, bounds, f, values, sym)
 
@@ -457,6 +470,53 @@ def _check_names(e: ir.Expr, allowed: Iterable[str], what: str, source: str) -> 
             stack.extend(ir.expr_children(node))
 
 
+def _check_real(e: sympy.Expr, what: str, span, source: str, error=SpecError) -> None:
+    """A spec expression must be a real function of the state: sympy turns e.g.
+    ``sqrt(-x^2 - 1)`` into ``I*sqrt(x^2 + 1)``, and numpy would drop the imaginary part."""
+    bad = None
+    if e.has(sympy.I) or any(a.is_number and a.is_real is False for a in e.atoms(sympy.Number)):
+        bad = "it is complex (not real) wherever it is defined"
+    elif e.has(sympy.zoo) or e.has(sympy.oo) or e.has(-sympy.oo) or e.has(sympy.nan):
+        bad = "it is infinite or undefined everywhere"
+    if bad:
+        raise error(f"{what} is not a real-valued function: {bad}", span=span,
+                        where=None if span is not None else source,
+                        hint="check square roots, logarithms and fractional powers of "
+                             "expressions that are never positive")
+
+
+def _closed_ir(e: ir.Expr, model, values: dict[str, float]) -> ir.Expr:
+    """``e`` over the states only: parameters replaced by their values and every input by its
+    saturated law ``sat(k(x))``, by substitution in the IR (so no sympy rewrite can leave a
+    function the IR lacks)."""
+    inputs: dict[str, ir.Expr] = {}
+    if model.kind == "yaml":
+        law = dict(model.controller.law)
+        for u in model.inputs:
+            if u.name not in law:
+                continue
+            k = _subst_ir(law[u.name], values, {})
+            if u.lo is not None:
+                k = ir.Call("max", (k, ir.Num(float(u.lo))))
+            if u.hi is not None:
+                k = ir.Call("min", (k, ir.Num(float(u.hi))))
+            inputs[u.name] = k
+    return _subst_ir(e, values, inputs)
+
+
+def _subst_ir(e: ir.Expr, values: dict[str, float], inputs: dict[str, ir.Expr]) -> ir.Expr:
+    def one(n, kids):
+        if isinstance(n, ir.Var):
+            if n.name in inputs:
+                return inputs[n.name]
+            if n.name in values:
+                return ir.Num(float(values[n.name]))
+            return n
+        return ir.rebuild(n, kids)
+
+    return ir.fold_expr(e, one)
+
+
 def _ir_or_none(e: sympy.Expr, names, notes: list[str], what: str) -> ir.Expr | None:
     try:
         return from_sympy(e, names)
@@ -522,17 +582,22 @@ def compile_kernels(model, spec: ir.Spec | None = None) -> Kernels:
     f_cl_expr = jac_expr = None
     saturation: list[SaturationSlope] = []
     if cl is not None:
-        f_out = [(f"out[:, {i}]", fi) for i, fi in enumerate(cl.f)]
-        chunks.append(em.function(
-            "f_cl", f"Closed loop f_cl(X) = f(x, sat(k(x))): (N, {n}) -> (N, {n}).", f_out,
-            f"numpy.empty((X.shape[0], {n}))"))
-        jac = [_total_gradient(cl, fi) for fi in cl.f]
-        j_out = [(f"out[:, {i}, {j}]", jac[i][j]) for i in range(n) for j in range(n) if jac[i][j] != 0]
-        chunks.append(em.function(
-            "jac_f_cl",
-            f"Jacobian Df_cl(X)[k, i, j] = d f_cl_i / d x_j at X[k]: (N, {n}) -> (N, {n}, {n}).\n\n"
-            "    Saturated inputs follow the active branch; at a kink the unsaturated side is used.\n    ",
-            j_out, f"numpy.zeros((X.shape[0], {n}, {n}))", with_slope=True))
+        try:
+            f_out = [(f"out[:, {i}]", fi) for i, fi in enumerate(cl.f)]
+            chunks.append(em.function(
+                "f_cl", f"Closed loop f_cl(X) = f(x, sat(k(x))): (N, {n}) -> (N, {n}).", f_out,
+                f"numpy.empty((X.shape[0], {n}))"))
+            jac = [_total_gradient(cl, fi) for fi in cl.f]
+            j_out = [(f"out[:, {i}, {j}]", jac[i][j]) for i in range(n) for j in range(n) if jac[i][j] != 0]
+            chunks.append(em.function(
+                "jac_f_cl",
+                f"Jacobian Df_cl(X)[k, i, j] = d f_cl_i / d x_j at X[k]: (N, {n}) -> (N, {n}, {n}).\n\n"
+                "    Saturated inputs follow the active branch; at a kink the unsaturated side is used.\n    ",
+                j_out, f"numpy.zeros((X.shape[0], {n}, {n}))", with_slope=True))
+        except _NotReal:
+            raise ModelError("the closed loop f(x, sat(k(x))) or its Jacobian is not real-valued: a "
+                             "square root, logarithm or fractional power of an expression that is "
+                             "never positive", where=model.origin) from None
         # IR forms for interval arithmetic elsewhere
         sat_sub: dict[sympy.Symbol, sympy.Expr] = {}
         slope_names: dict[sympy.Symbol, str] = {}
@@ -567,6 +632,7 @@ def compile_kernels(model, spec: ir.Spec | None = None) -> Kernels:
         what = f"predicate '{pname}'"
         _check_names(pred.expr, allowed, what, spec_src)
         h_s = to_sympy(pred.expr, ns, values)
+        _check_real(h_s, f"predicate '{pname}'", pred.span, spec_src)
         if cl is not None:
             grad = _total_gradient(cl, h_s)
         else:
@@ -579,21 +645,27 @@ def compile_kernels(model, spec: ir.Spec | None = None) -> Kernels:
             _check_names(a, ["h"] + [p for p, _ in model.parameters], f"alpha for '{pname}'", spec_src)
             a_ir = a
         a_s = to_sympy(a_ir, {"h": em.h_sym}, values)
+        _check_real(a_s, f"the alpha of '{pname}'", getattr(a_ir, "span", None) or pred.span, spec_src)
         ref = f"PREDICATES[{k_pred}]"
-        chunks.append(em.function(
-            f"h_{fid}", f"Predicate {ref}: h(X) (N,); the predicate holds where h >= 0.",
-            [("out[:]", h_s)], "numpy.empty(X.shape[0])"))
         g_out = [(f"out[:, {j}]", g) for j, g in enumerate(grad) if g != 0]
-        chunks.append(em.function(
-            f"grad_h_{fid}", f"Gradient of h_{fid}: (N, {n}) -> (N, {n}).", g_out,
-            f"numpy.zeros((X.shape[0], {n}))", with_slope=True))
-        chunks.append(em.function(
-            f"alpha_{fid}", f"Class-K function alpha(h) for {ref}" + (
-                " (the linear default; the spec asked for 'auto')" if auto else
-                " (the default alpha(h) = h)" if a is None else "") + ".",
-            [("out[...]", a_s)], "numpy.empty(h.shape)", arg="h"))
-        h_ir = from_sympy(h_s.xreplace({u: _sat_sym(k, lo, hi) for u, k, (lo, hi) in
-                                        zip(cl.us, cl.law, cl.bounds)}) if cl is not None else h_s, sym_names)
+        alpha_doc = f"Class-K function alpha(h) for {ref}" + (
+            " (the linear default; the spec asked for 'auto')" if auto else
+            " (the default alpha(h) = h)" if a is None else "") + "."
+        try:
+            chunks.append(em.function(
+                f"h_{fid}", f"Predicate {ref}: h(X) (N,); the predicate holds where h >= 0.",
+                [("out[:]", h_s)], "numpy.empty(X.shape[0])"))
+            chunks.append(em.function(
+                f"grad_h_{fid}", f"Gradient of h_{fid}: (N, {n}) -> (N, {n}).", g_out,
+                f"numpy.zeros((X.shape[0], {n}))", with_slope=True))
+            chunks.append(em.function(f"alpha_{fid}", alpha_doc, [("out[...]", a_s)],
+                                      "numpy.empty(h.shape)", arg="h"))
+        except _NotReal:
+            raise SpecError(f"predicate '{pname}' is not a real-valued function: it is complex "
+                            "(not real) wherever it is defined", span=pred.span,
+                            hint="check square roots, logarithms and fractional powers of "
+                                 "expressions that are never positive") from None
+        h_ir = _closed_ir(pred.expr, model, values)
         g_ir = None
         if cl is None or not any(cl.slope[i] in g.free_symbols for g in grad for i in range(len(cl.us))):
             try:
@@ -608,10 +680,15 @@ def compile_kernels(model, spec: ir.Spec | None = None) -> Kernels:
         for k, c in enumerate(spec.initial_constraints, start=1):
             _check_names(c.expr, allowed, f"initial constraint {k}", spec_src)
             g_s = to_sympy(c.expr, ns, values)
-            chunks.append(em.function(
-                f"initial_{k}", f"Initial-set constraint {k}: g(X) (N,); X0 requires g >= 0"
-                + (" (strictly)" if c.strict else "") + ".",
-                [("out[:]", g_s)], "numpy.empty(X.shape[0])"))
+            _check_real(g_s, f"initial constraint {k}", c.span, spec_src)
+            try:
+                chunks.append(em.function(
+                    f"initial_{k}", f"Initial-set constraint {k}: g(X) (N,); X0 requires g >= 0"
+                    + (" (strictly)" if c.strict else "") + ".",
+                    [("out[:]", g_s)], "numpy.empty(X.shape[0])"))
+            except _NotReal:
+                raise SpecError(f"initial constraint {k} is not a real-valued function", span=c.span,
+                                hint="check square roots, logarithms and fractional powers") from None
             init_meta.append((f"initial_{k}", c))
 
     # no user text in the header (module docstring): the same model and predicates give the

@@ -251,6 +251,9 @@ def _from_node(node, done, names) -> ir.Expr:
         if exp.is_Number:
             return _pow(done[base], exp)
         return ir.BinOp("^", done[base], done[exp])
+    if isinstance(node, sympy.atan):
+        # sympy rewrites atan2(y, c) with a positive constant c as atan(y/c): atan(z) = atan2(z, 1)
+        return ir.Call("atan2", (done[node.args[0]], ir.Num(1.0)))
     for cls, fn in _FROM_FUNCS.items():
         if isinstance(node, cls):
             return ir.Call(fn, tuple(done[a] for a in node.args))
