@@ -11,6 +11,7 @@ This is the common front end of every stage (``stlc simulate``, ``falsify``, ``c
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -130,29 +131,117 @@ def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None) -> Task:
                              where=source, hint="pass --model NAME or add `model NAME` to the spec")
     kernels = compile_kernels(model_obj, spec_ir)
     domain, initial = build_sets(spec_ir, model_obj, kernels)
+    probe_definitions(kernels, domain, model_obj)
     return Task(spec_ir, model_obj, kernels, domain, initial, source)
+
+
+def probe_points(domain: Box) -> NDArray[np.float64]:
+    """A deterministic probe of the domain: its centre, face centres and vertices (up to 2¹⁰),
+    and a grid of 3 to 5 points per state (up to about 4,000 points)."""
+    import itertools
+
+    lo, hi = domain.lo, domain.hi
+    n = lo.size
+    c = 0.5 * (lo + hi)
+    pts = [c[None, :]]
+    for i in range(n):
+        for v in (lo[i], hi[i]):
+            f = c.copy()
+            f[i] = v
+            pts.append(f[None, :])
+    if n <= 10:
+        pts.append(np.array(list(itertools.product(*zip(lo, hi))), float))
+    r = 5 if n <= 5 else 3 if n <= 7 else 0
+    if r:
+        axes = [np.linspace(a, b, r) for a, b in zip(lo, hi)]
+        pts.append(np.array(list(itertools.product(*axes)), float))
+    return np.concatenate(pts)
+
+
+def probe_definitions(kernels, domain: Box, model) -> None:
+    """Every predicate, initial constraint and the closed loop must be a finite number at every
+    probe point of the domain X: a spec or model that divides by zero, or takes the log or square
+    root of a negative number, somewhere in X is an input error that names the expression and the
+    state (a value that is not a finite number would otherwise satisfy or fail a task silently)."""
+    from .errors import ModelError
+
+    X = probe_points(domain)
+
+    def where(row) -> str:
+        return "(" + ", ".join(f"{n} = {v:.4g}" for n, v in zip(domain.names, row)) + ")"
+
+    hint = ("narrow the domain with `domain NAME in [lo, hi]` lines, or rewrite the expression so "
+            "that it is defined on the whole domain")
+    for pk in kernels.predicates:
+        v = np.asarray(pk.h(X), float)
+        bad = ~np.isfinite(v)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            what = "undefined (NaN)" if np.isnan(v[k]) else f"infinite ({v[k]:+g})"
+            raise SpecError(f"predicate '{pk.name}' is {what} at {where(X[k])}, a point of the domain X",
+                            span=pk.pred.span, hint=hint)
+    for ik in kernels.initial:
+        v = np.asarray(ik.g(X), float)
+        bad = ~np.isfinite(v)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise SpecError(f"the initial constraint is not a finite number at {where(X[k])}",
+                            span=ik.constraint.span, hint=hint)
+    if getattr(model, "kind", "yaml") == "yaml":
+        F = np.asarray(kernels.f_cl(X), float)
+        bad = ~np.all(np.isfinite(F), axis=1)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise ModelError(f"the closed loop f(x, sat(k(x))) is not finite at {where(X[k])}, a point "
+                             "of the domain X", where=str(getattr(model, "origin", "")),
+                             hint="narrow the states' min/max in the model, or fix the expression")
 
 
 _REBUILT = None   # WorkerCache of tasks rebuilt in worker processes (made on first use)
 
 
 def task_recipe(task: Task) -> bytes:
-    """The task as worker processes rebuild it: ``pickle((spec IR, model))``.
+    """The task as worker processes rebuild it: ``pickle((spec IR, model reference))``.
 
     Compiled kernels are code objects made at run time and do not pickle; every worker
     recompiles them (:func:`task_from_recipe`), identically, so workers compute exactly what
-    this process computes.
+    this process computes.  A YAML model travels as its (immutable) value; a Python model
+    travels as where it came from (``file.py:NAME`` or an entry point), and each worker imports
+    it again, since its functions live in a module only this process has loaded.
     """
     import pickle
 
     from .errors import UsageError
 
+    model = task.model
+    ref: Any = ("value", model)
+    if getattr(model, "kind", "yaml") == "python":
+        origin = str(getattr(model, "origin", ""))
+        m = _PY_ORIGIN.match(origin)
+        if m:
+            ref = ("python-file", os.path.abspath(m.group("path")), m.group("name"))
+        elif origin.startswith("entry-point:"):
+            ref = ("entry-point", origin.split(":", 1)[1])
     try:
-        return pickle.dumps((task.spec, task.model), protocol=pickle.HIGHEST_PROTOCOL)
+        return pickle.dumps((task.spec, ref), protocol=pickle.HIGHEST_PROTOCOL)
     except Exception as exc:  # noqa: BLE001 - any pickling failure means the same thing
         raise UsageError(f"this model cannot be sent to worker processes ({type(exc).__name__}: {exc})",
                          hint="run without --workers/--scheduler, or define the model in YAML "
-                              "or with module-level Python functions") from None
+                              "or in a Python file given as file.py:NAME") from None
+
+
+_PY_ORIGIN = re.compile(r"^(?P<path>.+\.py):(?P<name>[A-Za-z_][A-Za-z0-9_]*)$")
+
+
+def _model_from_ref(ref) -> Any:
+    kind = ref[0]
+    if kind == "value":
+        return ref[1]
+    from .model.registry import load_model, load_python_model
+
+    if kind == "python-file":
+        return load_python_model(ref[1], ref[2])
+    return load_model(ref[1])
 
 
 def task_from_recipe(recipe: bytes) -> Task:
@@ -170,7 +259,8 @@ def task_from_recipe(recipe: bytes) -> Task:
     def build() -> Task:
         from .symbolic import compile_kernels
 
-        spec, model = pickle.loads(recipe)
+        spec, ref = pickle.loads(recipe)
+        model = _model_from_ref(ref)
         kernels = compile_kernels(model, spec)
         domain, initial = build_sets(spec, model, kernels)
         return Task(spec, model, kernels, domain, initial, spec.source)

@@ -376,3 +376,90 @@ def test_D13_monitor_never_calls_a_non_finite_value_satisfied(tmp_path, capsys):
         err = capsys.readouterr().err
         assert rc == 2, (text, err)
         assert f"{spec}:1:" in err and ("infinite" in err or "NaN" in err)
+
+
+# --------------------------------------------------------------------------- D9, D14: user code
+
+FLAKY_MODEL = '''
+import numpy as np
+
+CALLS = {"n": 0}
+
+
+class Flaky:
+    states = ["x"]
+    bounds = [(-2, 2)]
+
+    @staticmethod
+    def f_cl(X):
+        CALLS["n"] += 1
+        if CALLS["n"] > 3:          # passes the load-time probe, fails in the stages
+            raise RuntimeError("solver diverged")
+        return -X
+
+
+class Exits:
+    states = ["x"]
+    bounds = [(-2, 2)]
+
+    @staticmethod
+    def f_cl(X):
+        CALLS["n"] += 1
+        if CALLS["n"] > 3:
+            raise SystemExit(0)
+        return -X
+
+
+class Fine:
+    states = ["x"]
+    bounds = [(-2, 2)]
+
+    @staticmethod
+    def f_cl(X):
+        return -X
+'''
+
+
+@pytest.fixture
+def pymodels(tmp_path):
+    path = tmp_path / "user_models.py"
+    path.write_text(FLAKY_MODEL)
+    spec = tmp_path / "t.stl"
+    spec.write_text("predicate p = 1 - x >= 0\ninitial x in [-0.5, 0.5]\nspec = G[0,1] p\n")
+    return path, spec
+
+
+@pytest.mark.parametrize("name", ["Flaky", "Exits"])
+def test_D9_D14_failing_python_models_are_input_errors(pymodels, name, capsys):
+    path, spec = pymodels
+    rc = main(["simulate", str(spec), "--model", f"{path}:{name}", "--delta", "0.1", "--trials", "8"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert "the Python model raised" in err and ("RuntimeError" in err or "SystemExit" in err)
+    assert "internal error" not in err
+
+
+def test_D14_systemexit_never_means_success(pymodels, capsys):
+    path, spec = pymodels
+    rc = main(["check", str(spec), "--model", f"{path}:Exits", "--trials", "8", "--no-falsify"])
+    capsys.readouterr()
+    assert rc == 2
+
+
+def test_D9_python_models_run_in_workers(pymodels, capsys):
+    path, spec = pymodels
+    rc = main(["simulate", str(spec), "--model", f"{path}:Fine", "--delta", "0.1", "--trials", "64",
+               "--workers", "2", "--json", "-"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    import json
+
+    assert json.loads(out)["validation"]["satisfied"] == 64
+
+
+def test_D9_a_predicate_undefined_in_the_domain_is_an_input_error(tmp_path, capsys):
+    rc = _run(tmp_path, "predicate p = log(theta + 0.3) >= 0\nspec = G[0,1] p\n")
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "t.stl:2:1: error: predicate 'p' is undefined (NaN) at (x = " in err
+    assert "theta = -0.4" in err and "domain" in err

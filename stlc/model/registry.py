@@ -114,7 +114,8 @@ def _from_entry_point(name: str, ep) -> Model:
     origin = f"entry-point:{name}"
     try:
         obj = ep.load()
-    except Exception as exc:  # noqa: BLE001 - user code: report, don't crash
+    except BaseException as exc:  # noqa: BLE001 - user code: report, don't crash
+        _reraise_interrupt(exc)
         raise ModelError(f"loading entry point '{name}' ({ep.value}) failed: {type(exc).__name__}: {exc}",
                          where=origin) from None
     if isinstance(obj, Model):
@@ -139,7 +140,8 @@ def load_python_model(path: str, name: str) -> Model:
     sys.modules[mod_name] = module
     try:
         spec.loader.exec_module(module)
-    except Exception as exc:  # noqa: BLE001 - user code: report, don't crash
+    except BaseException as exc:  # noqa: BLE001 - user code: report, don't crash
+        _reraise_interrupt(exc)
         sys.modules.pop(mod_name, None)
         raise ModelError(f"importing '{path}' failed: {type(exc).__name__}: {exc}", where=origin,
                          hint="run the file with python to see the full error") from None
@@ -148,6 +150,13 @@ def load_python_model(path: str, name: str) -> Model:
         raise ModelError(f"'{path}' defines no '{name}'", where=origin,
                          hint=did_you_mean(name, public, what="names in the file"))
     return python_model(getattr(module, name), origin=origin, default_name=name)
+
+
+def _reraise_interrupt(exc: BaseException) -> None:
+    """User code may raise anything, SystemExit(0) included: that is an error in the model,
+    reported as such (exit 2), and never an exit code of stlc.  Only Ctrl-C passes through."""
+    if isinstance(exc, KeyboardInterrupt):
+        raise exc
 
 
 def _get(obj: Any, key: str, default: Any = None) -> Any:
@@ -173,7 +182,8 @@ def python_model(obj: Any, *, origin: str, default_name: str = "python_model") -
     if not isinstance(obj, dict) and _get(obj, "f_cl") is None and callable(obj):
         try:
             obj = obj()
-        except Exception as exc:  # noqa: BLE001
+        except BaseException as exc:  # noqa: BLE001 - user code
+            _reraise_interrupt(exc)
             raise ModelError(f"calling the model factory failed: {type(exc).__name__}: {exc}",
                              where=origin) from None
     f = _get(obj, "f_cl")
@@ -268,7 +278,8 @@ def _probe(f, jac, states: list[State], origin: str) -> None:
             continue
         try:
             Y = np.asarray(fn(X.copy()), dtype=float)
-        except Exception as exc:  # noqa: BLE001 - user code
+        except BaseException as exc:  # noqa: BLE001 - user code
+            _reraise_interrupt(exc)
             raise ModelError(f"{what}: calling {what}(X) with X of shape {X.shape} failed: "
                              f"{type(exc).__name__}: {exc}", where=f"{origin}: {what}",
                              hint=f"{what} must be vectorised over the first axis") from None

@@ -784,21 +784,40 @@ def _compile(source: str, filename: str) -> dict[str, Any]:
 
 
 def _python_kernels(model) -> tuple[ArrayFn, ArrayFn, str]:
+    """The user's f_cl (and Jacobian), checked on every call: whatever the user's code raises
+    (SystemExit included) or a wrong shape is a :class:`ModelError` naming the model, never an
+    internal error and never an exit of stlc.  Non-finite values are returned as they are: the
+    stages treat a trajectory through them as blown up."""
     obj = model.python
     user_f = obj.f_cl
     n = model.n
+    origin = model.origin
+
+    def call(fn, what, X, shape):
+        try:
+            Y = np.asarray(fn(X), dtype=np.float64)
+        except BaseException as exc:  # noqa: BLE001 - user code
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            raise ModelError(f"{what}: the Python model raised {type(exc).__name__}: {exc}",
+                             where=f"{origin}: {what}",
+                             hint=f"{what} must work on every batch of states in the domain") from None
+        if Y.size != int(np.prod(shape)):
+            raise ModelError(f"{what}: returned shape {Y.shape} for X of shape {X.shape}; expected {shape}",
+                             where=f"{origin}: {what}", hint=f"{what} must be vectorised over the first axis")
+        return Y.reshape(shape)
 
     def f_cl(X):
         X = np.asarray(X, dtype=np.float64)
         if X.ndim != 2 or X.shape[1] != n:
             raise ValueError(f"expected X of shape (N, {n}), got {X.shape}")
-        return np.asarray(user_f(X), dtype=np.float64).reshape(X.shape)
+        return call(user_f, "f_cl", X.copy(), X.shape)
 
     user_j = getattr(obj, "jacobian", None)
     if callable(user_j):
         def jac_f_cl(X):
             X = np.asarray(X, dtype=np.float64)
-            return np.asarray(user_j(X), dtype=np.float64).reshape(X.shape[0], n, n)
+            return call(user_j, "jacobian", X.copy(), (X.shape[0], n, n))
 
         return f_cl, jac_f_cl, "user"
     return f_cl, finite_difference_jacobian(f_cl), "finite-difference"
