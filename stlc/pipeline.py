@@ -43,6 +43,7 @@ class CheckOptions:
     family: str = "mixed"
     command: str | None = None
     executor: Any = None                # stlc.parallel executor: δ⁰ grid, Δ_d, Monte Carlo chunks
+    time_budget: float | None = None    # refuse a stage estimated to take longer (seconds)
 
 
 def options_from(kwargs: dict) -> CheckOptions:
@@ -113,7 +114,7 @@ def run_check(spec, model=None, opts: CheckOptions | None = None, *,
 def _run_check(spec, model, opts, progress) -> Certificate:
     from .certify import CertifyOptions, certify_task
     from .spec import print_spec
-    from .task import load_task
+    from .task import Task, load_task
     from .validate import falsify as run_falsify
     from .validate import validate as run_validate
 
@@ -122,13 +123,13 @@ def _run_check(spec, model, opts, progress) -> Certificate:
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     say("parse and compile")
-    task = load_task(spec, model)
+    task = spec if isinstance(spec, Task) else load_task(spec, model)
     timings["parse+compile"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     say("bounds")
     cres = certify_task(task, CertifyOptions(resolution=opts.resolution, dt=opts.dt, cells=opts.cells,
-                                             metric=opts.metric,
+                                             metric=opts.metric, time_budget_s=opts.time_budget,
                                              executor=opts.executor), progress=say)
     timings["bounds"] = time.perf_counter() - t0
     conjuncts = list(cres.conjuncts)

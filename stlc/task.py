@@ -77,6 +77,19 @@ class Task:
     def state_names(self) -> tuple[str, ...]:
         return self.domain.names
 
+    def input_files(self) -> list[str]:
+        """The files this task was read from (an output must never replace one): the spec and
+        the model's file (a YAML file, or a Python model's source)."""
+        out = []
+        if self.source and os.path.isfile(self.source):
+            out.append(self.source)
+        origin = str(getattr(self.model, "origin", "") or "")
+        m = _PY_ORIGIN.match(origin)
+        path = m.group("path") if m else origin
+        if path and not path.startswith(("builtin:", "entry-point:")) and os.path.isfile(path):
+            out.append(path)
+        return out
+
 
 def _narrow(names, lo: NDArray, hi: NDArray, lines, source, what: str, outer: str, hint: str):
     """Copies of ``lo, hi`` with each ``(name, (a, b))`` of ``lines`` applied; an interval that

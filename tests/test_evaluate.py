@@ -7,7 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from stlc.errors import UsageError
@@ -40,9 +40,16 @@ def scalar(e: ir.Expr, env: dict[str, float]) -> float:
     if fn == "max":
         return max(args)
     if fn == "atan2":
+        if args[0] == 0 and args[1] == 0:
+            # the angle of the origin is undefined, and ±0 (min(0, -0)) picks 0 or π
+            raise _Origin
         return math.atan2(args[0], args[1])
     return {"abs": abs, "sqrt": math.sqrt, "exp": math.exp, "log": math.log, "sin": math.sin,
             "cos": math.cos, "tan": math.tan, "tanh": math.tanh}[fn](args[0])
+
+
+class _Origin(Exception):
+    """atan2 at (0, 0): no value to compare."""
 
 
 def _pow(x: float, y: float) -> float:
@@ -54,7 +61,7 @@ def _pow(x: float, y: float) -> float:
 def safe_scalar(e, env):
     try:
         v = scalar(e, env)
-    except (ValueError, ZeroDivisionError, OverflowError, TypeError):
+    except (ValueError, ZeroDivisionError, OverflowError, TypeError, _Origin):
         return math.nan
     return v if isinstance(v, float) and not isinstance(v, complex) else math.nan
 
@@ -67,7 +74,10 @@ values = st.floats(-3, 3, allow_nan=False, width=64)
 def test_total_expressions_match_scalar_reference(e, rows):
     env = {n: np.array([r[i] for r in rows]) for i, n in enumerate(NAMES)}
     got = evaluate_expr(e, env)
-    want = np.array([scalar(e, {n: r[i] for i, n in enumerate(NAMES)}) for r in rows])
+    try:
+        want = np.array([scalar(e, {n: r[i] for i, n in enumerate(NAMES)}) for r in rows])
+    except _Origin:
+        assume(False)
     got = np.broadcast_to(got, want.shape)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
 

@@ -115,11 +115,12 @@ def test_D1_no_code_runs_in_workers(hostile, capsys):
 def test_D1_model_line_resolving_to_a_local_file(hostile, capsys):
     """``pytest --stlc`` on a repository: a spec's ``model`` line may name a file in the folder."""
     folder, model_path, _ = hostile
+    model_path.rename(folder / "hostilemodel")
     spec = folder / "local.stl"
-    spec.write_text("model m.yaml\npredicate p = 1 - x >= 0\nspec = G[0,1] p\n")
+    spec.write_text("model hostilemodel\npredicate p = 1 - x >= 0\nspec = G[0,1] p\n")
     rc = main(["check", str(spec), "--trials", "8", "--no-falsify"])
     capsys.readouterr()
-    assert rc in (0, 1, 2)
+    assert rc in (0, 1)
     _no_mark(folder)
 
 
@@ -463,3 +464,146 @@ def test_D9_a_predicate_undefined_in_the_domain_is_an_input_error(tmp_path, caps
     assert rc == 2
     assert "t.stl:2:1: error: predicate 'p' is undefined (NaN) at (x = " in err
     assert "theta = -0.4" in err and "domain" in err
+
+
+# --------------------------------------------------------------------------- D3, D4, D5: outputs
+
+DECAY = "name: decay\nstates:\n  - {name: x, min: -2, max: 2}\ndynamics:\n  x: -x\n"
+TASK = "predicate p = 1 - x >= 0\ninitial x in [-0.5, 0.5]\nspec = G[0,1] p\n"
+QUICK = ["--trials", "8", "--no-falsify"]
+
+
+@pytest.fixture
+def decay(tmp_path):
+    model = tmp_path / "m.yaml"
+    model.write_text(DECAY)
+    spec = tmp_path / "t.stl"
+    spec.write_text(TASK)
+    return model, spec
+
+
+@pytest.mark.parametrize("opt", ["--json", "--report", "--junit"])
+def test_D3_an_output_may_not_be_the_model_file(decay, opt, capsys):
+    model, spec = decay
+    before = model.read_bytes()
+    rc = main(["check", str(spec), "--model", str(model), opt, str(model), *QUICK])
+    err = capsys.readouterr().err
+    assert rc == 2 and "refusing to overwrite the input file" in err
+    assert model.read_bytes() == before
+
+
+def test_D3_an_output_may_not_be_the_model_named_by_the_spec(decay, capsys, monkeypatch):
+    model, spec = decay
+    monkeypatch.chdir(model.parent)
+    model = model.rename(model.parent / "decaymodel")      # a bare name that is a file here
+    spec.write_text("model decaymodel\n" + TASK)
+    before = model.read_bytes()
+    rc = main(["certify", str(spec), "--json", str(model)])
+    assert rc == 2 and "refusing to overwrite" in capsys.readouterr().err
+    assert model.read_bytes() == before
+
+
+def test_D3_the_same_file_through_a_symlink_or_two_options(decay, capsys):
+    model, spec = decay
+    link = spec.parent / "link.stl"
+    link.symlink_to(spec)
+    assert main(["check", str(spec), "--model", str(model), "--json", str(link), *QUICK]) == 2
+    out = spec.parent / "same.json"
+    assert main(["check", str(spec), "--model", str(model), "--json", str(out), "--junit", str(out), *QUICK]) == 2
+    capsys.readouterr()
+    assert spec.read_text() == TASK and not out.exists()
+
+
+def test_D4_devices_and_fifos_are_written_directly(decay, capsys):
+    import stat
+    import threading
+
+    model, spec = decay
+    assert main(["check", str(spec), "--model", str(model), "--json", "/dev/null", *QUICK]) == 0
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    fifo = spec.parent / "pipe"
+    os.mkfifo(fifo)
+    got = {}
+
+    def read():
+        with open(fifo, "rb") as fh:
+            got["data"] = fh.read()
+
+    t = threading.Thread(target=read)
+    t.start()
+    assert main(["check", str(spec), "--model", str(model), "--json", str(fifo), *QUICK]) == 0
+    t.join(30)
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+    import json
+
+    assert json.loads(got["data"])["schema"] == "stlc.certificate/1"
+    capsys.readouterr()
+    assert main(["check", str(spec), "--model", str(model), "--json", "-", *QUICK]) == 0
+    assert json.loads(capsys.readouterr().out)["schema"] == "stlc.certificate/1"
+
+
+def test_D5_outputs_are_checked_before_the_work_and_written_all_or_none(decay, monkeypatch, capsys):
+    import stlc.pipeline as P
+
+    model, spec = decay
+    old = spec.parent / "c.json"
+    old.write_text("old")
+    ran = []
+    monkeypatch.setattr(P, "_run_check", lambda *a, **k: ran.append(1))
+    rc = main(["check", str(spec), "--model", str(model), "--json", str(old),
+               "--report", str(spec.parent / "missing" / "r.html"), *QUICK])
+    assert rc == 2 and not ran and old.read_text() == "old"
+    assert "does not exist" in capsys.readouterr().err
+    monkeypatch.undo()
+
+    import stlc.report.html as H
+
+    def broken(*a, **k):
+        raise RuntimeError("renderer failed")
+
+    monkeypatch.setattr(H, "html_text", broken)
+    rc = main(["check", str(spec), "--model", str(model), "--json", str(old),
+               "--report", str(spec.parent / "r.html"), *QUICK])
+    capsys.readouterr()
+    assert rc == 3 and old.read_text() == "old" and not (spec.parent / "r.html").exists()
+    assert [p.name for p in spec.parent.iterdir() if p.name.startswith(".")] == []
+
+
+def test_outputs_follow_the_umask_and_say_what_they_wrote(decay, capsys):
+    model, spec = decay
+    out = spec.parent / "c.json"
+    old = os.umask(0o022)
+    try:
+        assert main(["check", str(spec), "--model", str(model), "--json", str(out), *QUICK]) == 0
+    finally:
+        os.umask(old)
+    assert (os.stat(out).st_mode & 0o777) == 0o644
+    assert f"wrote {out}" in capsys.readouterr().err
+    os.chmod(out, 0o600)
+    assert main(["check", str(spec), "--model", str(model), "--json", str(out), *QUICK]) == 0
+    assert (os.stat(out).st_mode & 0o777) == 0o600      # a replaced file keeps its mode
+
+
+def test_staged_outputs_are_invisible_until_moved(tmp_path):
+    """A killed run leaves no stray file: on Linux the staged content has no name."""
+    from stlc.io import _stage
+
+    target = tmp_path / "out.json"
+    st = _stage(target, "{}")
+    try:
+        if st.fd is not None:
+            assert list(tmp_path.iterdir()) == []
+        st.move_into_place(target)
+    finally:
+        st.discard()
+    assert target.read_text() == "{}" and list(tmp_path.iterdir()) == [target]
+
+
+@pytest.mark.parametrize("args", [["--dt", "nan"], ["--dt", "-1"], ["--dt", "0"], ["--trials", "1e12"],
+                                  ["--trials", "1000000000000"], ["--require", "nan"], ["--delta", "inf"],
+                                  ["--falsify-budget", "-5"], ["--workers", "0"], ["--seed", "-1"]])
+def test_D9_bad_command_line_numbers_exit_2(decay, args, capsys):
+    model, spec = decay
+    assert main(["check", str(spec), "--model", str(model), *args]) == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and "Traceback" not in err

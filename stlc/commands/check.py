@@ -13,6 +13,8 @@ HELP = "certify a spec end to end and write the certificate (JSON/HTML/PDF/JUnit
 
 
 def add_arguments(p) -> None:
+    from ._options import count, nonnegative, positive, seed, workers
+
     p.add_argument("spec", metavar="SPEC", help="the spec file (.stl)")
     p.add_argument("--model", metavar="NAME|PATH", help="model name or path (default: the spec's `model` line)")
     p.add_argument("--json", metavar="FILE", help="write the certificate as JSON to FILE, or - for stdout")
@@ -20,26 +22,29 @@ def add_arguments(p) -> None:
     p.add_argument("--pdf", metavar="FILE.pdf", help="write the PDF report (needs stlc[pdf])")
     p.add_argument("--junit", metavar="FILE.xml", help="write JUnit XML for CI dashboards")
     p.add_argument("--figures", metavar="DIR", help="also save the report's figures in DIR")
-    p.add_argument("--require", metavar="DELTA", type=float,
+    p.add_argument("--require", metavar="DELTA", type=nonnegative,
                    help="the bar: exit 1 unless the certified δ is at least DELTA (overrides `require`)")
-    p.add_argument("--trials", metavar="N", type=int, default=1000,
+    p.add_argument("--trials", metavar="N", type=count, default=1000,
                    help="Monte Carlo trials at the certified δ (default 1000; 0 skips)")
-    p.add_argument("--delta", metavar="D", type=float, help="run Monte Carlo at D instead of the certified δ")
-    p.add_argument("--seed", metavar="S", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--resolution", metavar="N", type=int, default=0,
+    p.add_argument("--delta", metavar="D", type=nonnegative, help="run Monte Carlo at D instead of the certified δ")
+    p.add_argument("--seed", metavar="S", type=seed, default=0, help="random seed (default 0)")
+    p.add_argument("--resolution", metavar="N", type=count, default=0,
                    help="δ⁰ grid points per dimension (default: automatic)")
-    p.add_argument("--cells", metavar="N", type=int, default=0,
+    p.add_argument("--cells", metavar="N", type=count, default=0,
                    help="δ¹ cells per dimension over the initial set (default: automatic)")
-    p.add_argument("--dt", metavar="DT", type=float, help="time step of the certification (default automatic)")
+    p.add_argument("--dt", metavar="DT", type=positive, help="time step of the certification (default automatic)")
     p.add_argument("--falsify", dest="falsify", action="store_true", default=True,
                    help="search for counterexamples (default)")
     p.add_argument("--no-falsify", dest="falsify", action="store_false", help="skip falsification")
-    p.add_argument("--falsify-budget", metavar="SECONDS", type=float, default=10.0,
+    p.add_argument("--falsify-budget", metavar="SECONDS", type=positive, default=10.0,
                    help="time budget of the falsifier (default 10 s)")
+    p.add_argument("--time-budget", metavar="SECONDS", type=positive, default=TIME_BUDGET,
+                   help="refuse, before it starts, a stage estimated to take longer "
+                        f"(default {TIME_BUDGET:g} s)")
     p.add_argument("--metric", choices=("lyapunov", "optimised"), default="lyapunov",
                    help="the contraction variant's metric: the best Lyapunov ellipsoid (default) or one "
                         "optimised on a sampled surrogate (a few seconds more; μ_P is proved either way)")
-    p.add_argument("--workers", metavar="N", type=int, default=1,
+    p.add_argument("--workers", metavar="N", type=workers, default=1,
                    help="run the δ⁰ grid, the Δ_d simulations and the Monte Carlo chunks in N worker "
                         "processes (results are identical)")
     p.add_argument("--scheduler", metavar="ADDR",
@@ -48,80 +53,109 @@ def add_arguments(p) -> None:
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
-def check_outputs(args) -> None:
-    """Fail fast on outputs that cannot be written, before the long computation."""
+#: default of --time-budget: a stage estimated to take longer than an hour is refused up front
+TIME_BUDGET = 3600.0
+
+#: the output options of `stlc check` (and `stlc certify`, which has --json only)
+OUTPUTS = ("json", "report", "pdf", "junit")
+
+
+def plan_outputs(args, *, announce=None):
+    """Every output of the command, checked before the long computation (see stlc.io)."""
+    from ..io import OutputPlan
+
+    # the model's file joins the inputs once the task is loaded (Task.input_files)
+    plan = OutputPlan([args.spec], announce=announce)
+    for opt in OUTPUTS:
+        plan.add(opt, getattr(args, opt, None))
+    figures = getattr(args, "figures", None)
+    if figures:
+        check_figures_folder(figures)
+    if getattr(args, "pdf", None):
+        from ..report.pdf import _weasyprint
+        _weasyprint()
+    return plan
+
+
+def check_figures_folder(folder: str) -> None:
     from pathlib import Path
 
     from ..errors import UsageError
 
-    for opt in ("json", "report", "pdf", "junit"):
-        dest = getattr(args, opt, None)
-        if not dest or dest == "-":
-            continue
-        if Path(dest).resolve() == Path(args.spec).resolve():
-            raise UsageError(f"--{opt} would overwrite the spec '{args.spec}'", hint="choose another path")
-        folder = Path(dest).parent
-        if str(folder) and not folder.is_dir():
-            raise UsageError(f"cannot write --{opt} '{dest}': folder '{folder}' does not exist")
-    if args.pdf:
-        from ..report.pdf import _weasyprint
-        _weasyprint()
-    for opt in ("trials", "resolution", "cells"):
-        if getattr(args, opt) < 0:
-            raise UsageError(f"--{opt} must be >= 0")
-    if args.delta is not None and args.delta < 0:
-        raise UsageError("--delta must be >= 0")
-    if args.require is not None and args.require < 0:
-        raise UsageError("--require must be >= 0")
+    p = Path(folder)
+    if p.exists() and not p.is_dir():
+        raise UsageError(f"--figures '{folder}' is a file, not a folder", hint="give a folder name")
+    parent = p if p.exists() else p.parent
+    import os
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"cannot write --figures '{folder}': '{parent}' is not a writable folder")
 
 
-def write_outputs(cert, args) -> None:
-    from ..io import write_json
+def render_outputs(doc: dict, args, plan) -> dict:
+    """Every output's content, rendered in memory (nothing is written if one fails)."""
+    from ..io import dumps_json
 
-    doc = cert.to_json()
-    inputs = [args.spec]
+    out: dict = {}
     if args.json:
-        write_json(args.json, doc, inputs=inputs)
-    if args.report or args.figures:
-        from ..report import render_html
-        from ..report.html import save_figures
+        out["json"] = dumps_json(doc)
+    src = args.json if args.json and args.json != "-" else None
+    if getattr(args, "report", None):
+        from ..report.html import html_text
         # name the saved certificate as `stlc report` would, so both render the same page
-        src = args.json if args.json and args.json != "-" else None
-        if args.report:
-            render_html(doc, args.report, figures_dir=args.figures, inputs=inputs, source_name=src)
-        elif args.figures:
-            save_figures(doc, args.figures, inputs=inputs)
-    if args.pdf:
-        from ..report import render_pdf
-        render_pdf(doc, args.pdf, inputs=inputs)
-    if args.junit:
-        from ..report import render_junit
-        render_junit(doc, args.junit, inputs=inputs)
+        out["report"] = html_text(doc, source_name=src)
+    if getattr(args, "pdf", None):
+        from ..report.pdf import pdf_bytes
+        out["pdf"] = pdf_bytes(doc, source_name=src)
+    if getattr(args, "junit", None):
+        from ..report.junit import render_junit
+        out["junit"] = render_junit(doc)
+    if getattr(args, "figures", None):
+        from pathlib import Path
+
+        from ..report.html import figure_files
+        folder = Path(args.figures)
+        files = figure_files(doc)
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, data in files.items():
+            key = f"figure:{name}"
+            plan.add(key, folder / name)
+            out[key] = data
+    return out
+
+
+def announcer(args):
+    if getattr(args, "quiet", False):
+        return None
+
+    def say(line: str) -> None:
+        sys.stderr.write(f"stlc: {line}\n")
+
+    return say
 
 
 def run(args) -> int:
     from ..errors import EXIT_FAIL, EXIT_OK
+    from ..parallel import get_executor
     from ..pipeline import CheckOptions, command_line, run_check
+    from ..task import load_task
 
-    check_outputs(args)
+    plan = plan_outputs(args, announce=announcer(args))
     progress = None
     if sys.stderr.isatty() and not args.quiet:
         def progress(msg: str) -> None:
             sys.stderr.write(f"stlc check: {msg}\n")
             sys.stderr.flush()
-    from ..parallel import get_executor
-
-    if args.workers < 1:
-        from ..errors import UsageError
-        raise UsageError("--workers must be >= 1")
+    task = load_task(args.spec, args.model)
+    plan.add_inputs(task.input_files())
     with get_executor(args.workers, args.scheduler) as executor:
         opts = CheckOptions(require=args.require, trials=args.trials, delta=args.delta, seed=args.seed,
                             resolution=args.resolution, cells=args.cells, dt=args.dt, falsify=args.falsify,
-                            metric=args.metric,
+                            metric=args.metric, time_budget=args.time_budget,
                             falsify_budget=args.falsify_budget, command=command_line(), executor=executor)
-        cert = run_check(args.spec, args.model, opts, progress=progress)
-    write_outputs(cert, args)
-    if not args.quiet and args.json != "-":
+        cert = run_check(task, None, opts, progress=progress)
+    doc = cert.to_json()
+    plan.commit(render_outputs(doc, args, plan))
+    if not args.quiet and not plan.to_stdout:
         from ..report import format_summary
-        sys.stdout.write(format_summary(cert.to_json()) + "\n")
+        sys.stdout.write(format_summary(doc) + "\n")
     return EXIT_OK if cert.passed else EXIT_FAIL

@@ -23,13 +23,13 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from ..errors import UsageError
+    from ..io import OutputPlan
     from ..report.view import load_certificate
+    from .check import announcer, check_figures_folder
 
-    doc = load_certificate(args.certificate)
-    inputs = [args.certificate]
-    outs = [p for p in (args.report, args.pdf, args.junit) if p]
-    if len(set(outs)) != len(outs):
-        raise UsageError("two outputs name the same file", hint="give --report, --pdf and --junit different paths")
+    plan = OutputPlan([args.certificate], announce=announcer(args))
+    for opt in ("report", "pdf", "junit"):
+        plan.add(opt, getattr(args, opt))
     formats = [f.strip() for f in str(args.figure_format).split(",") if f.strip()]
     if args.figures:
         from ..report.html import FIGURE_FORMATS
@@ -38,26 +38,37 @@ def run(args) -> int:
         if bad:
             raise UsageError(f"unknown figure format '{bad[0]}'", hint=f"--figure-format takes a comma-separated "
                                                                        f"list of {', '.join(FIGURE_FORMATS)}")
+        check_figures_folder(args.figures)
     if args.pdf:
         from ..report.pdf import _weasyprint
 
-        _weasyprint()  # fail early, before any other file is written
+        _weasyprint()  # fail early, before anything is rendered
+    doc = load_certificate(args.certificate)
     name = args.certificate
-    if args.report or args.figures:
-        from ..report.html import render_html, save_figures
+    out: dict = {}
+    if args.report:
+        from ..report.html import html_text
 
-        if args.report:
-            render_html(doc, args.report, source_name=name, inputs=inputs)
-        if args.figures:
-            save_figures(doc, args.figures, formats=formats, inputs=inputs)
+        out["report"] = html_text(doc, source_name=name)
     if args.pdf:
-        from ..report.pdf import render_pdf
+        from ..report.pdf import pdf_bytes
 
-        render_pdf(doc, args.pdf, source_name=name, inputs=inputs)
+        out["pdf"] = pdf_bytes(doc, source_name=name)
     if args.junit:
         from ..report.junit import render_junit
 
-        render_junit(doc, args.junit, suite=args.suite, inputs=inputs)
+        out["junit"] = render_junit(doc, suite=args.suite)
+    if args.figures:
+        from pathlib import Path
+
+        from ..report.html import figure_files
+
+        folder = Path(args.figures)
+        folder.mkdir(parents=True, exist_ok=True)
+        for fname, data in figure_files(doc, formats=formats).items():
+            plan.add(f"figure:{fname}", folder / fname)
+            out[f"figure:{fname}"] = data
+    plan.commit(out)
     if not args.quiet:
         from ..report.terminal import print_summary
 

@@ -116,20 +116,17 @@ def html_text(cert: Any, *, source_name: str | None = None) -> str:
     return environment().get_template(TEMPLATE).render(v=v)
 
 
-def save_figures(cert: Any, folder: str | os.PathLike, *, formats: Sequence[str] = ("svg",),
-                 inputs: Iterable[str | os.PathLike] = ()) -> list[Path]:
-    """Write every available figure as ``<folder>/<key>.<fmt>``; returns the paths written."""
+def figure_files(cert: Any, *, formats: Sequence[str] = ("svg",)) -> dict[str, bytes | str]:
+    """Every available figure as ``{"<key>.<fmt>": data}``, drawn in memory."""
     from . import figures
 
     bad = [f for f in formats if f not in FIGURE_FORMATS]
     if bad:
         raise UsageError(f"unknown figure format '{bad[0]}'", hint=f"choose from {', '.join(FIGURE_FORMATS)}")
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     v = _view.build_view(cert)
     reqs = list(v["figures"]) + [{"key": "interval", "plot": "interval_plot", "data": v["verdict"]["interval"],
                                   "why": v["verdict"]["interval_why"]}]
-    written = []
+    out: dict[str, bytes | str] = {}
     for fig in reqs:
         if fig["why"]:
             continue
@@ -138,10 +135,23 @@ def save_figures(cert: Any, folder: str | os.PathLike, *, formats: Sequence[str]
                 data = figures.render_file(fig["plot"], fig["data"], salt=fig["key"], fmt=fmt)
             except (KeyError, IndexError, TypeError, ValueError):
                 break  # the HTML says why; a file that cannot be drawn is simply not written
-            path = folder / f"{fig['key']}.{fmt}"
-            write_atomic(path, data, inputs=inputs)
-            written.append(path)
-    return written
+            out[f"{fig['key']}.{fmt}"] = data
+    return out
+
+
+def save_figures(cert: Any, folder: str | os.PathLike, *, formats: Sequence[str] = ("svg",),
+                 inputs: Iterable[str | os.PathLike] = ()) -> list[Path]:
+    """Write every available figure as ``<folder>/<key>.<fmt>``; returns the paths written."""
+    from ..io import OutputPlan
+
+    files = figure_files(cert, formats=formats)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    plan = OutputPlan(inputs)
+    for name in files:
+        plan.add(name, folder / name)
+    plan.commit(files)
+    return [folder / name for name in files]
 
 
 def render_html(cert: Any, path: str | os.PathLike | None = None, *, source_name: str | None = None,
@@ -160,4 +170,4 @@ def render_html(cert: Any, path: str | os.PathLike | None = None, *, source_name
     return text
 
 
-__all__ = ["render_html", "html_text", "render_view", "save_figures", "environment", "TEMPLATE"]
+__all__ = ["render_html", "html_text", "render_view", "save_figures", "figure_files", "environment", "TEMPLATE"]

@@ -1,0 +1,74 @@
+"""Argument types shared by the subcommands: every number on the command line is checked when it
+is parsed (NaN, infinity, negative steps and absurd counts are usage errors, exit 2)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+#: the most Monte Carlo trials, cells or grid points per dimension a command line may ask for;
+#: the memory and time budgets refuse what a machine cannot do long before these
+MAX_COUNT = 100_000_000
+
+
+def _float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"'{text}' is not a finite number")
+    return v
+
+
+def finite(text: str) -> float:
+    """A finite float."""
+    return _float(text)
+
+
+def nonnegative(text: str) -> float:
+    """A finite float ≥ 0."""
+    v = _float(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"'{text}' must be >= 0")
+    return v
+
+
+def positive(text: str) -> float:
+    """A finite float > 0 (a time step, a budget)."""
+    v = _float(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"'{text}' must be > 0")
+    return v
+
+
+def count(text: str) -> int:
+    """An integer in [0, MAX_COUNT]."""
+    try:
+        v = int(text.strip().replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"'{text}' must be >= 0")
+    if v > MAX_COUNT:
+        raise argparse.ArgumentTypeError(f"'{text}' is more than {MAX_COUNT:,}")
+    return v
+
+
+def workers(text: str) -> int:
+    """A number of worker processes, 1 to 1024."""
+    v = count(text)
+    if not 1 <= v <= 1024:
+        raise argparse.ArgumentTypeError(f"'{text}' must be between 1 and 1024")
+    return v
+
+
+def seed(text: str) -> int:
+    """A seed: an integer in [0, 2⁶⁴)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
+    if not 0 <= v < 2 ** 64:
+        raise argparse.ArgumentTypeError(f"'{text}' must be in [0, 2^64)")
+    return v
