@@ -112,14 +112,44 @@ def _nonfinite(v: float) -> str:
     return "NaN" if np.isnan(v) else ("+inf" if v > 0 else "-inf")
 
 
+#: a CSV cell costs about this many bytes of memory per byte of text while it is parsed
+CSV_BYTES_PER_BYTE = 12
+
+
 def load_trace(path: str | os.PathLike) -> Trace:
-    """Read and check a trace from a ``.csv`` (or any text) file or an ``.npz`` archive."""
+    """Read and check a trace from a ``.csv`` (or any text) file or an ``.npz`` archive.
+
+    The memory a file needs is estimated before it is read (from its size for a CSV, from the
+    array headers of an ``.npz``, without decompressing anything) and checked against
+    ``STLC_MEMORY_BUDGET`` (:func:`stlc.parallel.memory_budget`): a zip bomb or a huge sparse
+    file is refused with the estimate."""
+    from .parallel import memory_budget
+
     p = Path(path)
     src = str(path)
     if not p.exists():
         raise TraceError(f"trace file '{src}' does not exist", where=src, hint="check the path")
     if p.is_dir():
         raise TraceError(f"'{src}' is a folder, not a trace file", where=src)
+    if not p.is_file():
+        raise TraceError(f"'{src}' is not a regular file", where=src, hint="give the path of a CSV or .npz file")
+    try:
+        size = p.stat().st_size
+        with open(p, "rb") as fh:
+            head = fh.read(8)
+    except OSError as exc:
+        raise TraceError(f"cannot read '{src}': {exc.strerror}", where=src) from None
+    budget = memory_budget()
+    if head[:6] == b"\x93NUMPY":
+        raise TraceError("this is a single .npy array, not an .npz archive of named columns", where=src,
+                         hint="save the trace with numpy.savez(path, time=t, x=x, ...)")
+    if p.suffix.lower() == ".npz" or head[:4] == b"PK\x03\x04":
+        return _load_npz_file(p, src, budget)
+    if size * CSV_BYTES_PER_BYTE > budget:
+        raise TraceError(f"the CSV has {size:,} bytes; reading it needs about "
+                         f"{size * CSV_BYTES_PER_BYTE / 2**30:.1f} GiB, more than the memory budget of "
+                         f"{budget / 2**30:.1f} GiB", where=src,
+                         hint="store long traces as .npz (numpy.savez), or raise STLC_MEMORY_BUDGET")
     try:
         data = p.read_bytes()
     except OSError as exc:
@@ -127,16 +157,65 @@ def load_trace(path: str | os.PathLike) -> Trace:
     if not data.strip():
         raise TraceError("the trace file is empty", where=src,
                          hint="a trace needs a header line (e.g. time,x,v) and one line per sample")
-    if p.suffix.lower() == ".npz" or data[:4] == b"PK\x03\x04":
-        return _load_npz(data, src)
     return _load_csv(data, src)
+
+
+def _npz_plan(p: Path, src: str, budget: int) -> None:
+    """Check an .npz archive's members from their headers before anything is decompressed: every
+    member is a .npy array whose declared size fits its stored size and the memory budget."""
+    from numpy.lib import format as npformat
+
+    total = 0
+    try:
+        with zipfile.ZipFile(p) as zf:
+            infos = zf.infolist()
+            if len(infos) > 10_000:
+                raise TraceError(f"the .npz archive has {len(infos):,} members", where=src,
+                                 hint="a trace has one array per column")
+            for info in infos:
+                if info.file_size > budget:
+                    raise TraceError(f"member '{info.filename}' decompresses to {info.file_size:,} bytes, "
+                                     f"more than the memory budget of {budget:,}", where=src,
+                                     hint="raise STLC_MEMORY_BUDGET if this is a real trace")
+                with zf.open(info) as fh:
+                    version = npformat.read_magic(fh)
+                    if version == (1, 0):
+                        shape, _, dtype = npformat.read_array_header_1_0(fh, max_header_size=10_000)
+                    else:
+                        shape, _, dtype = npformat.read_array_header_2_0(fh, max_header_size=10_000)
+                count = 1
+                for k in shape:
+                    count *= int(k)
+                need = count * dtype.itemsize
+                if need > info.file_size:
+                    raise TraceError(f"member '{info.filename}' claims {count:,} values of {dtype} but holds "
+                                     f"only {info.file_size:,} bytes", where=src,
+                                     hint="the archive is damaged or not written by numpy.savez")
+                total += need
+    except TraceError:
+        raise
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+        raise TraceError(f"not a readable .npz archive ({exc})", where=src) from None
+    # the arrays, then one float64 copy of each for the checked trace
+    if 2 * total > budget:
+        raise TraceError(f"the .npz arrays need about {2 * total / 2**30:.1f} GiB, more than the memory budget "
+                         f"of {budget / 2**30:.1f} GiB", where=src, hint="raise STLC_MEMORY_BUDGET")
+
+
+def _load_npz_file(p: Path, src: str, budget: int) -> Trace:
+    _npz_plan(p, src, budget)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise TraceError(f"cannot read '{src}': {exc.strerror}", where=src) from None
+    return _load_npz(data, src)
 
 
 def _load_npz(data: bytes, src: str) -> Trace:
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, AttributeError, TypeError) as exc:
         raise TraceError(f"not a readable .npz archive ({exc})", where=src) from None
     if not arrays:
         raise TraceError("the .npz archive holds no arrays", where=src)

@@ -607,3 +607,60 @@ def test_D9_bad_command_line_numbers_exit_2(decay, args, capsys):
     assert main(["check", str(spec), "--model", str(model), *args]) == 2
     err = capsys.readouterr().err
     assert "error:" in err and "Traceback" not in err
+
+
+# --------------------------------------------------------------------------- D6: traces
+
+def _trace_error(path):
+    from stlc.errors import TraceError
+    from stlc.trace import load_trace
+
+    with pytest.raises(TraceError) as info:
+        load_trace(path)
+    return info.value
+
+
+def test_D6_npz_zip_bomb_is_refused_from_its_headers(tmp_path, monkeypatch):
+    import numpy as np
+
+    bomb = tmp_path / "bomb.npz"
+    np.savez_compressed(bomb, time=np.arange(3.0), x=np.zeros(4_000_000))   # 32 MB, ~30 KB on disk
+    assert bomb.stat().st_size < 200_000
+    monkeypatch.setenv("STLC_MEMORY_BUDGET", "16MiB")
+    err = _trace_error(bomb)
+    assert "memory budget" in err.message
+
+
+def test_D6_npz_header_claiming_more_than_it_holds(tmp_path):
+    import io
+    import zipfile
+
+    import numpy as np
+    from numpy.lib import format as npformat
+
+    path = tmp_path / "liar.npz"
+    with zipfile.ZipFile(path, "w") as zf:
+        buf = io.BytesIO()
+        npformat.write_array(buf, np.arange(3.0))
+        zf.writestr("time.npy", buf.getvalue())
+        head = io.BytesIO()
+        npformat.write_array_header_1_0(head, {"descr": "<f8", "fortran_order": False, "shape": (10**12,)})
+        zf.writestr("x.npy", head.getvalue() + b"\0" * 64)
+    err = _trace_error(path)
+    assert "claims 1,000,000,000,000 values" in err.message
+
+
+def test_D6_npy_named_npz_and_huge_csv(tmp_path, monkeypatch):
+    import numpy as np
+
+    npy = tmp_path / "t.npz"
+    with open(npy, "wb") as fh:
+        np.save(fh, np.arange(3.0))
+    assert "single .npy array" in _trace_error(npy).message
+    csv = tmp_path / "sparse.csv"
+    with open(csv, "wb") as fh:
+        fh.write(b"time,x\n")
+        fh.truncate(64 << 20)
+    monkeypatch.setenv("STLC_MEMORY_BUDGET", "256MiB")
+    assert "memory budget" in _trace_error(csv).message
+    assert "not a regular file" in _trace_error("/dev/zero").message
