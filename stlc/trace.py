@@ -264,7 +264,8 @@ def _load_csv(data: bytes, src: str) -> Trace:
             raise TraceError(f"ragged row: {len(row)} cells, but the header has {width} columns",
                              where=f"{src}:{line}", hint="every line needs one value per column")
     try:
-        table = np.array(rows, dtype=np.float64)
+        # numbers are ASCII (Python's float() would also read other scripts' digits)
+        table = np.array(rows, dtype=np.float64) if all(c.isascii() for r in rows for c in r) else None
     except ValueError:
         table = None
     if table is None or np.any(np.isnan(table)):
@@ -281,6 +282,9 @@ def _cell(cell: str, name: str, where: str) -> float:
     c = cell.strip()
     if not c:
         raise TraceError(f"empty cell in column '{name}'", where=where, hint="write a number")
+    if not c.isascii():
+        raise TraceError(f"non-numeric cell '{c}' in column '{name}'", where=where,
+                         hint="numbers are written with the ASCII digits 0-9")
     try:
         v = float(c)
     except ValueError:

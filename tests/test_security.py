@@ -664,3 +664,74 @@ def test_D6_npy_named_npz_and_huge_csv(tmp_path, monkeypatch):
     monkeypatch.setenv("STLC_MEMORY_BUDGET", "256MiB")
     assert "memory budget" in _trace_error(csv).message
     assert "not a regular file" in _trace_error("/dev/zero").message
+
+
+# --------------------------------------------------------------------------- D11: class-K alpha
+
+@pytest.mark.parametrize("alpha,ok", [("10*h", True), ("h^3 + h", True), ("1000", False), ("-h", False),
+                                      ("1", False), ("h - h^2", False), ("h^2", True), ("sin(h)", False)])
+def test_D11_class_k_is_checked(alpha, ok):
+    import numpy as np
+
+    from stlc.certify import sound
+    from stlc.spec import Signature, parse_spec
+
+    spec = parse_spec(f"predicate p = 2 - x^2 >= 0\nalpha p = {alpha}\nspec = G[0,1] p\n",
+                      Signature({"x": "state"}))
+    a = spec.alpha_for("p")
+    region = sound.Region(("x",), np.array([-2.0]), np.array([2.0]))
+    got, why = sound.class_k_check(a, spec.predicate("p").expr, region)
+    assert got == ok, why
+
+
+def test_D11_a_constant_alpha_beside_an_automatic_one_is_violated(tmp_path):
+    from stlc.certify.delta0 import _class_k_assumption, literal_barriers
+    from stlc.spec import classify
+    from stlc.task import load_task
+
+    model = tmp_path / "m.yaml"
+    model.write_text("name: d2\nstates:\n  - {name: x1, min: -2, max: 2}\n  - {name: x2, min: -2, max: 2}\n"
+                     "dynamics:\n  x1: -x1\n  x2: -x2\n")
+    spec = tmp_path / "t.stl"
+
+    def status(alphas: str) -> tuple[str, str]:
+        spec.write_text("predicate stay = 1 - x1^2 >= 0\npredicate keep = 1 - x2^2 >= 0\n" + alphas
+                        + "spec = G[0,1] (stay & keep)\n")
+        task = load_task(spec, str(model))
+        (conj,) = classify(task.spec.formula)
+        a = _class_k_assumption(literal_barriers(conj, task), task)
+        return a.status, a.detail
+
+    st, why = status("alpha stay = 1000\nalpha keep = auto\n")
+    assert st == "violated" and "α(0) = 1000" in why          # was "verified" (any for all)
+    st, why = status("alpha stay = -h\n")
+    assert st == "violated" and "decreases" in why
+    st, why = status("alpha stay = 5*h\nalpha keep = auto\n")
+    assert st == "verified" and "stay" in why
+
+
+# --------------------------------------------------------------------------- lower severity
+
+def test_bom_accepted_and_non_ascii_digits_refused_in_every_format(tmp_path):
+    from stlc.errors import ModelError, SpecError, TraceError
+    from stlc.model import model_from_text
+    from stlc.spec import Signature, parse_spec
+    from stlc.trace import load_trace
+
+    sig = Signature({"x": "state"})
+    spec = tmp_path / "bom.stl"
+    spec.write_bytes("\ufeffpredicate p = 1 - x >= 0\nspec = G[0,1] p\n".encode())
+    assert parse_spec(spec, sig).predicate("p") is not None
+    csv = tmp_path / "bom.csv"
+    csv.write_bytes("\ufefftime,x\n0,1\n1,2\n".encode())
+    assert load_trace(csv).columns["x"].tolist() == [1.0, 2.0]
+    assert model_from_text("\ufeffname: m\nstates: [{name: x, min: -1, max: 1}]\ndynamics: {x: -x}\n").name == "m"
+
+    arabic = "\u0661"     # ARABIC-INDIC DIGIT ONE: float() would read it as 1
+    with pytest.raises(SpecError):
+        parse_spec(f"predicate p = {arabic} - x >= 0\nspec = G[0,1] p\n", sig)
+    csv.write_text(f"time,x\n0,{arabic}\n1,2\n")
+    with pytest.raises(TraceError, match="ASCII"):
+        load_trace(csv)
+    with pytest.raises(ModelError):
+        model_from_text(f"name: m\nstates: [{{name: x, min: '-{arabic}', max: 1}}]\ndynamics: {{x: -x}}\n")

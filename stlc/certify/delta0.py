@@ -78,6 +78,15 @@ class Barrier:
     alpha_expr: ir.Expr | None = None          # the user's α as IR in the variable h
 
 
+def _with_parameters(e: ir.Expr, task) -> ir.Expr:
+    """``e`` with the model's parameters replaced by their values (for interval arithmetic)."""
+    values = dict(getattr(task.model, "parameters", ()) or ())
+    if not values:
+        return e
+    return ir.fold_expr(e, lambda n, k: ir.Num(float(values[n.name])) if (
+        isinstance(n, ir.Var) and n.name in values) else ir.rebuild(n, k))
+
+
 def _neg(fn):
     return lambda X: -fn(X)
 
@@ -98,7 +107,7 @@ def literal_barriers(conj: Conjunct, task) -> list[Barrier]:
             out.append(Barrier(label, "predicate", h, gr, h_expr, g_expr))
         else:
             out.append(Barrier(label, "predicate", h, gr, h_expr, g_expr, print_expr(alpha_spec),
-                               pk.alpha, alpha_spec))
+                               pk.alpha, _with_parameters(alpha_spec, task)))
     return out
 
 
@@ -735,14 +744,32 @@ def _certified(conj, task, lits, opts, r, L_f_sound):
                         "(branch and bound), not a grid minimum: " + "; ".join(
                             f"{bi['barrier']}: >= {bi['lower_bound']:.4g} (sampled {bi['sampled']:.4g}, "
                             f"{bi['boxes']} boxes)" for bi in info.get("barriers", []) if bi))]
-    a.append(Assumption("class-K alpha", "verified" if any(b.alpha_fn is None for b in lits) else "assumed",
-                        "linear α(h) = γh with γ > 0 for every barrier" if all(b.alpha_fn is None for b in lits)
-                        else "the spec's alpha line(s) are taken as class-K"))
+    a.append(_class_k_assumption(lits, task))
     if L_f_sound is not None:
         a.append(Assumption("lipschitz", "verified",
                             f"f_cl is C¹ on X with ‖Df_cl‖₂ <= {L_f_sound:.4g} (interval bound): solutions "
                             "exist and are unique"))
     return v, None, details, notes + a
+
+
+def _class_k_assumption(lits: list[Barrier], task) -> Assumption:
+    """Every barrier's α is class-K on the range of its h: the automatic linear γh (γ > 0) is by
+    construction; a spec's `alpha` line is checked (:func:`sound.class_k_check`)."""
+    user = [b for b in lits if b.alpha_expr is not None]
+    if not user:
+        return Assumption("class-K alpha", "verified", "linear α(h) = γh with γ > 0 for every barrier")
+    dom = sound.Region(task.state_names, task.domain.lo, task.domain.hi)
+    details = []
+    for b in user:
+        if b.h_expr is None:
+            return Assumption("class-K alpha", "violated", f"{b.label}: no symbolic h to check α on")
+        ok, why = sound.class_k_check(b.alpha_expr, b.h_expr, dom)
+        if not ok:
+            return Assumption("class-K alpha", "violated", f"alpha {b.label} = {b.alpha}: {why}")
+        details.append(f"{b.label}: α = {b.alpha}: {why}")
+    if len(user) < len(lits):
+        details.append("the other barriers use the linear α(h) = γh, γ > 0")
+    return Assumption("class-K alpha", "verified", "; ".join(details))
 
 
 def _lyapunov_candidate(lits, task, opts, r, conj=None):

@@ -488,3 +488,45 @@ def lipschitz_bound(h: ir.Expr, grad: Sequence[ir.Expr] | None, names: Sequence[
         sampled += bd.sampled
         boxes += bd.boxes
     return Bound(float(total), float(sampled), {}, boxes, True, bool(np.isfinite(total)))
+
+
+def class_k_check(alpha: ir.Expr, h: ir.Expr, region: Region, *, var: str = "h",
+                  max_boxes: int = 20_000) -> tuple[bool, str]:
+    """Is α (an expression in ``var``) a class-K function on the range of h over the region?
+
+    Theorem 1 needs α continuous, α(0) = 0 and α strictly increasing on [0, h_max], h_max the
+    largest value of h on the region.  Checked: h_max by interval branch and bound; α(0) = 0
+    by evaluating α at the point 0 (exactly 0 in floating point); α' ≥ 0 on [0, h_max] by interval branch and
+    bound of the symbolic derivative; α > 0 on (0, h_max] from α(0) = 0, α' ≥ 0 and α > 0 on
+    [h_max/2¹⁰, h_max] (branch and bound).  Returns (ok, detail).
+    """
+    from ..symbolic.expr import gradient_ir
+
+    hmax = bound_expr(h, region, maximize=True, tol=1e-3, max_boxes=max_boxes)
+    if not np.isfinite(hmax.value):
+        return False, "h is unbounded on the region, so α cannot be checked on its range"
+    top = max(float(hmax.value), 0.0)
+    from ..numerics.evaluate import evaluate_expr
+
+    with np.errstate(all="ignore"):
+        a0 = float(np.asarray(evaluate_expr(alpha, {var: np.zeros(1)}), float).reshape(-1)[0])
+    if a0 != 0.0:
+        return False, f"α(0) = {a0:.4g}, but a class-K function has α(0) = 0"
+    if top == 0.0:
+        return True, "h <= 0 on the region: only α(0) = 0 matters"
+    d = gradient_ir(alpha, [var])
+    if d is None:
+        return False, "α has no symbolic derivative to check that it increases"
+    one = Region((var,), np.array([0.0]), np.array([top]))
+    dmin = bound_expr(d[0], one, maximize=False, tol=1e-6, max_boxes=max_boxes)
+    # −1e-300: the outward rounding of an exact 0 (e.g. α' = 2h at h = 0) is a subnormal below 0
+    if not dmin.value >= -1e-300:
+        at = dmin.at.get(var)
+        return False, (f"α decreases on [0, {top:.4g}] (α' can be {dmin.sampled:.4g}"
+                       + (f" at h = {at:.4g})" if at is not None else ")"))
+    pos = Region((var,), np.array([top * 2.0 ** -10]), np.array([top]))
+    amin = bound_expr(alpha, pos, maximize=False, tol=1e-9, max_boxes=max_boxes)
+    if not amin.value > 0:
+        return False, f"α is not positive on (0, {top:.4g}]"
+    return True, (f"α(0) = 0, α' >= {dmin.value:.3g} on [0, {top:.4g}] = [0, max h] "
+                  "(interval arithmetic)")

@@ -36,7 +36,7 @@ from ..spec import ir
 TOP_KEYS = ("name", "description", "source", "states", "inputs", "parameters", "dynamics", "controller")
 CONTROLLER_TYPES = ("lqr", "linear", "expression")
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_NUMBER_RE = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
+_NUMBER_RE = re.compile(r"^[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?$")   # ASCII digits only
 #: names an expression may not use for a state/input/parameter
 RESERVED = frozenset(ir.FUNCTIONS) | frozenset(ir.CONSTANTS) | {"h", "t"}
 #: tolerance for "f(x_eq, u_eq) = 0"

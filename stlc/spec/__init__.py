@@ -54,8 +54,8 @@ def read_spec_text(text_or_path: str | os.PathLike) -> tuple[str, str]:
             line = data[: exc.start].count(b"\n") + 1
             raise SpecError("the spec file is not valid UTF-8 text", where=f"{path}:{line}",
                             hint="save the file as UTF-8") from None
-        return text, str(path)
-    text = str(text_or_path)
+        return text.removeprefix("\ufeff"), str(path)   # a UTF-8 byte-order mark is accepted, as in CSV and YAML
+    text = str(text_or_path).removeprefix("\ufeff")
     if len(text) > MAX_SPEC_BYTES:
         raise SpecError(f"the spec has {len(text):,} characters; a spec may have at most "
                         f"{MAX_SPEC_BYTES:,}", where="<string>", hint="split the task into smaller specs")
