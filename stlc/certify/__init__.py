@@ -17,6 +17,7 @@ import time
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from ..errors import SpecError, UsageError
 from ..results import Assumption, ConjunctResult
 from ..spec.fragments import DELTA0, MONITOR_ONLY, classify
 from . import delta0 as _delta0
@@ -108,16 +109,27 @@ def certify_task(task, opts: CertifyOptions | None = None, *, progress=None) -> 
     if opts.time_budget_s is not None:
         opts.delta0.time_budget_s = opts.delta1.time_budget_s = opts.time_budget_s
     if opts.metric not in ("lyapunov", "optimised"):
-        from ..errors import UsageError
         raise UsageError(f"unknown metric {opts.metric!r}", hint="one of lyapunov, optimised")
     timings: dict[str, float] = {}
     conjs = classify(task.spec.formula)
-    # memory / time budgets of every grid and set of nominal simulations, before any work
+    # memory / time budgets of every grid, set of nominal simulations and tube, before any work;
+    # the time budget holds for their sum
+    total = 0.0
     for c in conjs:
-        if c.fragment == DELTA0:
-            _delta0.preflight(c, task, opts.delta0)
-        if c.fragment != MONITOR_ONLY:
-            _delta1.preflight(c, task, opts.delta1)
+        try:
+            if c.fragment == DELTA0:
+                total += _delta0.preflight(c, task, opts.delta0)
+            if c.fragment != MONITOR_ONLY:
+                total += _delta1.preflight(c, task, opts.delta1)
+        except UsageError as err:
+            if c.span is None:
+                raise
+            # the refusal points at the conjunct whose horizon or size makes the work too large
+            raise SpecError(err.message, span=c.span, hint=err.hint) from None
+    if opts.time_budget_s is not None and total > opts.time_budget_s:
+        raise UsageError(f"the bounds of {len(conjs)} conjunct(s) are estimated to take {total:,.0f} s, more than "
+                         f"the time budget of {opts.time_budget_s:g} s",
+                         hint="certify fewer or shorter conjuncts, use --workers, or raise --time-budget")
     results: list[ConjunctResult] = []
     rates = None
     ell_note = ""

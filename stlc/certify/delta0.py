@@ -288,21 +288,23 @@ def _grid_budget(shape: Sequence[int], n_gammas: int, n_barriers: int, chunk: in
     n = len(shape)
     # per point of a chunk: X, F, ∇b (n floats each), membership and h, ‖∇b‖, A, B and masks (~8),
     # and q, its cleaned column and the masked copy per γ (3 per γ)
-    estimate_and_check(min(chunk, total), 8.0 * (3 * n + 8 + 3 * n_gammas),
+    return estimate_and_check(min(chunk, total), 8.0 * (3 * n + 8 + 3 * n_gammas),
                        what=f"δ⁰ grid {' × '.join(str(int(k)) for k in shape)} = {total:,} points, "
                             f"chunks of {chunk:,}",
                        total_points=total * max(1, n_barriers), seconds_per_point=GRID_SECONDS_PER_POINT,
                        time_budget_seconds=time_budget_s, workers=workers)
 
 
-def preflight(conj: Conjunct, task, opts: "Delta0Options") -> None:
+def preflight(conj: Conjunct, task, opts: "Delta0Options") -> float:
     """Refuse, before any stage runs, a δ⁰ grid that would exceed the memory or time budget
     (the grid of the paper's estimate over the domain; the region passes use the same
-    resolution over boxes no larger)."""
+    resolution over boxes no larger).  Returns the estimated seconds of the grid passes (the
+    estimate, the inside/faces passes and the Lyapunov candidates: about eight passes)."""
     n = len(task.state_names)
     r = opts.resolution or default_resolution(n)
     workers = 1 if is_serial(opts.executor) else int(getattr(opts.executor, "workers", 1) or 1)
-    _grid_budget([r] * n, len(opts.gammas), len(conj.omega), int(opts.chunk), workers, opts.time_budget_s)
+    est = _grid_budget([r] * n, len(opts.gammas), len(conj.omega), int(opts.chunk), workers, opts.time_budget_s)
+    return 8.0 * float(est["seconds"])
 
 
 def grid_estimate(barriers: Sequence[Barrier], members: Sequence[Callable], f_cl, ax, *,

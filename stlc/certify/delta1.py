@@ -458,13 +458,24 @@ class _Cells:
                 yield window.pop(0)     # let go of each chunk once the caller has it
 
 
-def preflight(conj: Conjunct, task, opts: Delta1Options) -> None:
-    """Refuse, before any stage runs, a conjunct whose nominal simulations would exceed the
-    memory or time budget (see :meth:`_Cells.plan`)."""
+def preflight(conj: Conjunct, task, opts: Delta1Options) -> float:
+    """Refuse, before any stage runs, a conjunct whose nominal simulations or linearised tube
+    would exceed the memory or time budget (see :meth:`_Cells.plan`).  Returns the estimated
+    seconds (the nominal simulations and their variants' passes, and the tube)."""
     dt = aligned_dt(conj.a, float(conj.b), opts.dt or 0.01)
+    secs = 0.0
     if dt is not None:
         _, preds = _literal_formula(conj)
-        _Cells.plan(task, conj, len(preds), dt, opts)
+        m, N, _, _ = _Cells.plan(task, conj, len(preds), dt, opts)
+        T1 = int(round(max(conj.b, 0.0) / dt)) + 2
+        workers = 1 if is_serial(opts.executor) else int(getattr(opts.executor, "workers", 1) or 1)
+        # the simulations, then ~30 bisection passes of each of ~7 variants over the same samples
+        secs += N * T1 * NOMINAL_SECONDS_PER_SAMPLE / workers + 7 * 30 * N * T1 * 2e-8
+    if opts.linearised is not False:
+        from .linearised import preflight as tube_preflight
+
+        secs += tube_preflight(task, float(conj.a), float(conj.b), opts)
+    return secs
 
 
 def _eval_all(var, cells: _Cells, formula, preds, delta, paper_form=False):
@@ -693,7 +704,9 @@ def certify_delta1(conj: Conjunct, task, opts: Delta1Options, rates: dict[str, R
     L_rho_paper = max(_sampled_max_grad(task, _literal_kernels(task, lit)[1]) for _, lit in preds)
     paper = None
     if Delta >= 0 and L_rho_paper > 0:
-        paper = Delta / (L_rho_paper * b * math.exp(L_f_paper * b)) if b > 0 else math.inf
+        # e^{L_f b} overflows for a huge asserted L_f: the paper's value is then 0 (to double precision)
+        growth = math.exp(min(L_f_paper * b, 709.0)) if L_f_paper * b <= 709.0 else math.inf
+        paper = Delta / (L_rho_paper * b * growth) if b > 0 else math.inf
     details["Delta_estimate"] = Delta
     details["Delta_argmin"] = {n: float(v) for n, v in zip(names, x_worst)}
     details["L_f_sampled"] = L_f_sampled

@@ -260,6 +260,43 @@ class _Context:
                     f"the tube iteration did not close in {self.opts.max_iter} steps")
 
 
+#: rough cost of one multiply-add of the tube's convolution, for the time-budget estimate only
+TUBE_SECONDS_PER_MAC = 5e-10
+
+
+def preflight(task, a: float, b: float, opts) -> float:
+    """Refuse, before any stage runs, a tube whose convolution would exceed the memory or time
+    budget: its step count N = b/h (h as :class:`_Context` chooses it) costs N² memory per
+    Toeplitz product and about n²N² multiply-adds per iteration (~6 iterations per δ, ~22
+    bisection steps).  Returns the estimated seconds (0 when no tube can be built)."""
+    from ..parallel import estimate_and_check
+    from .delta1 import aligned_dt
+
+    K = task.kernels
+    if K.f_cl_expr is None or K.jac_f_cl_expr is None:
+        return 0.0
+    lin = opts.linearised if isinstance(opts.linearised, LinearisedOptions) else LinearisedOptions()
+    ctrl = getattr(task.model, "controller", None)
+    eq = dict(getattr(ctrl, "equilibrium", None) or ())
+    xs = np.array([float(eq.get(nm, 0.0)) for nm in task.state_names])
+    A = np.asarray(K.jac_f_cl(xs[None, :]), dtype=np.float64)[0]
+    if not np.all(np.isfinite(A)):
+        return 0.0
+    normA = float(np.max(np.sum(np.abs(A), axis=1)))
+    h = aligned_dt(a, b, lin.h or min(0.01, 0.1 / max(normA, 1e-12)))
+    if h is None:
+        return 0.0
+    N = int(round(b / h)) + 1
+    n = len(task.state_names)
+    macs = float(n) * n * N * N
+    est = estimate_and_check(N, 8.0 * N + 64.0 * n * n, what=f"the linearised tube of [{a:g}, {b:g}] "
+                             f"({N:,} steps of {h:.3g} s)", total_points=int(6 * lin.bisect_iters * macs),
+                             seconds_per_point=TUBE_SECONDS_PER_MAC, time_budget_seconds=opts.time_budget_s,
+                             hint="a horizon this long is more steps than the tube can afford; shorten "
+                                  "the interval, or raise --time-budget / STLC_MEMORY_BUDGET")
+    return float(est["seconds"])
+
+
 def _cumsum_up(x: NDArray) -> NDArray:
     """Cumulative sum along axis 0 with every partial sum rounded up."""
     out = np.empty_like(x)

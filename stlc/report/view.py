@@ -28,11 +28,36 @@ DASH = "—"
 # loading and checking a certificate document
 
 
+#: the largest certificate file read, and the most JSON values it may hold: a report of a
+#: certificate with millions of array entries would take minutes to draw
+MAX_CERTIFICATE_BYTES = 64 << 20
+MAX_CERTIFICATE_VALUES = 2_000_000
+_MAX_INT_DIGITS = 300
+
+
+def _json_int(text: str) -> int:
+    if len(text.lstrip("-")) > _MAX_INT_DIGITS:
+        raise ValueError(f"an integer of {len(text)} digits")
+    return int(text)
+
+
+def _json_constant(name: str):
+    raise ValueError(f"{name} is not a JSON number")
+
+
 def load_certificate(path: str | os.PathLike) -> dict:
     """Read a certificate JSON file; a missing file, bad JSON or a non-certificate is a
-    :class:`~stlc.errors.UsageError` (exit 2) that names the file (and the key path)."""
+    :class:`~stlc.errors.UsageError` (exit 2) that names the file (and the key path).  Size,
+    nesting, integer length, NaN/Infinity and the number of values are bounded before the
+    document is used."""
     name = os.fspath(path)
     try:
+        if os.path.exists(name) and not os.path.isfile(name):
+            raise UsageError(f"'{name}' is not a regular file", hint="pass the JSON written by `stlc check --json`")
+        size = os.path.getsize(name)
+        if size > MAX_CERTIFICATE_BYTES:
+            raise UsageError(f"the certificate file has {size:,} bytes, more than {MAX_CERTIFICATE_BYTES:,}",
+                             hint="is this really a certificate written by `stlc check --json`?")
         with open(name, encoding="utf-8") as fh:
             text = fh.read()
     except FileNotFoundError:
@@ -41,12 +66,34 @@ def load_certificate(path: str | os.PathLike) -> dict:
     except (OSError, UnicodeDecodeError) as exc:
         raise UsageError(f"cannot read certificate file '{name}': {exc}") from None
     try:
-        doc = json.loads(text)
+        doc = json.loads(text.removeprefix("\ufeff"), parse_int=_json_int, parse_constant=_json_constant)
     except json.JSONDecodeError as exc:
         raise UsageError(f"'{name}' is not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})",
                          hint="pass the JSON written by `stlc check SPEC --json FILE`") from None
+    except RecursionError:
+        raise UsageError(f"'{name}' is nested too deeply to be a certificate",
+                         hint="pass the JSON written by `stlc check SPEC --json FILE`") from None
+    except ValueError as exc:
+        raise UsageError(f"'{name}' holds a value a certificate cannot: {exc}",
+                         hint="pass the JSON written by `stlc check SPEC --json FILE`") from None
+    _count_values(doc, name)
     check_certificate(doc, source=name)
     return doc
+
+
+def _count_values(doc: Any, name: str) -> None:
+    n = 0
+    stack = [doc]
+    while stack:
+        x = stack.pop()
+        n += 1
+        if n > MAX_CERTIFICATE_VALUES:
+            raise UsageError(f"'{name}' holds more than {MAX_CERTIFICATE_VALUES:,} values",
+                             hint="a certificate written by stlc keeps its arrays downsampled")
+        if isinstance(x, dict):
+            stack.extend(x.values())
+        elif isinstance(x, list):
+            stack.extend(x)
 
 
 def _num_or_null(x: Any) -> bool:

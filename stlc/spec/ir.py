@@ -251,7 +251,19 @@ def _mk_nary(cls, unit, absorb, args, span):
             flat.append(a)
     if any(isinstance(a, absorb) for a in flat):
         return absorb(span)
-    flat = [a for a in flat if not isinstance(a, unit)]
+    # a ∧ a = a and a ∨ a = a: an operand repeated (the same node, or a node of the same kind
+    # over the same child objects, e.g. `F[0,1] p & F[0,1] p`) is kept once, in first order.
+    # The key is shallow, so this never walks (or recursively hashes) a deep operand.
+    seen: set = set()
+    kept = []
+    for a in flat:
+        if isinstance(a, unit):
+            continue
+        k = _shallow_key(a)
+        if k not in seen:
+            seen.add(k)
+            kept.append(a)
+    flat = kept
     if not flat:
         return unit(span)
     if len(flat) == 1:
@@ -259,8 +271,24 @@ def _mk_nary(cls, unit, absorb, args, span):
     return cls(tuple(flat), span)
 
 
+def _shallow_key(f: Formula) -> tuple:
+    """A node's kind, its own fields and the identities of its children (spans ignored)."""
+    if isinstance(f, Pred):
+        return (Pred, id(f.expr), f.strict, f.name)
+    if isinstance(f, (Always, Eventually)):
+        return (type(f), f.a, f.b, id(f.arg))
+    if isinstance(f, Until):
+        return (Until, f.a, f.b, id(f.left), id(f.right))
+    if isinstance(f, Not):
+        return (Not, id(f.arg))
+    if isinstance(f, (And, Or)):
+        return (type(f),) + tuple(id(a) for a in f.args)
+    return (type(f), id(f))
+
+
 def mk_and(args, span: Span | None = None) -> Formula:
-    """n-ary ∧: flattened, ``true`` dropped, ``false`` absorbing, one argument returned as is."""
+    """n-ary ∧: flattened, ``true`` dropped, ``false`` absorbing, repeated operands kept once,
+    one argument returned as is."""
     return _mk_nary(And, TrueF, FalseF, args, span)
 
 

@@ -1,0 +1,3 @@
+name: nanb
+states: [{name: x, min: .nan, max: .inf}]
+dynamics: {x: -x}
