@@ -9,10 +9,10 @@ source: >-
   Textbook example; e.g. K. J. Åström, R. M. Murray, "Feedback Systems", 2nd ed., Princeton
   University Press 2021, Ch. 7 (state feedback) and the LQR closed form for Q = I, R = 1.
 states:
-  - {name: p, min: -1.0, max: 1.0}
-  - {name: v, min: -1.0, max: 1.0}
+  - {name: p, min: -1.0, max: 1.0, unit: m}
+  - {name: v, min: -1.0, max: 1.0, unit: m/s}
 inputs:
-  - {name: u, min: -1.0, max: 1.0}
+  - {name: u, min: -1.0, max: 1.0, unit: N}
 dynamics:
   p: v
   v: u

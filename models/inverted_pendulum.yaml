@@ -8,10 +8,10 @@ source: >-
   Standard model, e.g. K. J. Åström, R. M. Murray, "Feedback Systems", 2nd ed., Princeton
   University Press 2021, Example 2.2 / §3.1 (balance systems), with damping b.
 states:
-  - {name: theta, min: -0.5, max: 0.5}
-  - {name: omega, min: -2.0, max: 2.0}
+  - {name: theta, min: -0.5, max: 0.5, unit: rad}
+  - {name: omega, min: -2.0, max: 2.0, unit: rad/s}
 inputs:
-  - {name: u}
+  - {name: u, unit: N m}
 parameters:
   m: 1.0      # kg
   l: 1.0      # m

@@ -10,12 +10,12 @@ source: >-
   from Akella & Ames, "Disturbance bounds for Signal Temporal Logic task satisfaction: a dynamics
   perspective" (§V).
 states:
-  - {name: x,      min: -1.0, max: 1.0}
-  - {name: v,      min: -1.0, max: 1.0}
-  - {name: theta,  min: -0.4, max: 0.4}
-  - {name: dtheta, min: -1.5, max: 1.5}
+  - {name: x,      min: -1.0, max: 1.0, unit: m}
+  - {name: v,      min: -1.0, max: 1.0, unit: m/s}
+  - {name: theta,  min: -0.4, max: 0.4, unit: rad}
+  - {name: dtheta, min: -1.5, max: 1.5, unit: rad/s}
 inputs:
-  - {name: u}
+  - {name: u}   # no unit: the reduced model's coefficients do not state the input's unit
 parameters: {}
 dynamics:
   x: v

@@ -18,12 +18,12 @@ source: >-
   dynamic environment", 2021 (arXiv:2112.08445; IEEE Transactions on Control Systems
   Technology, 2023): Segway model and parameters.
 states:
-  - {name: x,      min: -1.0, max: 1.0}
-  - {name: v,      min: -1.0, max: 1.0}
-  - {name: theta,  min: -0.4, max: 0.4}
-  - {name: dtheta, min: -1.5, max: 1.5}
+  - {name: x,      min: -1.0, max: 1.0, unit: m}
+  - {name: v,      min: -1.0, max: 1.0, unit: m/s}
+  - {name: theta,  min: -0.4, max: 0.4, unit: rad}
+  - {name: dtheta, min: -1.5, max: 1.5, unit: rad/s}
 inputs:
-  - {name: u}
+  - {name: u, unit: V}
 parameters:
   m0: 52.71      # kg, total mass
   L: 0.169       # m, distance of the centre of mass from the wheel axis

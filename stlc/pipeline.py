@@ -69,14 +69,18 @@ def _versions() -> dict[str, str]:
 
 
 def model_summary(model) -> dict[str, Any]:
+    """The certificate's ``model`` block: states and inputs as ``{name, min, max, unit}`` (unit
+    null when the model gives none), equations, and the controller's K, eigenvalues, P and law."""
     from .spec import print_expr
 
     ctrl = getattr(model, "controller", None)
     out: dict[str, Any] = {
         "name": model.name, "description": getattr(model, "description", "") or "",
         "source": getattr(model, "source", "") or "",
-        "states": [{"name": s.name, "min": s.lo, "max": s.hi} for s in model.states],
-        "inputs": [{"name": i.name, "min": i.lo, "max": i.hi} for i in getattr(model, "inputs", ())],
+        "states": [{"name": s.name, "min": s.lo, "max": s.hi, "unit": getattr(s, "unit", None)}
+                   for s in model.states],
+        "inputs": [{"name": i.name, "min": i.lo, "max": i.hi, "unit": getattr(i, "unit", None)}
+                   for i in getattr(model, "inputs", ())],
         "equations": {name: print_expr(e) for name, e in (getattr(model, "dynamics", None) or ())},
     }
     if ctrl is not None:

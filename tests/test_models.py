@@ -295,3 +295,76 @@ def test_cli_models_list_and_show(capsys):
     out = capsys.readouterr().out
     for word in ("theta", "[-0.4, 0.4]", "dtheta/dt", "-13.825", "-4.89294", "Riccati"):
         assert word in out
+
+
+# --------------------------------------------------------------------------- units
+
+
+BUILTIN_UNITS = {
+    "segway": ({"x": "m", "v": "m/s", "theta": "rad", "dtheta": "rad/s"}, {"u": None}),
+    "segway_molnar": ({"x": "m", "v": "m/s", "theta": "rad", "dtheta": "rad/s"}, {"u": "V"}),
+    "inverted_pendulum": ({"theta": "rad", "omega": "rad/s"}, {"u": "N m"}),
+    "double_integrator": ({"p": "m", "v": "m/s"}, {"u": "N"}),
+    "single_integrator": ({"x1": None, "x2": None}, {"u1": None, "u2": None}),
+}
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_builtin_units(name):
+    m = load_model(name)
+    states, inputs = BUILTIN_UNITS[name]
+    assert {s.name: s.unit for s in m.states} == states
+    assert {u.name: u.unit for u in m.inputs} == inputs
+
+
+def test_units_in_yaml_and_certificate_summary():
+    from stlc.pipeline import model_summary
+
+    text = """
+name: cart
+states:
+  - {name: p, min: -1, max: 1, unit: m}
+  - {name: v, min: -2, max: 2}
+inputs:
+  - {name: u, min: -5, max: 5, unit: "N"}
+dynamics:
+  p: v
+  v: u
+controller: {type: linear, K: [1, 2]}
+"""
+    m = model_from_text(text)
+    assert [s.unit for s in m.states] == ["m", None]
+    assert m.inputs[0].unit == "N"
+    summary = model_summary(m)
+    assert summary["states"] == [{"name": "p", "min": -1.0, "max": 1.0, "unit": "m"},
+                                 {"name": "v", "min": -2.0, "max": 2.0, "unit": None}]
+    assert summary["inputs"] == [{"name": "u", "min": -5.0, "max": 5.0, "unit": "N"}]
+
+
+@pytest.mark.parametrize("unit,expect", [
+    ('"a\\tb"', "one short line"),
+    ("'" + "x" * 40 + "'", "at most 32 characters"),
+    ("[m]", "expected a string"),
+])
+def test_bad_units(unit, expect):
+    text = f"name: m\nstates:\n  - {{name: x, min: -1, max: 1, unit: {unit}}}\ndynamics:\n  x: -x\n"
+    with pytest.raises(ModelError) as ei:
+        model_from_text(text, source="m.yaml")
+    assert expect in ei.value.render()
+    assert "states[0].unit" in ei.value.render()
+
+
+def test_python_model_units():
+    from stlc.model import python_model
+
+    f = lambda X: -X  # noqa: E731
+    m = python_model({"states": [{"name": "a", "min": -1, "max": 1, "unit": "rad"}, ("b", -1, 1, "rad/s"),
+                                 ("c", -1, 1)], "f_cl": f}, origin="t")
+    assert [s.unit for s in m.states] == ["rad", "rad/s", None]
+    m = python_model({"states": ["a", "b"], "bounds": [(-1, 1), (-1, 1)], "units": ["m", None], "f_cl": f},
+                     origin="t")
+    assert [s.unit for s in m.states] == ["m", None]
+    with pytest.raises(ModelError, match="one unit"):
+        python_model({"states": ["a", "b"], "bounds": [(-1, 1), (-1, 1)], "units": ["m"], "f_cl": f}, origin="t")
+    with pytest.raises(ModelError, match="states\\[0\\].unit"):
+        python_model({"states": [("a", -1, 1, 3)], "f_cl": f}, origin="t")

@@ -70,14 +70,16 @@ def _show(ref: str) -> int:
     lines.append("")
     lines.append("states (the domain X):")
     w = max(len(s.name) for s in m.states)
-    for s in m.states:
-        lines.append(f"  {s.name:<{w}}  in [{_fmt(s.lo)}, {_fmt(s.hi)}]")
+    boxes = [f"[{_fmt(s.lo)}, {_fmt(s.hi)}]" for s in m.states]
+    bw = max(len(b) for b in boxes)
+    for s, box in zip(m.states, boxes):
+        lines.append((f"  {s.name:<{w}}  in {box:<{bw}}  {s.unit}" if s.unit else f"  {s.name:<{w}}  in {box}"))
     if m.inputs:
         lines.append("inputs:")
         for u in m.inputs:
             sat = (f"  saturated to [{_fmt(u.lo) if u.lo is not None else '-inf'}, "
                    f"{_fmt(u.hi) if u.hi is not None else 'inf'}]") if u.saturated else "  (not saturated)"
-            lines.append(f"  {u.name}{sat}")
+            lines.append(f"  {u.name}" + (f" [{u.unit}]" if u.unit else "") + sat)
     if m.parameters:
         lines.append("parameters:")
         for p, v in m.parameters:

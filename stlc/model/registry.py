@@ -12,8 +12,9 @@
 
 A **Python model** is any object (or a dict, or a zero-argument factory/class returning one) with
 
-* ``states``: names, with ``bounds = [(lo, hi), ...]``; or ``[{name, min, max}, ...]``; or
-  ``[(name, lo, hi), ...]``;
+* ``states``: names, with ``bounds = [(lo, hi), ...]`` (and optionally ``units = [...]``); or
+  ``[{name, min, max, unit}, ...]`` (``unit`` optional); or ``[(name, lo, hi), ...]`` /
+  ``[(name, lo, hi, unit), ...]``;
 * ``f_cl(X)``: vectorised, ``(N, n) -> (N, n)``;
 * optionally ``jacobian(X)``: ``(N, n) -> (N, n, n)``; without it later stages use central
   finite differences (``Model.jacobian_source == "finite-difference"``) and say so;
@@ -35,7 +36,7 @@ import numpy as np
 
 from .. import _resources
 from ..errors import ModelError, did_you_mean
-from .schema import Controller, Model, State, load_yaml_model, model_from_text
+from .schema import UNIT_MAX_LEN, Controller, Model, State, load_yaml_model, model_from_text, unit_ok
 
 ENTRY_POINT_GROUP = "stlc.models"
 _PY_RE = re.compile(r"^(?P<path>.+\.py):(?P<name>[A-Za-z_][A-Za-z0-9_]*)$")
@@ -168,6 +169,20 @@ def _float(v: Any, where: str, what: str) -> float:
     return x
 
 
+def _unit(v: Any, where: str, what: str) -> str | None:
+    """A state's unit in a Python model: None, or a short single-line string (as in YAML)."""
+    if v is None:
+        return None
+    if not isinstance(v, str) or not v.strip():
+        raise ModelError(f"{what}: expected a unit such as 'rad' or 'm/s' (a non-empty string), got {v!r}",
+                         where=where)
+    u = v.strip()
+    if not unit_ok(u):
+        raise ModelError(f"{what}: a unit is one short line of text (at most {UNIT_MAX_LEN} characters)",
+                         where=where)
+    return u
+
+
 def python_model(obj: Any, *, origin: str, default_name: str = "python_model") -> Model:
     """Validate a Python model object (see the module docstring) and wrap it in a :class:`Model`."""
     if not isinstance(obj, dict) and _get(obj, "f_cl") is None and callable(obj):
@@ -188,14 +203,23 @@ def python_model(obj: Any, *, origin: str, default_name: str = "python_model") -
                          hint="states = ['x', 'v'] with bounds = [(-1, 1), (-1, 1)], or [{name, min, max}]")
     raw_states = list(raw_states)
     bounds = _get(obj, "bounds")
+    units = _get(obj, "units")
+    if units is not None and (isinstance(units, (str, bytes)) or len(list(units)) != len(raw_states)):
+        raise ModelError(f"units: expected one unit (or None) per state ({len(raw_states)})",
+                         where=f"{origin}: units", hint="units = ['rad', 'rad/s'], parallel to states")
+    units = list(units) if units is not None else [None] * len(raw_states)
     states: list[State] = []
     seen: set[str] = set()
     for i, s in enumerate(raw_states):
         w = f"{origin}: states[{i}]"
+        unit = units[i]
         if isinstance(s, dict):
             nm, lo, hi = s.get("name"), s.get("min"), s.get("max")
-        elif isinstance(s, (tuple, list)) and len(s) == 3:
-            nm, lo, hi = s
+            unit = s.get("unit", unit)
+        elif isinstance(s, (tuple, list)) and len(s) in (3, 4):
+            nm, lo, hi = s[:3]
+            if len(s) == 4:
+                unit = s[3]
         elif isinstance(s, str):
             if bounds is None or len(bounds) != len(raw_states):
                 raise ModelError(f"bounds: expected one (lo, hi) pair per state ({len(raw_states)})",
@@ -218,7 +242,7 @@ def python_model(obj: Any, *, origin: str, default_name: str = "python_model") -
         hi = _float(hi, w, f"states[{i}].max")
         if not lo < hi:
             raise ModelError(f"states[{i}].max: min ({lo:g}) must be smaller than max ({hi:g})", where=w)
-        states.append(State(nm, lo, hi))
+        states.append(State(nm, lo, hi, _unit(unit, w, f"states[{i}].unit")))
     if not states:
         raise ModelError("states: the Python model has no states", where=f"{origin}: states")
     params = _get(obj, "parameters") or {}

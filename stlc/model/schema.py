@@ -5,13 +5,16 @@ A model file describes the closed loop ``ẋ = f(x, sat(k(x)))``::
     name: segway
     description: ...
     source: the paper or book the equations come from
-    states:     [{name: x, min: -1, max: 1}, ...]        # the domain X, one box per state
-    inputs:     [{name: u, min: -20, max: 20}]           # optional bounds saturate the controller
+    states:     [{name: x, min: -1, max: 1, unit: m}, ...]   # the domain X, one box per state
+    inputs:     [{name: u, min: -20, max: 20, unit: N}]      # optional bounds saturate the controller
     parameters: {g: 9.81}                                # usable in every expression
     dynamics:   {x: "v", v: "...", ...}                  # one expression per state
     controller: {type: lqr, Q: [...], R: [...], equilibrium: {...}}
              or {type: linear, K: [[...]], equilibrium: {...}}
+             or {type: pd, position: [...], velocity: [...], Kp: [...], Kd: [...], equilibrium: {...}}
              or {type: expression, <input>: "<expression in states and parameters>", ...}
+
+``docs/models.md`` documents every key; ``stlc/schema/model-1.json`` is its JSON Schema.
 
 Loading never runs code: the text is read with ``yaml.safe_load`` (values) and
 ``yaml.compose(..., Loader=yaml.SafeLoader)`` (node positions only, no object construction), and
@@ -33,7 +36,11 @@ from ..errors import ModelError, Span, SpecError, did_you_mean
 from ..spec import ir
 
 TOP_KEYS = ("name", "description", "source", "states", "inputs", "parameters", "dynamics", "controller")
-CONTROLLER_TYPES = ("lqr", "linear", "expression")
+STATE_KEYS = ("name", "min", "max", "unit")
+INPUT_KEYS = ("name", "min", "max", "unit")
+CONTROLLER_TYPES = ("lqr", "linear", "pd", "expression")
+#: a unit is free text for labels (``rad``, ``m/s``, ``N m``): one short line, no control characters
+UNIT_MAX_LEN = 32
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _NUMBER_RE = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 #: names an expression may not use for a state/input/parameter
@@ -47,20 +54,24 @@ EQUILIBRIUM_TOL = 1e-8
 
 @dataclass(frozen=True, slots=True)
 class State:
-    """One state and its domain interval ``[lo, hi]``."""
+    """One state, its domain interval ``[lo, hi]`` and its unit (free text such as ``rad/s``,
+    or None when the model does not say)."""
 
     name: str
     lo: float
     hi: float
+    unit: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
 class Input:
-    """One input; ``lo``/``hi`` (either may be None) saturate the controller's output."""
+    """One input; ``lo``/``hi`` (either may be None) saturate the controller's output;
+    ``unit`` is free text (``N``, ``V``) or None."""
 
     name: str
     lo: float | None = None
     hi: float | None = None
+    unit: str | None = None
 
     @property
     def saturated(self) -> bool:
@@ -287,6 +298,27 @@ def _show(v: Any) -> str:
     return repr(v)
 
 
+def _unit(ctx: _Ctx, path: KeyPath, v: Any) -> str | None:
+    """An optional unit: None when absent, else a short single-line string (free text)."""
+    if v is None:
+        return None
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        raise ctx.error(path, f"expected a unit such as 'm' or 'rad/s', got the number {_show(v)}",
+                        hint="a unit is text; quote it if YAML reads it as a number: unit: \"1\"")
+    u = _string(ctx, path, v).strip()
+    if not u:
+        raise ctx.error(path, "the unit is empty", hint="write e.g. 'unit: rad', or leave the key out")
+    if not unit_ok(u):
+        raise ctx.error(path, f"a unit is one short line of text (at most {UNIT_MAX_LEN} characters)",
+                        hint="write e.g. 'unit: m/s' or 'unit: N m'")
+    return u
+
+
+def unit_ok(u: str) -> bool:
+    """A unit label is 1..UNIT_MAX_LEN characters of one line, without control characters."""
+    return 0 < len(u) <= UNIT_MAX_LEN and not any(ord(c) < 32 or ord(c) == 127 for c in u)
+
+
 def _mapping(ctx: _Ctx, path: KeyPath, v: Any) -> Mapping:
     if not isinstance(v, dict):
         raise ctx.error(path, f"expected a mapping (key: value), got {_show(v)}")
@@ -423,7 +455,7 @@ def model_from_text(text: str, *, source: str = "<string>", origin: str | None =
     for i, s in enumerate(raw_states):
         p = ("states", i)
         s = _mapping(ctx, p, s)
-        _check_keys(ctx, p, s, ("name", "min", "max"), "a state")
+        _check_keys(ctx, p, s, STATE_KEYS, "a state")
         for req in ("name", "min", "max"):
             if req not in s:
                 raise ctx.error(p + (req,), f"missing required key '{req}'",
@@ -434,7 +466,7 @@ def model_from_text(text: str, *, source: str = "<string>", origin: str | None =
         if not lo < hi:
             raise ctx.error(p + ("max",), f"min ({lo:g}) must be smaller than max ({hi:g}) for state '{n}'")
         taken[n] = "state"
-        states.append(State(n, lo, hi))
+        states.append(State(n, lo, hi, _unit(ctx, p + ("unit",), s.get("unit"))))
 
     # inputs
     inputs: list[Input] = []
@@ -442,7 +474,7 @@ def model_from_text(text: str, *, source: str = "<string>", origin: str | None =
     for i, u in enumerate(_list(ctx, ("inputs",), raw_inputs)):
         p = ("inputs", i)
         u = _mapping(ctx, p, u)
-        _check_keys(ctx, p, u, ("name", "min", "max"), "an input")
+        _check_keys(ctx, p, u, INPUT_KEYS, "an input")
         if "name" not in u:
             raise ctx.error(p + ("name",), "missing required key 'name'")
         n = _name(ctx, p + ("name",), u["name"], taken)
@@ -451,7 +483,7 @@ def model_from_text(text: str, *, source: str = "<string>", origin: str | None =
         if lo is not None and hi is not None and not lo < hi:
             raise ctx.error(p + ("max",), f"min ({lo:g}) must be smaller than max ({hi:g}) for input '{n}'")
         taken[n] = "input"
-        inputs.append(Input(n, lo, hi))
+        inputs.append(Input(n, lo, hi, _unit(ctx, p + ("unit",), u.get("unit"))))
 
     # parameters
     params: list[tuple[str, float]] = []
