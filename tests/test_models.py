@@ -368,3 +368,107 @@ def test_python_model_units():
         python_model({"states": ["a", "b"], "bounds": [(-1, 1), (-1, 1)], "units": ["m"], "f_cl": f}, origin="t")
     with pytest.raises(ModelError, match="states\\[0\\].unit"):
         python_model({"states": [("a", -1, 1, 3)], "f_cl": f}, origin="t")
+
+
+# --------------------------------------------------------------------------- pd controller
+
+
+def _segway_with(controller: str) -> str:
+    from stlc import _resources
+
+    text = _resources.read_text("models", "segway.yaml")
+    head = text[: text.index("controller:")]
+    return head + controller
+
+
+def _same_controller(a, b):
+    """Same law (IR), same K, same closed loop and eigenvalues, same Lyapunov/Riccati P."""
+    assert a.controller.law == b.controller.law
+    np.testing.assert_array_equal(a.controller.matrix("K"), b.controller.matrix("K"))
+    np.testing.assert_array_equal(a.controller.matrix("A_cl"), b.controller.matrix("A_cl"))
+    ea = sorted(a.controller.eigenvalues, key=lambda z: (z.real, z.imag))
+    eb = sorted(b.controller.eigenvalues, key=lambda z: (z.real, z.imag))
+    np.testing.assert_allclose(ea, eb, rtol=0, atol=0)
+    np.testing.assert_array_equal(a.controller.matrix("P"), b.controller.matrix("P"))
+    assert a.controller.equilibrium == b.controller.equilibrium
+
+
+def test_pd_equals_linear_on_the_segway():
+    """The Segway's LQR gain written as PD (positions x, θ; velocities v, θ̇) and as linear K."""
+    K = load_model("segway").controller.matrix("K")[0]
+    kx, kv, kth, kdth = (float(repr(float(k))) for k in K)
+    pd = model_from_text(_segway_with(
+        f"controller:\n  type: pd\n  position: [x, theta]\n  velocity: [v, dtheta]\n"
+        f"  Kp: [{kx!r}, {kth!r}]\n  Kd: [{kv!r}, {kdth!r}]\n"))
+    lin = model_from_text(_segway_with(f"controller:\n  type: linear\n  K: [{kx!r}, {kv!r}, {kth!r}, {kdth!r}]\n"))
+    assert pd.controller.type == "pd" and lin.controller.type == "linear"
+    _same_controller(pd, lin)
+    assert pd.controller.position == ("x", "theta") and pd.controller.velocity == ("v", "dtheta")
+    np.testing.assert_array_equal(pd.controller.matrix("Kp"), [[kx, kth]])
+    np.testing.assert_array_equal(pd.controller.matrix("Kd"), [[kv, kdth]])
+    # and the same closed loop as the LQR model it was copied from (eigenvalues of the issue)
+    np.testing.assert_allclose(sorted(np.real(pd.controller.eigenvalues)),
+                               sorted(np.real(load_model("segway").controller.eigenvalues)), atol=1e-9)
+    assert pd.controller.note == ""          # d x/dt = v and d theta/dt = dtheta: a true PD
+
+
+TWO_AXES = """
+name: two_axes
+states:
+  - {name: p1, min: -1, max: 1, unit: m}
+  - {name: p2, min: -1, max: 1, unit: m}
+  - {name: v1, min: -1, max: 1, unit: m/s}
+  - {name: v2, min: -1, max: 1, unit: m/s}
+inputs:
+  - {name: u1, min: -3, max: 3}
+  - {name: u2}
+dynamics:
+  p1: v1
+  p2: v2
+  v1: u1 - 0.2*v1
+  v2: u2 + 0.5*p1
+"""
+
+
+def test_pd_equals_linear_two_inputs_with_set_point():
+    """Two inputs, full gain matrices, a set point off the origin (u_eq ≠ 0 to hold it)."""
+    eq = "  equilibrium: {p1: 0.5, p2: -0.25, u2: -0.25}\n"
+    Kp, Kd = [[4.0, 0.5], [0.0, 9.0]], [[2.0, 0.0], [0.25, 6.0]]
+    pd = model_from_text(TWO_AXES + f"controller:\n  type: pd\n  position: [p1, p2]\n  velocity: [v1, v2]\n"
+                         f"  Kp: {Kp}\n  Kd: {Kd}\n" + eq)
+    K = np.zeros((2, 4))
+    K[:, [0, 1]] = Kp
+    K[:, [2, 3]] = Kd
+    lin = model_from_text(TWO_AXES + f"controller:\n  type: linear\n  K: {K.tolist()}\n" + eq)
+    _same_controller(pd, lin)
+    # the law at a state, by hand: u = u_eq - Kp (p - p_eq) - Kd (v - v_eq)
+    from stlc.symbolic.expr import evaluate_at
+
+    x = {"p1": 0.1, "p2": 0.2, "v1": -0.3, "v2": 0.4}
+    want = np.array([0.0, -0.25]) - np.array(Kp) @ (np.array([0.1, 0.2]) - [0.5, -0.25]) \
+        - np.array(Kd) @ np.array([-0.3, 0.4])
+    np.testing.assert_allclose(evaluate_at([e for _, e in pd.controller.law], x), want, rtol=1e-12)
+    assert pd.controller.note == ""          # d p_j/dt = v_j for both axes
+
+
+def test_pd_note_when_velocity_is_not_the_rate():
+    text = TWO_AXES.replace("p1: v1", "p1: 2*v1") + (
+        "controller:\n  type: pd\n  position: [p1, p2]\n  velocity: [v1, v2]\n"
+        "  Kp: [[1, 0], [0, 1]]\n  Kd: [[1, 0], [0, 1]]\n")
+    m = model_from_text(text)
+    assert "dp1/dt is not v1" in m.controller.note
+    assert "dp2/dt" not in m.controller.note
+
+
+def test_pd_in_models_show(capsys, tmp_path):
+    from stlc.cli import main
+
+    f = tmp_path / "two.yaml"
+    f.write_text(TWO_AXES + "controller:\n  type: pd\n  position: [p1, p2]\n  velocity: [v1, v2]\n"
+                 "  Kp: [[4, 0.5], [0, 9]]\n  Kd: [[2, 0], [0.25, 6]]\n")
+    assert main(["models", "show", str(f)]) == 0
+    out = capsys.readouterr().out
+    assert "controller: pd" in out
+    assert "p = (p1, p2), v = (v1, v2)" in out
+    assert "Kp =\n    [  4  0.5]\n    [  0    9]" in out
+    assert "Kd =\n    [   2     0]\n    [0.25     6]" in out

@@ -98,6 +98,11 @@ def _show(ref: str) -> int:
             i.name == u and i.saturated for i in m.inputs) else ""))
     if c.type in ("lqr", "linear"):
         lines.append("  convention: u = u_eq - K (x - x_eq)")
+    if c.type == "pd":
+        lines.append("  convention: u = u_eq - Kp (p - p_eq) - Kd (v - v_eq), "
+                     f"p = ({', '.join(c.position)}), v = ({', '.join(c.velocity)})")
+        lines += ["  " + ln for ln in _matrix("Kp", c.Kp)]
+        lines += ["  " + ln for ln in _matrix("Kd", c.Kd)]
     if c.equilibrium:
         lines.append("  equilibrium: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in c.equilibrium))
     if c.Q is not None:
@@ -105,7 +110,8 @@ def _show(ref: str) -> int:
     if c.R is not None:
         lines += ["  " + ln for ln in _matrix("R", c.R)]
     if c.K is not None:
-        lines += ["  " + ln for ln in _matrix("K" if c.type != "expression" else "K = -dk/dx at x_eq", c.K)]
+        lines += ["  " + ln for ln in _matrix({"expression": "K = -dk/dx at x_eq",
+                                                "pd": "K (the equivalent full gain)"}.get(c.type, "K"), c.K)]
     if c.eigenvalues is not None:
         lines.append("  closed-loop eigenvalues (linearisation at the equilibrium): "
                      + ", ".join(_fmt_c(z) for z in sorted(c.eigenvalues, key=lambda z: (z.real, z.imag))))

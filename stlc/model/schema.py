@@ -39,6 +39,7 @@ TOP_KEYS = ("name", "description", "source", "states", "inputs", "parameters", "
 STATE_KEYS = ("name", "min", "max", "unit")
 INPUT_KEYS = ("name", "min", "max", "unit")
 CONTROLLER_TYPES = ("lqr", "linear", "pd", "expression")
+PD_KEYS = ("type", "position", "velocity", "Kp", "Kd", "equilibrium")
 #: a unit is free text for labels (``rad``, ``m/s``, ``N m``): one short line, no control characters
 UNIT_MAX_LEN = 32
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -91,7 +92,9 @@ def _mat(a: np.ndarray | None) -> Matrix | None:
 class Controller:
     """The feedback law and what was learned from linearising the closed loop.
 
-    ``type`` is ``lqr``, ``linear``, ``expression``, ``none`` (autonomous) or ``python``.
+    ``type`` is ``lqr``, ``linear``, ``pd``, ``expression``, ``none`` (autonomous) or ``python``.
+    A ``pd`` controller keeps its ``position``/``velocity`` states and gains ``Kp``/``Kd``;
+    its ``K`` is the equivalent full gain (``K[:, p_j] = Kp[:, j]``, ``K[:, v_j] = Kd[:, j]``).
     ``law`` is the unsaturated ``u_i = k_i(x)`` per input (IR in states and parameters).
     ``A``/``B`` linearise the open loop at the equilibrium, ``A_cl`` the unsaturated closed
     loop; ``eigenvalues`` are those of ``A_cl``; ``P`` is the Riccati matrix (``P_kind ==
@@ -111,9 +114,13 @@ class Controller:
     P: Matrix | None = None
     P_kind: str | None = None
     note: str = ""
+    position: tuple[str, ...] = ()
+    velocity: tuple[str, ...] = ()
+    Kp: Matrix | None = None
+    Kd: Matrix | None = None
 
     def matrix(self, name: str) -> np.ndarray | None:
-        """One of K, Q, R, A, B, A_cl, P as a float array (None when absent)."""
+        """One of K, Q, R, A, B, A_cl, P, Kp, Kd as a float array (None when absent)."""
         m = getattr(self, name)
         return None if m is None else np.array(m, dtype=float)
 
@@ -537,7 +544,7 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
     if raw is None:
         if inputs:
             raise ctx.error(("controller",), "the model has inputs but no controller",
-                            hint="add 'controller: {type: lqr, Q: [...], R: [...]}' (or linear/expression)")
+                            hint="add 'controller: {type: lqr, Q: [...], R: [...]}' (or linear, pd, expression)")
         return _autonomous(ctx, states, params, dynamics)
     raw = _mapping(ctx, ("controller",), raw)
     if not inputs:
@@ -554,6 +561,8 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
         _check_keys(ctx, ("controller",), raw, ("type", "Q", "R", "equilibrium"), "an lqr controller")
     elif ctype == "linear":
         _check_keys(ctx, ("controller",), raw, ("type", "K", "equilibrium"), "a linear controller")
+    elif ctype == "pd":
+        _check_keys(ctx, ("controller",), raw, PD_KEYS, "a pd controller")
     else:
         _check_keys(ctx, ("controller",), raw, ["type", "equilibrium", *input_names],
                     "an expression controller (one key per input)")
@@ -594,8 +603,10 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
                             hint="give 'equilibrium: {state: value, input: value}' with f(x_eq, u_eq) = 0")
         note = f"no equilibrium: the closed loop at the origin has {bad}"
 
-    Q = R = K = P = None
+    Q = R = K = P = Kp = Kd = None
     P_kind = None
+    position: Sequence[str] = ()
+    velocity: Sequence[str] = ()
     if ctype == "lqr":
         for req in ("Q", "R"):
             if req not in raw:
@@ -612,6 +623,12 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
                             hint=f"K is a {m}×{n} matrix (one row per input): u = u_eq - K (x - x_eq)")
         K = _matrix(ctx, ("controller", "K"), raw["K"] if m > 1 or _nested(raw["K"]) else [raw["K"]],
                     m, n, diag_ok=False)
+        law_t = C.linear_law(K, state_names, x_eq, u_eq)
+    elif ctype == "pd":
+        position, velocity, Kp, Kd, K = _pd(ctx, raw, state_names, m)
+        pd_note = _pd_rate_note(dynamics, position, velocity)
+        if pd_note:
+            note = (note + " " if note else "") + pd_note
         law_t = C.linear_law(K, state_names, x_eq, u_eq)
 
     if ctype == "expression":
@@ -647,7 +664,87 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
         P=_mat(P),
         P_kind=P_kind,
         note=note,
+        position=tuple(position),
+        velocity=tuple(velocity),
+        Kp=_mat(Kp),
+        Kd=_mat(Kd),
     )
+
+
+def _pd(ctx: _Ctx, raw: Mapping, state_names: list[str], m: int):
+    """Read a ``pd`` controller: the position and velocity states and the gains Kp, Kd (m×k).
+
+    The law ``u = u_eq - Kp (x_p - x_p,eq) - Kd (x_v - x_v,eq)`` is the linear law with
+    ``K[:, p_j] = Kp[:, j]`` and ``K[:, v_j] = Kd[:, j]`` (zero columns for the other states);
+    returns ``(position, velocity, Kp, Kd, K)``.
+    """
+    n = len(state_names)
+    for req in ("position", "velocity", "Kp", "Kd"):
+        if req not in raw:
+            raise ctx.error(("controller", req), f"missing required key '{req}'",
+                            hint="a pd controller is {type: pd, position: [states], velocity: [their rates], "
+                                 "Kp: [...], Kd: [...]}")
+    taken: dict[str, str] = {}
+    lists: dict[str, list[str]] = {}
+    for key in ("position", "velocity"):
+        v = raw[key]
+        items = [v] if isinstance(v, str) else _list(ctx, ("controller", key), v)
+        if not items:
+            raise ctx.error(("controller", key), f"'{key}' names no state", hint="give at least one state")
+        names = []
+        for i, nm in enumerate(items):
+            path = ("controller", key) if isinstance(v, str) else ("controller", key, i)
+            nm = _string(ctx, path, nm)
+            if nm not in state_names:
+                raise ctx.error(path, f"'{nm}' is not a state", hint=did_you_mean(nm, state_names, what="states"))
+            if nm in taken:
+                raise ctx.error(path, f"state '{nm}' is already listed under '{taken[nm]}'",
+                                hint="each state is a position, a velocity, or neither (zero gain)")
+            taken[nm] = key
+            names.append(nm)
+        lists[key] = names
+    position, velocity = lists["position"], lists["velocity"]
+    k = len(position)
+    if len(velocity) != k:
+        raise ctx.error(("controller", "velocity"),
+                        f"expected {k} velocity state{'s' if k != 1 else ''} (one per position state), "
+                        f"got {len(velocity)}",
+                        hint="list the rate of each position state, in the same order")
+
+    def gains(key: str) -> np.ndarray:
+        v = raw[key]
+        if not isinstance(v, list):
+            if m != 1 or k != 1:
+                raise ctx.error(("controller", key), f"expected a {m}×{k} matrix (one row per input, one "
+                                "column per position state), got a single number",
+                                hint=f"write {key}: [[...], ...] with {m} rows of {k}")
+            v = [[v]]
+        elif m == 1 and not _nested(v):
+            if len(v) != k:
+                raise ctx.error(("controller", key), f"expected {k} gain{'s' if k != 1 else ''} (one per "
+                                f"position state), got {len(v)}",
+                                hint=f"{key}[j] multiplies the error of "
+                                     + ("velocity[j]" if key == "Kd" else "position[j]"))
+            v = [v]
+        return _matrix(ctx, ("controller", key), v, m, k, diag_ok=False)
+
+    Kp, Kd = gains("Kp"), gains("Kd")
+    K = np.zeros((m, n))
+    for j, (pname, vname) in enumerate(zip(position, velocity)):
+        K[:, state_names.index(pname)] = Kp[:, j]
+        K[:, state_names.index(vname)] = Kd[:, j]
+    return position, velocity, Kp, Kd, K
+
+
+def _pd_rate_note(dynamics, position, velocity) -> str:
+    """A note when a velocity state is not literally the rate of its position (d p/dt = v)."""
+    dyn = dict(dynamics)
+    odd = [f"d{p}/dt is not {v}" for p, v in zip(position, velocity)
+           if not (isinstance(dyn[p], ir.Var) and dyn[p].name == v)]
+    if not odd:
+        return ""
+    return ("pd: " + ", ".join(odd) + "; the derivative gains act on the velocity states as given "
+            "(the law is the same linear law either way)")
 
 
 def _nested(v: Any) -> bool:

@@ -1,0 +1,16 @@
+# expect: controller.Kd: expected 1 gain (one per position state), got 2
+name: pdshape
+states:
+  - {name: p, min: -1, max: 1}
+  - {name: v, min: -1, max: 1}
+inputs:
+  - {name: u}
+dynamics:
+  p: v
+  v: u
+controller:
+  type: pd
+  position: p
+  velocity: v
+  Kp: 2
+  Kd: [1, 3]
