@@ -396,7 +396,7 @@ def _same_controller(a, b):
 def test_pd_equals_linear_on_the_segway():
     """The Segway's LQR gain written as PD (positions x, θ; velocities v, θ̇) and as linear K."""
     K = load_model("segway").controller.matrix("K")[0]
-    kx, kv, kth, kdth = (float(repr(float(k))) for k in K)
+    kx, kv, kth, kdth = (float(k) for k in K)   # repr() round-trips through YAML exactly
     pd = model_from_text(_segway_with(
         f"controller:\n  type: pd\n  position: [x, theta]\n  velocity: [v, dtheta]\n"
         f"  Kp: [{kx!r}, {kth!r}]\n  Kd: [{kv!r}, {kdth!r}]\n"))
