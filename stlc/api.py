@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from .errors import ModelError, SpecError
 from .spec import Signature, parse_spec as _parse_spec, read_spec_text
 from .spec import ir
 from .spec.parse import parse_file
@@ -21,30 +20,31 @@ def parse_spec(text_or_path: str | os.PathLike, signature: Signature | None = No
     return spec
 
 
-def resolve_spec(text_or_path: str | os.PathLike, model: Any = None) -> tuple[ir.Spec, Any]:
-    """Parse a spec and resolve its names against ``model`` (a name, path or Model), or else
-    against the model named by the spec's own ``model`` line.  Returns (spec, model or None)."""
+def resolve_spec(text_or_path: str | os.PathLike, model: Any = None, *,
+                 free_names: bool = False) -> tuple[ir.Spec, Any]:
+    """Parse a spec and resolve its names against ``model`` (a name, path or Model: the command
+    line's ``--model``, relative to the current folder), or else against the model named by the
+    spec's own ``model`` line (a built-in or entry-point name, or a YAML path relative to the
+    spec file's folder; never Python).  Returns (spec, model or None).
+
+    Without any model, names are an error each (the default), or with ``free_names=True``
+    accepted unchecked (``stlc parse`` checks the syntax of a spec that names no model)."""
     text, source = read_spec_text(text_or_path)
     if model is None:
         # the model line is read from the AST before resolution: the names depend on the model
         for st in parse_file(text, source).statements:
             if st.kind == "model_stmt":
-                try:
-                    model_obj = _load_model(st.name)
-                except ModelError as err:
-                    raise SpecError(err.message, span=st.name_span, hint=err.hint) from None
+                from .model.registry import load_spec_model
+
+                model_obj = load_spec_model(st.name or "", source, span=st.name_span)
                 break
         else:
-            return _parse_spec(text, None, source=source), None
+            return _parse_spec(text, Signature.free() if free_names else None, source=source), None
     else:
-        model_obj = _load_model(model)
+        from .model.registry import load_model
+
+        model_obj = load_model(model)
     return _parse_spec(text, model_obj.signature(), source=source), model_obj
-
-
-def _load_model(ref: Any):
-    from .model.registry import load_model
-
-    return load_model(ref)
 
 
 def check(spec, model: Any = None, **options: Any):

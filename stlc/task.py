@@ -119,8 +119,8 @@ def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None) -> Task:
         if model is None and spec.model is None:
             raise UsageError("no model: the spec has no `model` line and none was given",
                              hint="pass --model NAME or add `model NAME` to the spec")
-        from .model.registry import load_model
-        model_obj = load_model(model if model is not None else spec.model)
+        from .model.registry import load_model, load_spec_model
+        model_obj = load_model(model) if model is not None else load_spec_model(spec.model, spec.source)
         spec_ir, source = spec, spec.source
     else:
         spec_ir, model_obj = resolve_spec(spec, model)

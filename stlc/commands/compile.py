@@ -23,26 +23,17 @@ def run(args) -> int:
     from ..api import resolve_spec
     from ..errors import UsageError
     from ..io import write_atomic
-    from ..model import load_model
-    from ..spec.parse import parse_file
-    from ..spec import read_spec_text
     from ..symbolic import compile_kernels
 
-    name = args.model
-    if name is None:
-        text, source = read_spec_text(args.spec)
-        for st in parse_file(text, source).statements:
-            if st.kind == "model_stmt":
-                name = st.name
-    if name is None:
+    # the spec's own `model` line (a name, or a YAML path relative to the spec) unless --model
+    spec, model = resolve_spec(args.spec, model=args.model)
+    if model is None:
         raise UsageError("no model: the spec has no `model` line and --model was not given",
-                         hint="pass --model NAME (see `stlc models`)")
-    model = load_model(name)
+                         hint="pass --model NAME (see `stlc models`) or add `model NAME` to the spec")
     if model.kind != "yaml":
         raise UsageError(f"model '{model.name}' is a Python model: its f_cl is not symbolic, so no "
                          "standalone module can be written", where="--model",
                          hint="write the model as YAML to get generated f_cl/jac_f_cl code")
-    spec, _ = resolve_spec(args.spec, model=name)
     kernels = compile_kernels(model, spec)
     if args.output:
         inputs = [args.spec]

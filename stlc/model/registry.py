@@ -10,6 +10,10 @@
 4. the name of an entry point in the group ``stlc.models``; it may load to a
    :class:`~stlc.model.schema.Model`, a path to a YAML file, or a Python model object.
 
+A spec's ``model`` line is resolved by :func:`load_spec_model`: a bare name is (3) or (4), a
+``.yaml``/``.yml`` path is read relative to the spec file's folder, and a Python model is
+refused (a spec is data; only the command line's ``--model`` may run a Python file).
+
 A **Python model** is any object (or a dict, or a zero-argument factory/class returning one) with
 
 * ``states``: names, with ``bounds = [(lo, hi), ...]`` (and optionally ``units = [...]``); or
@@ -109,6 +113,52 @@ def load_model(name_or_path: str | os.PathLike | Model) -> Model:
     raise ModelError(f"unknown model '{s}'", where=s,
                      hint=did_you_mean(s, builtin_names() + sorted(eps), what="models")
                      + "; or give a path to a .yaml file, or file.py:NAME")
+
+
+def load_named_model(name: str) -> Model:
+    """A built-in model or an ``stlc.models`` entry point by name (never a file)."""
+    if name in builtin_names():
+        return load_builtin(name)
+    eps = _entry_points()
+    if name in eps:
+        return _from_entry_point(name, eps[name])
+    raise ModelError(f"unknown model '{name}'", where=name,
+                     hint=did_you_mean(name, builtin_names() + sorted(eps), what="models")
+                     + "; or give a path to a .yaml file next to the spec, e.g. `model ./my_model.yaml`")
+
+
+def spec_model_path(ref: str, spec_source: str) -> Path:
+    """Where a spec's ``model ./p.yaml`` points: ``ref`` relative to the spec file's folder
+    (to the current folder for spec text that has no file)."""
+    p = Path(ref)
+    if p.is_absolute():
+        return p
+    src = Path(spec_source)
+    base = src.parent if spec_source and not spec_source.startswith("<") else Path(".")
+    return base / p
+
+
+def load_spec_model(ref: str, spec_source: str, *, span=None) -> Model:
+    """The model named by a spec's ``model`` line (see :func:`stlc.spec.lower.model_ref_kind`):
+    a bare name is a built-in model or an entry point; a ``.yaml``/``.yml`` path is read relative
+    to the spec's folder.  Python is refused: a spec is data.  Errors of finding the model carry
+    ``span`` (the model line); errors inside a YAML file point into that file."""
+    from ..spec.lower import check_model_ref
+
+    kind = check_model_ref(ref, span)
+    if kind == "name":
+        try:
+            return load_named_model(ref)
+        except ModelError as err:
+            raise ModelError(err.message, span=span, hint=err.hint, where=err.where) from None
+    path = spec_model_path(ref, spec_source)
+    if not path.is_file():
+        where = "the spec file's folder" if not spec_source.startswith("<") else "the current folder"
+        what = "is a folder, not a model file" if path.is_dir() else "does not exist"
+        raise ModelError(f"model file '{ref}' {what} (looked for {path})", span=span, where=spec_source,
+                         hint=f"a model path in a spec is relative to {where}; check the name, or pass "
+                              "--model PATH (relative to the current folder) on the command line")
+    return load_yaml_model(path)
 
 
 def _from_entry_point(name: str, ep) -> Model:

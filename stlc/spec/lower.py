@@ -12,6 +12,7 @@ them), then the signature, then the constant ``pi``.  In formula position a name
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Iterable, Mapping
 
@@ -306,6 +307,7 @@ class _Lowerer:
             k = st.kind
             if k == "model_stmt":
                 once("model", st, "one model per spec; the CLI --model overrides it")
+                check_model_ref(st.name or "", st.name_span)
                 fields["model"] = st.name
             elif k == "let_stmt":
                 fresh(st.name or "", st)
@@ -431,6 +433,46 @@ def _is_zero(e: ir.Expr) -> bool:
 
 def _fmt(x: float) -> str:
     return f"{x:g}"
+
+
+_MODEL_NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+_YAML_SUFFIXES = (".yaml", ".yml")
+
+
+def model_ref_kind(ref: str) -> str:
+    """What a spec's ``model`` line names: ``"name"`` (a built-in model or an ``stlc.models``
+    entry point), ``"path"`` (a YAML file, relative to the spec's folder), ``"python"`` (Python
+    code: refused in a spec) or ``"invalid"``."""
+    low = ref.lower()
+    if low.endswith(_YAML_SUFFIXES):
+        return "path"
+    if low.endswith(".py") or ".py:" in low or ":" in ref:
+        return "python"
+    if _MODEL_NAME_RE.match(ref):
+        return "name"
+    return "invalid"
+
+
+def check_model_ref(ref: str, span: Span | None) -> str:
+    """The kind of a ``model`` line's argument (:func:`model_ref_kind`); a SpecError for Python
+    code or for text that is neither a model name nor a YAML path.
+
+    A spec is data: naming a Python model in it would run that file's code whenever the spec is
+    read (by ``stlc parse``, by ``pytest --stlc`` ...).  Only the command line's ``--model`` may
+    name one, by the user's explicit choice.
+    """
+    kind = model_ref_kind(ref)
+    if kind == "python":
+        raise SpecError(f"a spec cannot name a Python model ('{ref}'): a spec is data, and loading a "
+                        "Python model runs its code", span=span,
+                        hint=f"pass it on the command line instead, e.g. `stlc check SPEC --model {ref}`"
+                             " (that runs the file, by your choice), or write the model as YAML and "
+                             "name the .yaml file here")
+    if kind == "invalid":
+        raise SpecError(f"'{ref}' is neither a model name nor a path to a YAML model file", span=span,
+                        hint="write `model segway` (a built-in or installed model) or `model ./my_model.yaml` "
+                             "(a .yaml/.yml file, relative to this spec's folder)")
+    return kind
 
 
 def lower_file(f: File, signature: Signature | None) -> ir.Spec:

@@ -58,7 +58,8 @@ SYNTAX_EXAMPLES: dict[str, list[str]] = {
     "a ')' has no matching '('": [
         "spec = p & q)", "predicate p = x + 1) >= 0",
     ],
-    "`model` takes a model name, e.g. `model segway`": ["model", "model 1"],
+    "`model` takes a model name or a path to a YAML file, e.g. `model segway` or "
+    "`model ./pendulum.yaml`": ["model", "model segway extra", "model ./p.yaml x"],
     "write `assume lipschitz L` or `assume invariant`": ["assume", "assume lipschitz", "assume foo"],
     "write `require delta >= X`": ["require", "require delta", "require delta > 1", "require x >= 1"],
     "write `domain NAME in [lo, hi]`": ["domain x", "domain x [0, 1]", "domain x in"],
