@@ -1,4 +1,5 @@
-"""``stlc models`` lists the built-in models; ``stlc models show NAME`` describes one."""
+"""``stlc models`` lists the built-in models; ``stlc models show NAME`` describes one;
+``stlc models new NAME [-o PATH]`` writes a commented template model file (never overwriting)."""
 
 from __future__ import annotations
 
@@ -12,13 +13,45 @@ def add_arguments(p) -> None:
     show = sub.add_parser("show", help="describe a model: a built-in name, a .yaml path or file.py:NAME")
     show.add_argument("model", help="built-in name, path to a .yaml model, or file.py:NAME")
     show.add_argument("--debug", action="store_true", help="show tracebacks for internal errors")
+    new = sub.add_parser("new", help="write a commented template model file NAME.yaml (never overwrites)")
+    new.add_argument("name", metavar="NAME", help="the model's name (letters, digits, _ and -)")
+    new.add_argument("-o", "--output", metavar="PATH", help="write to PATH instead of ./NAME.yaml")
+    new.add_argument("--debug", action="store_true", help="show tracebacks for internal errors")
 
 
 def run(args) -> int:
     action = getattr(args, "models_action", None) or "list"
     if action == "list":
         return _list()
+    if action == "new":
+        return _new(args.name, args.output)
     return _show(args.model)
+
+
+def _new(name: str, output: str | None) -> int:
+    """Write the template with exclusive creation: an existing file is never replaced."""
+    from pathlib import Path
+
+    from ..errors import UsageError
+    from ..model.template import template_text
+
+    path = Path(output) if output else Path(f"{name}.yaml")
+    text = template_text(name, path.name)
+    if path.is_dir():
+        raise UsageError(f"'{path}' is a folder", hint=f"give a file name, e.g. -o {path / (name + '.yaml')}")
+    if not path.parent.is_dir():
+        raise UsageError(f"cannot write '{path}': folder '{path.parent}' does not exist")
+    try:
+        with open(path, "x", encoding="utf-8") as f:
+            f.write(text)
+    except FileExistsError:
+        raise UsageError(f"'{path}' already exists; stlc models new never overwrites a file",
+                         hint="choose another NAME or -o PATH, or move the existing file away") from None
+    except OSError as exc:
+        raise UsageError(f"cannot write '{path}': {exc.strerror}") from None
+    print(f"wrote {path}: a commented template model '{name}'")
+    print(f"  see it with `stlc models show {path}`; its comments hold an example spec for `stlc check`")
+    return 0
 
 
 def _list() -> int:
