@@ -472,3 +472,15 @@ def test_pd_in_models_show(capsys, tmp_path):
     assert "p = (p1, p2), v = (v1, v2)" in out
     assert "Kp =\n    [  4  0.5]\n    [  0    9]" in out
     assert "Kd =\n    [   2     0]\n    [0.25     6]" in out
+
+
+@pytest.mark.parametrize("word", sorted(__import__("stlc.model.schema", fromlist=["x"]).SPEC_WORDS))
+def test_spec_formula_words_cannot_name_a_state(word):
+    """Each reserved formula word is refused as a model name; in a spec it is an operator."""
+    from stlc.errors import SpecError
+    from stlc.spec import Signature, parse_spec
+
+    with pytest.raises(ModelError, match=f"'{word}' is reserved"):
+        model_from_text(f"name: m\nstates:\n  - {{name: '{word}', min: -1, max: 1}}\ndynamics:\n  '{word}': 0\n")
+    with pytest.raises(SpecError):          # a predicate could not start with it
+        parse_spec(f"predicate p = {word} >= 0\nspec = G[0,1] p\n", Signature.free())

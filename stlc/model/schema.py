@@ -45,7 +45,12 @@ UNIT_MAX_LEN = 32
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _NUMBER_RE = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 #: names an expression may not use for a state/input/parameter
-RESERVED = frozenset(ir.FUNCTIONS) | frozenset(ir.CONSTANTS) | {"h", "t"}
+#: the spec language's unary formula words: a state called `F` could not start a predicate
+#: (`predicate p = F >= 0` is a syntax error); `and`, `or`, `not` are Python keywords, refused as
+#: well.  `U`, `until` and `implies` are binary operators, which the parser tells from names by
+#: position, so they stay usable (an input called `U` is common).
+SPEC_WORDS = frozenset({"G", "F", "always", "eventually", "true", "false"})
+RESERVED = frozenset(ir.FUNCTIONS) | frozenset(ir.CONSTANTS) | {"h", "t"} | SPEC_WORDS
 #: tolerance for "f(x_eq, u_eq) = 0"
 EQUILIBRIUM_TOL = 1e-8
 
