@@ -17,16 +17,8 @@ from stlc.errors import SpecError, StlcError
 
 ROOT = Path(__file__).resolve().parent.parent
 
-DECAY = """\
-name: decay
-states:
-  - {name: x, min: -2, max: 2, unit: m}
-inputs:
-  - {name: u, unit: m/s}
-dynamics:
-  x: u
-controller: {type: linear, K: [2]}
-"""
+DATA = Path(__file__).parent / "data" / "models"
+DECAY = (DATA / "decay.yaml").read_text()
 TASK = "predicate near = 1 - x >= 0\ninitial x in [-0.5, 0.5]\nrequire delta >= 0.1\nspec = G[0,1] near\n"
 
 
@@ -106,7 +98,7 @@ def test_error_inside_the_model_points_into_the_model_file(tmp_path, capsys):
     (tmp_path / "t.stl").write_text("model ./bad.yaml\n" + TASK)
     assert main(["parse", str(tmp_path / "t.stl")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith(f"{tmp_path / 'bad.yaml'}:7:10: error: dynamics.x: unknown name 'y'"), err
+    assert err.startswith(f"{tmp_path / 'bad.yaml'}:8:10: error: dynamics.x: unknown name 'y'"), err
 
 
 @pytest.mark.parametrize("ref", ["evil.py:MODEL", "./evil.py:MODEL", "evil.py", "sub/evil.PY",

@@ -1,4 +1,5 @@
 # expect: states[1].name: 'x' is already used
+# schema: valid (a semantic error the schema cannot express: a name used twice)
 name: dup
 states:
   - {name: x, min: -1, max: 1}

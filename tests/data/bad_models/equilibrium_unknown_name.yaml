@@ -1,4 +1,5 @@
 # expect: controller.equilibrium.z: 'z' is neither a state nor an input
+# schema: valid (a semantic error the schema cannot express: equilibrium keys must be states or inputs)
 name: equnknown
 states:
   - {name: x, min: -1, max: 1}

@@ -1,4 +1,5 @@
 # expect: dynamics.v:
+# schema: valid (a semantic error the schema cannot express: the expression grammar)
 name: syntax
 states:
   - {name: x, min: -1, max: 1}

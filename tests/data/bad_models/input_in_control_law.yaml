@@ -1,4 +1,5 @@
 # expect: controller.u: unknown name 'u'
+# schema: valid (a semantic error the schema cannot express: names inside an expression)
 name: selfref
 states:
   - {name: x, min: -1, max: 1}

@@ -1,4 +1,5 @@
 # expect: controller.K[0]: expected 2 columns
+# schema: valid (a semantic error the schema cannot express: K's size against the states and inputs)
 name: kshape
 states:
   - {name: x, min: -1, max: 1}

@@ -1,4 +1,5 @@
 # expect: dynamics.v: missing the equation
+# schema: valid (a semantic error the schema cannot express: one equation per state)
 name: missing_eq
 states:
   - {name: x, min: -1, max: 1}

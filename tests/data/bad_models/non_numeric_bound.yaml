@@ -1,4 +1,5 @@
 # expect: states[1].max: expected a number
+# schema: invalid
 name: nonnumeric
 states:
   - {name: x, min: -1, max: 1}

@@ -1,4 +1,5 @@
 # expect: controller.equilibrium: the given equilibrium is not a fixed point
+# schema: valid (a semantic error the schema cannot express: f(x_eq, u_eq) = 0)
 name: noteq
 states:
   - {name: x, min: -1, max: 1}

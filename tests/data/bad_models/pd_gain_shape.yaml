@@ -1,4 +1,5 @@
 # expect: controller.Kd: expected 1 gain (one per position state), got 2
+# schema: valid (a semantic error the schema cannot express: gain sizes against the inputs and positions)
 name: pdshape
 states:
   - {name: p, min: -1, max: 1}

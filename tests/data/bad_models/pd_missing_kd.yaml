@@ -1,4 +1,5 @@
 # expect: controller.Kd: missing required key 'Kd'
+# schema: invalid
 name: pdmissing
 states:
   - {name: p, min: -1, max: 1}

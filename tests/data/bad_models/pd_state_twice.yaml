@@ -1,4 +1,5 @@
 # expect: controller.velocity[0]: state 'p' is already listed under 'position'
+# schema: valid (a semantic error the schema cannot express: a state in both lists)
 name: pdtwice
 states:
   - {name: p, min: -1, max: 1}

@@ -1,4 +1,5 @@
 # expect: controller.position: 'theta' is not a state
+# schema: valid (a semantic error the schema cannot express: position/velocity must be states)
 name: pdunknown
 states:
   - {name: th, min: -1, max: 1}

@@ -1,4 +1,5 @@
 # expect: controller.velocity: expected 2 velocity states (one per position state), got 1
+# schema: valid (a semantic error the schema cannot express: as many velocities as positions)
 name: pdcount
 states:
   - {name: p, min: -1, max: 1}

@@ -1,4 +1,5 @@
 # expect: controller.Q: expected 2 diagonal entries
+# schema: valid (a semantic error the schema cannot express: Q's size against the states)
 name: qsize
 states:
   - {name: x, min: -1, max: 1}

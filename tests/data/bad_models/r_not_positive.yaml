@@ -1,4 +1,5 @@
 # expect: controller.R is not positive definite
+# schema: valid (a semantic error the schema cannot express: R positive definite)
 name: rneg
 states:
   - {name: x, min: -1, max: 1}

@@ -1,4 +1,5 @@
 # expect: states[0].min: missing required key 'min'
+# schema: invalid
 name: nomin
 states:
   - {name: x, max: 1}

@@ -1,3 +1,4 @@
 # expect: a model file is a mapping
+# schema: invalid
 - name: list
 - states: []

@@ -1,4 +1,5 @@
 # expect: inputs[0].unit: the unit is empty
+# schema: invalid
 name: unitempty
 states:
   - {name: x, min: -1, max: 1, unit: m}

@@ -1,4 +1,5 @@
 # expect: controller.type: unknown controller type
+# schema: invalid
 name: ctype
 states:
   - {name: x, min: -1, max: 1}

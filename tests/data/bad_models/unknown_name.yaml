@@ -1,4 +1,5 @@
 # expect: dynamics.v: unknown name 'thta'
+# schema: valid (a semantic error the schema cannot express: names inside an expression)
 name: typo
 states:
   - {name: theta, min: -1, max: 1}

@@ -1,4 +1,5 @@
 # expect: dynamic: unknown key 'dynamic'
+# schema: invalid
 name: topkey
 states:
   - {name: x, min: -1, max: 1}

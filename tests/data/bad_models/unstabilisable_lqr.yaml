@@ -1,4 +1,5 @@
 # expect: not stabilisable
+# schema: valid (a semantic error the schema cannot express: stabilisability of (A, B))
 name: unstabilisable
 # x2 is unstable and no input reaches it
 states:
