@@ -1,8 +1,10 @@
 """A pytest plugin: ``*.stl`` files with a ``require delta >= X`` line become test items.
 
 Opt in with ``pytest --stlc`` (or ``stlc = true`` under ``[tool.pytest.ini_options]``).  Each
-collected spec runs :func:`stlc.check` with its ``model`` line and passes when the certificate
-is certified and meets the requirement; a failure shows the certificate summary.  The options
+collected spec runs :func:`stlc.check` with its ``model`` line (a built-in or entry-point name,
+or a YAML path relative to the spec file, e.g. ``model ./pendulum.yaml``; never a Python file)
+and passes when the certificate is certified and meets the requirement; a failure shows the
+certificate summary.  The options
 ``stlc_trials`` and ``stlc_falsify_budget`` (ini) trade thoroughness for speed.
 """
 

@@ -21,6 +21,7 @@ def add_arguments(p) -> None:
                    help="run the δ⁰ grid and the Δ_d simulations in N worker processes (results are identical)")
     p.add_argument("--scheduler", metavar="ADDR",
                    help="run them on a Dask cluster: tcp://host:port, or `local` (needs stlc[dask])")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
 def run(args) -> int:
@@ -29,13 +30,17 @@ def run(args) -> int:
     from ..pipeline import CheckOptions, command_line, run_check
     from ..report import format_summary
 
-    from ..parallel import get_executor
+    from contextlib import nullcontext
 
-    with get_executor(args.workers, args.scheduler) as executor:
+    from ..parallel import get_executor
+    from ..progress import reporter
+
+    progress = reporter("stlc certify", quiet=args.quiet)
+    with progress or nullcontext(), get_executor(args.workers, args.scheduler) as executor:
         opts = CheckOptions(require=args.require, trials=0, falsify=False, resolution=args.resolution,
                             cells=args.cells, dt=args.dt, command=command_line(), executor=executor,
                             metric=args.metric)
-        cert = run_check(args.spec, args.model, opts)
+        cert = run_check(args.spec, args.model, opts, progress=progress)
     if args.json:
         write_json(args.json, cert.to_json(), inputs=[args.spec])
     if args.json != "-":

@@ -45,7 +45,8 @@ def add_arguments(p) -> None:
     p.add_argument("--scheduler", metavar="ADDR",
                    help="run the same stages on a Dask cluster: tcp://host:port, or `local` "
                         "(needs stlc[dask])")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--quiet", action="store_true",
+                   help="print nothing but errors (no progress on stderr, no summary)")
 
 
 def check_outputs(args) -> None:
@@ -104,17 +105,16 @@ def run(args) -> int:
     from ..pipeline import CheckOptions, command_line, run_check
 
     check_outputs(args)
-    progress = None
-    if sys.stderr.isatty() and not args.quiet:
-        def progress(msg: str) -> None:
-            sys.stderr.write(f"stlc check: {msg}\n")
-            sys.stderr.flush()
+    from contextlib import nullcontext
+
     from ..parallel import get_executor
+    from ..progress import reporter
 
     if args.workers < 1:
         from ..errors import UsageError
         raise UsageError("--workers must be >= 1")
-    with get_executor(args.workers, args.scheduler) as executor:
+    progress = reporter("stlc check", quiet=args.quiet)
+    with progress or nullcontext(), get_executor(args.workers, args.scheduler) as executor:
         opts = CheckOptions(require=args.require, trials=args.trials, delta=args.delta, seed=args.seed,
                             resolution=args.resolution, cells=args.cells, dt=args.dt, falsify=args.falsify,
                             metric=args.metric,

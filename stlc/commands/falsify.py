@@ -5,7 +5,8 @@ Runs :func:`stlc.validate.falsify` (greedy feedback, the optimal-control adversa
 differential evolution inside a bisection on δ), prints ``δ_upper`` with the method that found
 it and the counterexample's initial state, and with ``--json`` writes
 ``{"spec", "model", "falsification": {...}}`` (the counterexample carries the exact held
-disturbance table and its trajectory).  Progress goes to stderr when it is a terminal.
+disturbance table and its trajectory).  Progress goes to stderr (:mod:`stlc.progress`; a live
+line on a terminal, a line per stage otherwise; ``--quiet`` silences it).
 
 Exit code 0 when the search completed, 1 when ``--certified`` is given and a violation was
 found at or below it (the certificate is contradicted), 2 for an input error.
@@ -13,7 +14,6 @@ found at or below it (the certificate is contradicted), 2 for an input error.
 
 from __future__ import annotations
 
-import sys
 
 NAME = "falsify"
 HELP = "search the smallest disturbance radius that violates the spec (an empirical upper bound)"
@@ -32,6 +32,7 @@ def add_arguments(p) -> None:
     p.add_argument("--dt", metavar="DT", type=float,
                    help="time step (default: from the fastest closed-loop eigenvalue, else 0.01)")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE, or - for stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
 def run(args) -> int:
@@ -41,14 +42,17 @@ def run(args) -> int:
     from ..task import load_task
     from ..validate import falsify
 
-    task = load_task(args.spec, args.model)
-    progress = None
-    if sys.stderr.isatty():
-        def progress(msg: str) -> None:
-            sys.stderr.write(f"stlc falsify: {msg}\n")
-            sys.stderr.flush()
-    res = falsify(task, seed=args.seed, budget_s=args.budget, cap=args.cap,
-                  certified=args.certified, dt=args.dt, progress=progress)
+    from contextlib import nullcontext
+
+    from ..progress import reporter
+
+    progress = reporter("stlc falsify", quiet=args.quiet, budget_s=args.budget)
+    with progress or nullcontext():
+        if progress:
+            progress.stage("parse and compile")
+        task = load_task(args.spec, args.model)
+        res = falsify(task, seed=args.seed, budget_s=args.budget, cap=args.cap,
+                      certified=args.certified, dt=args.dt, progress=progress)
     if args.json:
         doc = {"spec": str(args.spec), "model": getattr(task.model, "name", None), "falsification": res}
         write_json(args.json, _clean(doc), inputs=[args.spec] + ([args.model] if args.model else []))

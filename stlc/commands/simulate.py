@@ -5,7 +5,10 @@ validation at a disturbance radius.
 Runs N seeded trials from X₀ with ``‖d(t)‖₂ ≤ δ`` (:func:`stlc.validate.validate`), prints the
 summary (satisfied trials, minimum robustness, the Clopper–Pearson 95 % bound on the violation
 probability, the fraction that left the domain) and, with ``--json``, writes
-``{"spec", "model", "validation": {...}}``.  Progress goes to stderr when it is a terminal.
+``{"spec", "model", "validation": {...}}``.  Without ``--delta`` it certifies first (the bounds
+stage of ``stlc check``) and simulates at the certified δ, and says so.  Progress goes to stderr
+(:mod:`stlc.progress`: a live line on a terminal, a line per stage otherwise; ``--quiet``
+silences it).
 
 ``--workers N`` simulates the chunks of trials in N worker processes, ``--scheduler
 tcp://host:port`` on a Dask cluster (``--scheduler local``: a LocalCluster of ``--workers``
@@ -16,8 +19,6 @@ Exit code 0 if every trial satisfies the spec, 1 if any violates it, 2 for an in
 """
 
 from __future__ import annotations
-
-import sys
 
 NAME = "simulate"
 HELP = "Monte Carlo validation: N seeded disturbed runs at radius --delta, scored by robustness"
@@ -44,6 +45,7 @@ def add_arguments(p) -> None:
                    help="run the trials on a Dask cluster at ADDR (tcp://host:port), or `local` "
                         "for a LocalCluster of --workers workers (needs stlc[dask])")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE, or - for stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
 def _fmt(v) -> str:
@@ -51,37 +53,45 @@ def _fmt(v) -> str:
 
 
 def run(args) -> int:
+    from contextlib import nullcontext
+
     from ..errors import EXIT_FAIL, EXIT_OK, UsageError
     from ..io import write_json
     from ..parallel import get_executor
+    from ..progress import reporter
     from ..task import load_task
     from ..validate import validate
 
-    task = load_task(args.spec, args.model)
-    if args.delta is None:
-        # the default radius is the certified δ (the bounds stage of `stlc check`)
-        import numpy as np
+    progress = reporter("stlc simulate", quiet=args.quiet)
+    with progress or nullcontext():
+        if progress:
+            progress.stage("parse and compile")
+        task = load_task(args.spec, args.model)
+        if args.delta is None:
+            # the default radius is the certified δ: the bounds stage of `stlc check` runs first
+            import numpy as np
 
-        from ..certify import certify_task
-        with np.errstate(all="ignore"):
-            cres = certify_task(task)
-        if cres.delta is None and not cres.unbounded:
-            raise UsageError("no certified δ to simulate at: " + (cres.reason or "not certified"),
-                             hint="pass --delta D to test a radius of your choice")
-        args.delta = cres.delta if cres.delta is not None else 1.0
-        if sys.stderr.isatty():
-            sys.stderr.write(f"stlc simulate: at the certified δ = {args.delta:.6g}\n")
-    progress = None
-    if sys.stderr.isatty():
-        def progress(done: int, total: int) -> None:
-            sys.stderr.write(f"\rstlc simulate: {done}/{total} trials")
-            if done == total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-    with get_executor(args.workers, args.scheduler) as executor:
-        res = validate(task, delta=args.delta, trials=args.trials, seed=args.seed,
-                       family=args.family, dt=args.dt, integrator=args.integrator,
-                       progress=progress, executor=executor)
+            from ..certify import certify_task
+            if progress:
+                progress.stage("bounds")
+                progress.note("no --delta given: certifying first (the bounds of `stlc check`), "
+                              "to simulate at the certified δ; pass --delta D to skip this")
+            with np.errstate(all="ignore"):
+                cres = certify_task(task, progress=progress)
+            if cres.delta is None and not cres.unbounded:
+                raise UsageError("no certified δ to simulate at: " + (cres.reason or "not certified"),
+                                 hint="pass --delta D to test a radius of your choice")
+            args.delta = cres.delta if cres.delta is not None else 1.0
+            if progress:
+                progress.stage(f"Monte Carlo: {args.trials} trials at δ = {args.delta:.6g}")
+                progress.note(f"simulating at the certified δ = {args.delta:.6g}"
+                              + (" (certified for every δ)" if cres.delta is None else ""))
+        elif progress:
+            progress.stage(f"Monte Carlo: {args.trials} trials at δ = {args.delta:.6g}")
+        with get_executor(args.workers, args.scheduler) as executor:
+            res = validate(task, delta=args.delta, trials=args.trials, seed=args.seed,
+                           family=args.family, dt=args.dt, integrator=args.integrator,
+                           progress=progress.counter("trials") if progress else None, executor=executor)
     if args.json:
         doc = {"spec": str(args.spec), "model": getattr(task.model, "name", None), "validation": res}
         from ..results import _clean
