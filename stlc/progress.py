@@ -152,8 +152,9 @@ class Progress:
             self._write_line(f"{self.prog}: {message}")
             self._draw()
 
-    def close(self, ok: bool = True) -> None:
-        """End the last stage; ``ok=False`` (an error or an interrupt) marks it ``stopped``."""
+    def close(self, ok: bool = True, *, silent: bool = False) -> None:
+        """End the last stage; ``ok=False`` (an interrupt, an internal error) marks it
+        ``stopped``; ``silent`` only clears the live line (an input error speaks for itself)."""
         with self._lock:
             if self._closed:
                 return
@@ -162,6 +163,12 @@ class Progress:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         with self._lock:
+            if silent:
+                if self.live and self._shown:
+                    self.stream.write("\r\x1b[K")
+                    self.stream.flush()
+                    self._shown = False
+                return
             suffix = "" if ok else ", stopped"
             self._finish_sub(suffix)
             if self._stage is not None:
@@ -174,7 +181,10 @@ class Progress:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        self.close(ok=exc_type is None)
+        from .errors import StlcError
+
+        input_error = exc_type is not None and issubclass(exc_type, StlcError) and exc.exit_code == 2
+        self.close(ok=exc_type is None, silent=input_error)
 
     # ------------------------------------------------------------------ drawing
     def _current(self) -> _Step | None:

@@ -142,6 +142,25 @@ def test_stopped_by_an_error_has_no_done_line():
                                            "stlc check: bounds — 2.0 s, stopped"]
 
 
+def test_an_input_error_only_clears_the_line():
+    from stlc.errors import EXIT_INPUT, InternalError, UsageError
+
+    for live in (False, True):
+        out = io.StringIO()
+        with pytest.raises(UsageError):
+            with Progress("stlc check", out, live=live, tick=0) as p:
+                p("parse and compile")
+                raise UsageError("bad input")
+        assert _screen(out.getvalue())[-1] == "" and "stopped" not in out.getvalue()
+        assert UsageError("x").exit_code == EXIT_INPUT
+    out = io.StringIO()
+    with pytest.raises(InternalError):          # a bug is not the user's input: say where it stopped
+        with Progress("stlc check", out, live=False) as p:
+            p("bounds")
+            raise InternalError("bug")
+    assert out.getvalue().startswith("stlc check: bounds — ") and ", stopped" in out.getvalue()
+
+
 def test_ticker_redraws_without_callbacks():
     """On a terminal the elapsed time moves even while a stage reports nothing."""
     out = io.StringIO()
