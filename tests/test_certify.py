@@ -161,8 +161,9 @@ def test_certified_delta_survives_monte_carlo_and_falsifier(spec):
     assert fz["contradicts_certificate"] is not True
 
 
-def test_user_alpha_line_is_used_and_reported_as_assumed():
-    """α(h) = 3h from the spec (γ = 3 ≥ 2): δ⁰ = 1 on the unit disk, as with the sweep."""
+def test_user_alpha_line_is_used_and_checked_class_k():
+    """α(h) = 3h from the spec (γ = 3 ≥ 2): δ⁰ = 1 on the unit disk, as with the sweep; the
+    alpha is checked class-K (α(0) = 0, increasing on the range of h), so it is verified."""
     t = task_of(DECAY_2D, "predicate p = 1 - x1^2 - x2^2 >= 0\nalpha p = 3*h\n"
                           "initial x1 in [-0.5, 0.5]\ninitial x2 in [-0.5, 0.5]\nspec = G[0,2] p\n")
     res = certify_task(t, CertifyOptions(delta0=Delta0Options(resolution=41)))
@@ -170,8 +171,8 @@ def test_user_alpha_line_is_used_and_reported_as_assumed():
     assert c.alpha == "3 * h"
     assert c.paper == pytest.approx(1.0, abs=1e-3)
     assert c.certified is not None and 0.98 <= c.certified <= 1.0 + 1e-12
-    assert any(a.name == "class-K alpha" and a.status == "assumed" for a in c.assumptions) or \
-        c.method.startswith("theorem 2")
+    assert any(a.name == "class-K alpha" and a.status == "verified" and "α(0) = 0" in a.detail
+               for a in c.assumptions) or c.method.startswith("theorem 2")
 
 
 SAT_1D = """

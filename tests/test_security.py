@@ -115,9 +115,8 @@ def test_D1_no_code_runs_in_workers(hostile, capsys):
 def test_D1_model_line_resolving_to_a_local_file(hostile, capsys):
     """``pytest --stlc`` on a repository: a spec's ``model`` line may name a file in the folder."""
     folder, model_path, _ = hostile
-    model_path.rename(folder / "hostilemodel")
     spec = folder / "local.stl"
-    spec.write_text("model hostilemodel\npredicate p = 1 - x >= 0\nspec = G[0,1] p\n")
+    spec.write_text(f"model ./{model_path.name}\npredicate p = 1 - x >= 0\nspec = G[0,1] p\n")
     rc = main(["check", str(spec), "--trials", "8", "--no-falsify"])
     capsys.readouterr()
     assert rc in (0, 1)
@@ -283,10 +282,10 @@ def test_D7_shared_lets_within_the_bound_still_work():
 def test_D7_long_conjunction_chains_are_linear():
     import time
 
-    from stlc.spec import Signature, parse_spec
+    from stlc.spec import Signature, ir, parse_spec
 
     def parse(n):
-        text = "predicate p = x >= 0\nspec = " + " & ".join(["F[0,1] p"] * n) + "\n"
+        text = "predicate p = x >= 0\nspec = " + " & ".join(f"F[0,{i + 1}] p" for i in range(n)) + "\n"
         t0 = time.perf_counter()
         spec = parse_spec(text, Signature({"x": "state"}))
         return time.perf_counter() - t0, spec
@@ -294,6 +293,10 @@ def test_D7_long_conjunction_chains_are_linear():
     t1, s1 = parse(2000)
     t2, s2 = parse(8000)
     assert len(s2.formula.args) == 8000
+    # a repeated conjunct is kept once (a ∧ a = a)
+    from stlc.spec import Signature as S
+    assert isinstance(parse_spec("predicate p = x >= 0\nspec = " + " & ".join(["F[0,1] p"] * 50) + "\n",
+                                 S({"x": "state"})).formula, ir.Eventually)
     assert t2 < 8 * t1 + 1.0   # 4× the operands: linear is 4×, quadratic would be 16×
 
 
@@ -492,11 +495,9 @@ def test_D3_an_output_may_not_be_the_model_file(decay, opt, capsys):
     assert model.read_bytes() == before
 
 
-def test_D3_an_output_may_not_be_the_model_named_by_the_spec(decay, capsys, monkeypatch):
+def test_D3_an_output_may_not_be_the_model_named_by_the_spec(decay, capsys):
     model, spec = decay
-    monkeypatch.chdir(model.parent)
-    model = model.rename(model.parent / "decaymodel")      # a bare name that is a file here
-    spec.write_text("model decaymodel\n" + TASK)
+    spec.write_text(f"model ./{model.name}\n" + TASK)
     before = model.read_bytes()
     rc = main(["certify", str(spec), "--json", str(model)])
     assert rc == 2 and "refusing to overwrite" in capsys.readouterr().err

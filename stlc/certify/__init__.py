@@ -17,7 +17,7 @@ import time
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from ..errors import SpecError, UsageError
+from ..errors import UsageError
 from ..results import Assumption, ConjunctResult
 from ..spec.fragments import DELTA0, MONITOR_ONLY, classify
 from . import delta0 as _delta0
@@ -125,7 +125,7 @@ def certify_task(task, opts: CertifyOptions | None = None, *, progress=None) -> 
             if c.span is None:
                 raise
             # the refusal points at the conjunct whose horizon or size makes the work too large
-            raise SpecError(err.message, span=c.span, hint=err.hint) from None
+            raise UsageError(err.message, span=c.span, hint=err.hint) from None
     if opts.time_budget_s is not None and total > opts.time_budget_s:
         raise UsageError(f"the bounds of {len(conjs)} conjunct(s) are estimated to take {total:,.0f} s, more than "
                          f"the time budget of {opts.time_budget_s:g} s",

@@ -40,15 +40,22 @@ def run(args) -> int:
     from ..task import load_task
     from .check import announcer
 
+    from contextlib import nullcontext
+
+    from ..progress import reporter
+
     plan = OutputPlan([args.spec], announce=announcer(args))
     plan.add("json", args.json)
-    task = load_task(args.spec, args.model)
-    plan.add_inputs(task.input_files())
-    with get_executor(args.workers, args.scheduler) as executor:
+    progress = reporter("stlc certify", quiet=args.quiet)
+    with progress or nullcontext(), get_executor(args.workers, args.scheduler) as executor:
+        if progress:
+            progress("parse and compile")
+        task = load_task(args.spec, args.model)
+        plan.add_inputs(task.input_files())
         opts = CheckOptions(require=args.require, trials=0, falsify=False, resolution=args.resolution,
                             cells=args.cells, dt=args.dt, command=command_line(), executor=executor,
                             metric=args.metric, time_budget=args.time_budget)
-        cert = run_check(task, None, opts)
+        cert = run_check(task, None, opts, progress=progress)
     doc = cert.to_json()
     if args.json:
         plan.commit({"json": dumps_json(doc)})

@@ -50,7 +50,8 @@ def add_arguments(p) -> None:
     p.add_argument("--scheduler", metavar="ADDR",
                    help="run the same stages on a Dask cluster: tcp://host:port, or `local` "
                         "(needs stlc[dask])")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--quiet", action="store_true",
+                   help="print nothing but errors (no progress on stderr, no summary)")
 
 
 #: default of --time-budget: a stage estimated to take longer than an hour is refused up front
@@ -134,20 +135,21 @@ def announcer(args):
 
 
 def run(args) -> int:
+    from contextlib import nullcontext
+
     from ..errors import EXIT_FAIL, EXIT_OK
     from ..parallel import get_executor
     from ..pipeline import CheckOptions, command_line, run_check
+    from ..progress import reporter
     from ..task import load_task
 
     plan = plan_outputs(args, announce=announcer(args))
-    progress = None
-    if sys.stderr.isatty() and not args.quiet:
-        def progress(msg: str) -> None:
-            sys.stderr.write(f"stlc check: {msg}\n")
-            sys.stderr.flush()
-    task = load_task(args.spec, args.model)
-    plan.add_inputs(task.input_files())
-    with get_executor(args.workers, args.scheduler) as executor:
+    progress = reporter("stlc check", quiet=args.quiet)
+    with progress or nullcontext(), get_executor(args.workers, args.scheduler) as executor:
+        if progress:
+            progress("parse and compile")
+        task = load_task(args.spec, args.model)
+        plan.add_inputs(task.input_files())
         opts = CheckOptions(require=args.require, trials=args.trials, delta=args.delta, seed=args.seed,
                             resolution=args.resolution, cells=args.cells, dt=args.dt, falsify=args.falsify,
                             metric=args.metric, time_budget=args.time_budget,

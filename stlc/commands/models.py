@@ -1,4 +1,5 @@
-"""``stlc models`` lists the built-in models; ``stlc models show NAME`` describes one."""
+"""``stlc models`` lists the built-in models; ``stlc models show NAME`` describes one;
+``stlc models new NAME [-o PATH]`` writes a commented template model file (never overwriting)."""
 
 from __future__ import annotations
 
@@ -12,13 +13,45 @@ def add_arguments(p) -> None:
     show = sub.add_parser("show", help="describe a model: a built-in name, a .yaml path or file.py:NAME")
     show.add_argument("model", help="built-in name, path to a .yaml model, or file.py:NAME")
     show.add_argument("--debug", action="store_true", help="show tracebacks for internal errors")
+    new = sub.add_parser("new", help="write a commented template model file NAME.yaml (never overwrites)")
+    new.add_argument("name", metavar="NAME", help="the model's name (letters, digits, _ and -)")
+    new.add_argument("-o", "--output", metavar="PATH", help="write to PATH instead of ./NAME.yaml")
+    new.add_argument("--debug", action="store_true", help="show tracebacks for internal errors")
 
 
 def run(args) -> int:
     action = getattr(args, "models_action", None) or "list"
     if action == "list":
         return _list()
+    if action == "new":
+        return _new(args.name, args.output)
     return _show(args.model)
+
+
+def _new(name: str, output: str | None) -> int:
+    """Write the template with exclusive creation: an existing file is never replaced."""
+    from pathlib import Path
+
+    from ..errors import UsageError
+    from ..model.template import template_text
+
+    path = Path(output) if output else Path(f"{name}.yaml")
+    text = template_text(name, path.name)
+    if path.is_dir():
+        raise UsageError(f"'{path}' is a folder", hint=f"give a file name, e.g. -o {path / (name + '.yaml')}")
+    if not path.parent.is_dir():
+        raise UsageError(f"cannot write '{path}': folder '{path.parent}' does not exist")
+    try:
+        with open(path, "x", encoding="utf-8") as f:
+            f.write(text)
+    except FileExistsError:
+        raise UsageError(f"'{path}' already exists; stlc models new never overwrites a file",
+                         hint="choose another NAME or -o PATH, or move the existing file away") from None
+    except OSError as exc:
+        raise UsageError(f"cannot write '{path}': {exc.strerror}") from None
+    print(f"wrote {path}: a commented template model '{name}'")
+    print(f"  see it with `stlc models show {path}`; its comments hold an example spec for `stlc check`")
+    return 0
 
 
 def _list() -> int:
@@ -70,14 +103,16 @@ def _show(ref: str) -> int:
     lines.append("")
     lines.append("states (the domain X):")
     w = max(len(s.name) for s in m.states)
-    for s in m.states:
-        lines.append(f"  {s.name:<{w}}  in [{_fmt(s.lo)}, {_fmt(s.hi)}]")
+    boxes = [f"[{_fmt(s.lo)}, {_fmt(s.hi)}]" for s in m.states]
+    bw = max(len(b) for b in boxes)
+    for s, box in zip(m.states, boxes):
+        lines.append((f"  {s.name:<{w}}  in {box:<{bw}}  {s.unit}" if s.unit else f"  {s.name:<{w}}  in {box}"))
     if m.inputs:
         lines.append("inputs:")
         for u in m.inputs:
             sat = (f"  saturated to [{_fmt(u.lo) if u.lo is not None else '-inf'}, "
                    f"{_fmt(u.hi) if u.hi is not None else 'inf'}]") if u.saturated else "  (not saturated)"
-            lines.append(f"  {u.name}{sat}")
+            lines.append(f"  {u.name}" + (f" [{u.unit}]" if u.unit else "") + sat)
     if m.parameters:
         lines.append("parameters:")
         for p, v in m.parameters:
@@ -96,6 +131,11 @@ def _show(ref: str) -> int:
             i.name == u and i.saturated for i in m.inputs) else ""))
     if c.type in ("lqr", "linear"):
         lines.append("  convention: u = u_eq - K (x - x_eq)")
+    if c.type == "pd":
+        lines.append("  convention: u = u_eq - Kp (p - p_eq) - Kd (v - v_eq), "
+                     f"p = ({', '.join(c.position)}), v = ({', '.join(c.velocity)})")
+        lines += ["  " + ln for ln in _matrix("Kp", c.Kp)]
+        lines += ["  " + ln for ln in _matrix("Kd", c.Kd)]
     if c.equilibrium:
         lines.append("  equilibrium: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in c.equilibrium))
     if c.Q is not None:
@@ -103,7 +143,8 @@ def _show(ref: str) -> int:
     if c.R is not None:
         lines += ["  " + ln for ln in _matrix("R", c.R)]
     if c.K is not None:
-        lines += ["  " + ln for ln in _matrix("K" if c.type != "expression" else "K = -dk/dx at x_eq", c.K)]
+        lines += ["  " + ln for ln in _matrix({"expression": "K = -dk/dx at x_eq",
+                                                "pd": "K (the equivalent full gain)"}.get(c.type, "K"), c.K)]
     if c.eigenvalues is not None:
         lines.append("  closed-loop eigenvalues (linearisation at the equilibrium): "
                      + ", ".join(_fmt_c(z) for z in sorted(c.eigenvalues, key=lambda z: (z.real, z.imag))))

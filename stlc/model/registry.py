@@ -10,10 +10,15 @@
 4. the name of an entry point in the group ``stlc.models``; it may load to a
    :class:`~stlc.model.schema.Model`, a path to a YAML file, or a Python model object.
 
+A spec's ``model`` line is resolved by :func:`load_spec_model`: a bare name is (3) or (4), a
+``.yaml``/``.yml`` path is read relative to the spec file's folder, and a Python model is
+refused (a spec is data; only the command line's ``--model`` may run a Python file).
+
 A **Python model** is any object (or a dict, or a zero-argument factory/class returning one) with
 
-* ``states``: names, with ``bounds = [(lo, hi), ...]``; or ``[{name, min, max}, ...]``; or
-  ``[(name, lo, hi), ...]``;
+* ``states``: names, with ``bounds = [(lo, hi), ...]`` (and optionally ``units = [...]``); or
+  ``[{name, min, max, unit}, ...]`` (``unit`` optional); or ``[(name, lo, hi), ...]`` /
+  ``[(name, lo, hi, unit), ...]``;
 * ``f_cl(X)``: vectorised, ``(N, n) -> (N, n)``;
 * optionally ``jacobian(X)``: ``(N, n) -> (N, n, n)``; without it later stages use central
   finite differences (``Model.jacobian_source == "finite-difference"``) and say so;
@@ -35,7 +40,7 @@ import numpy as np
 
 from .. import _resources
 from ..errors import ModelError, did_you_mean
-from .schema import Controller, Model, State, load_yaml_model, model_from_text
+from .schema import UNIT_MAX_LEN, Controller, Model, State, load_yaml_model, model_from_text, unit_ok
 
 ENTRY_POINT_GROUP = "stlc.models"
 _PY_RE = re.compile(r"^(?P<path>.+\.py):(?P<name>[A-Za-z_][A-Za-z0-9_]*)$")
@@ -110,6 +115,52 @@ def load_model(name_or_path: str | os.PathLike | Model) -> Model:
                      + "; or give a path to a .yaml file, or file.py:NAME")
 
 
+def load_named_model(name: str) -> Model:
+    """A built-in model or an ``stlc.models`` entry point by name (never a file)."""
+    if name in builtin_names():
+        return load_builtin(name)
+    eps = _entry_points()
+    if name in eps:
+        return _from_entry_point(name, eps[name])
+    raise ModelError(f"unknown model '{name}'", where=name,
+                     hint=did_you_mean(name, builtin_names() + sorted(eps), what="models")
+                     + "; or give a path to a .yaml file next to the spec, e.g. `model ./my_model.yaml`")
+
+
+def spec_model_path(ref: str, spec_source: str) -> Path:
+    """Where a spec's ``model ./p.yaml`` points: ``ref`` relative to the spec file's folder
+    (to the current folder for spec text that has no file)."""
+    p = Path(ref)
+    if p.is_absolute():
+        return p
+    src = Path(spec_source)
+    base = src.parent if spec_source and not spec_source.startswith("<") else Path(".")
+    return base / p
+
+
+def load_spec_model(ref: str, spec_source: str, *, span=None) -> Model:
+    """The model named by a spec's ``model`` line (see :func:`stlc.spec.lower.model_ref_kind`):
+    a bare name is a built-in model or an entry point; a ``.yaml``/``.yml`` path is read relative
+    to the spec's folder.  Python is refused: a spec is data.  Errors of finding the model carry
+    ``span`` (the model line); errors inside a YAML file point into that file."""
+    from ..spec.lower import check_model_ref
+
+    kind = check_model_ref(ref, span)
+    if kind == "name":
+        try:
+            return load_named_model(ref)
+        except ModelError as err:
+            raise ModelError(err.message, span=span, hint=err.hint, where=err.where) from None
+    path = spec_model_path(ref, spec_source)
+    if not path.is_file():
+        where = "the spec file's folder" if not spec_source.startswith("<") else "the current folder"
+        what = "is a folder, not a model file" if path.is_dir() else "does not exist"
+        raise ModelError(f"model file '{ref}' {what} (looked for {path})", span=span, where=spec_source,
+                         hint=f"a model path in a spec is relative to {where}; check the name, or pass "
+                              "--model PATH (relative to the current folder) on the command line")
+    return load_yaml_model(path)
+
+
 def _from_entry_point(name: str, ep) -> Model:
     origin = f"entry-point:{name}"
     try:
@@ -177,6 +228,20 @@ def _float(v: Any, where: str, what: str) -> float:
     return x
 
 
+def _unit(v: Any, where: str, what: str) -> str | None:
+    """A state's unit in a Python model: None, or a short single-line string (as in YAML)."""
+    if v is None:
+        return None
+    if not isinstance(v, str) or not v.strip():
+        raise ModelError(f"{what}: expected a unit such as 'rad' or 'm/s' (a non-empty string), got {v!r}",
+                         where=where)
+    u = v.strip()
+    if not unit_ok(u):
+        raise ModelError(f"{what}: a unit is one short line of text (at most {UNIT_MAX_LEN} characters)",
+                         where=where)
+    return u
+
+
 def python_model(obj: Any, *, origin: str, default_name: str = "python_model") -> Model:
     """Validate a Python model object (see the module docstring) and wrap it in a :class:`Model`."""
     if not isinstance(obj, dict) and _get(obj, "f_cl") is None and callable(obj):
@@ -198,14 +263,23 @@ def python_model(obj: Any, *, origin: str, default_name: str = "python_model") -
                          hint="states = ['x', 'v'] with bounds = [(-1, 1), (-1, 1)], or [{name, min, max}]")
     raw_states = list(raw_states)
     bounds = _get(obj, "bounds")
+    units = _get(obj, "units")
+    if units is not None and (isinstance(units, (str, bytes)) or len(list(units)) != len(raw_states)):
+        raise ModelError(f"units: expected one unit (or None) per state ({len(raw_states)})",
+                         where=f"{origin}: units", hint="units = ['rad', 'rad/s'], parallel to states")
+    units = list(units) if units is not None else [None] * len(raw_states)
     states: list[State] = []
     seen: set[str] = set()
     for i, s in enumerate(raw_states):
         w = f"{origin}: states[{i}]"
+        unit = units[i]
         if isinstance(s, dict):
             nm, lo, hi = s.get("name"), s.get("min"), s.get("max")
-        elif isinstance(s, (tuple, list)) and len(s) == 3:
-            nm, lo, hi = s
+            unit = s.get("unit", unit)
+        elif isinstance(s, (tuple, list)) and len(s) in (3, 4):
+            nm, lo, hi = s[:3]
+            if len(s) == 4:
+                unit = s[3]
         elif isinstance(s, str):
             if bounds is None or len(bounds) != len(raw_states):
                 raise ModelError(f"bounds: expected one (lo, hi) pair per state ({len(raw_states)})",
@@ -228,7 +302,7 @@ def python_model(obj: Any, *, origin: str, default_name: str = "python_model") -
         hi = _float(hi, w, f"states[{i}].max")
         if not lo < hi:
             raise ModelError(f"states[{i}].max: min ({lo:g}) must be smaller than max ({hi:g})", where=w)
-        states.append(State(nm, lo, hi))
+        states.append(State(nm, lo, hi, _unit(unit, w, f"states[{i}].unit")))
     if not states:
         raise ModelError("states: the Python model has no states", where=f"{origin}: states")
     params = _get(obj, "parameters") or {}

@@ -5,13 +5,16 @@ A model file describes the closed loop ``ẋ = f(x, sat(k(x)))``::
     name: segway
     description: ...
     source: the paper or book the equations come from
-    states:     [{name: x, min: -1, max: 1}, ...]        # the domain X, one box per state
-    inputs:     [{name: u, min: -20, max: 20}]           # optional bounds saturate the controller
+    states:     [{name: x, min: -1, max: 1, unit: m}, ...]   # the domain X, one box per state
+    inputs:     [{name: u, min: -20, max: 20, unit: N}]      # optional bounds saturate the controller
     parameters: {g: 9.81}                                # usable in every expression
     dynamics:   {x: "v", v: "...", ...}                  # one expression per state
     controller: {type: lqr, Q: [...], R: [...], equilibrium: {...}}
              or {type: linear, K: [[...]], equilibrium: {...}}
+             or {type: pd, position: [...], velocity: [...], Kp: [...], Kd: [...], equilibrium: {...}}
              or {type: expression, <input>: "<expression in states and parameters>", ...}
+
+``docs/models.md`` documents every key; ``stlc/schema/model-1.json`` is its JSON Schema.
 
 Loading never runs code: the text is read by :func:`stlc.model.yaml_safe.load` (PyYAML's safe
 loader behind checks of size, depth, aliases, long numbers and duplicate keys, with node
@@ -34,11 +37,21 @@ from ..errors import ModelError, Span, SpecError, did_you_mean
 from ..spec import ir
 
 TOP_KEYS = ("name", "description", "source", "states", "inputs", "parameters", "dynamics", "controller")
-CONTROLLER_TYPES = ("lqr", "linear", "expression")
+STATE_KEYS = ("name", "min", "max", "unit")
+INPUT_KEYS = ("name", "min", "max", "unit")
+CONTROLLER_TYPES = ("lqr", "linear", "pd", "expression")
+PD_KEYS = ("type", "position", "velocity", "Kp", "Kd", "equilibrium")
+#: a unit is free text for labels (``rad``, ``m/s``, ``N m``): one short line, no control characters
+UNIT_MAX_LEN = 32
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _NUMBER_RE = re.compile(r"^[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?$")   # ASCII digits only
 #: names an expression may not use for a state/input/parameter
-RESERVED = frozenset(ir.FUNCTIONS) | frozenset(ir.CONSTANTS) | {"h", "t"}
+#: the spec language's unary formula words: a state called `F` could not start a predicate
+#: (`predicate p = F >= 0` is a syntax error); `and`, `or`, `not` are Python keywords, refused as
+#: well.  `U`, `until` and `implies` are binary operators, which the parser tells from names by
+#: position, so they stay usable (an input called `U` is common).
+SPEC_WORDS = frozenset({"G", "F", "always", "eventually", "true", "false"})
+RESERVED = frozenset(ir.FUNCTIONS) | frozenset(ir.CONSTANTS) | {"h", "t"} | SPEC_WORDS
 #: tolerance for "f(x_eq, u_eq) = 0"
 EQUILIBRIUM_TOL = 1e-8
 
@@ -48,20 +61,24 @@ EQUILIBRIUM_TOL = 1e-8
 
 @dataclass(frozen=True, slots=True)
 class State:
-    """One state and its domain interval ``[lo, hi]``."""
+    """One state, its domain interval ``[lo, hi]`` and its unit (free text such as ``rad/s``,
+    or None when the model does not say)."""
 
     name: str
     lo: float
     hi: float
+    unit: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
 class Input:
-    """One input; ``lo``/``hi`` (either may be None) saturate the controller's output."""
+    """One input; ``lo``/``hi`` (either may be None) saturate the controller's output;
+    ``unit`` is free text (``N``, ``V``) or None."""
 
     name: str
     lo: float | None = None
     hi: float | None = None
+    unit: str | None = None
 
     @property
     def saturated(self) -> bool:
@@ -81,7 +98,9 @@ def _mat(a: np.ndarray | None) -> Matrix | None:
 class Controller:
     """The feedback law and what was learned from linearising the closed loop.
 
-    ``type`` is ``lqr``, ``linear``, ``expression``, ``none`` (autonomous) or ``python``.
+    ``type`` is ``lqr``, ``linear``, ``pd``, ``expression``, ``none`` (autonomous) or ``python``.
+    A ``pd`` controller keeps its ``position``/``velocity`` states and gains ``Kp``/``Kd``;
+    its ``K`` is the equivalent full gain (``K[:, p_j] = Kp[:, j]``, ``K[:, v_j] = Kd[:, j]``).
     ``law`` is the unsaturated ``u_i = k_i(x)`` per input (IR in states and parameters).
     ``A``/``B`` linearise the open loop at the equilibrium, ``A_cl`` the unsaturated closed
     loop; ``eigenvalues`` are those of ``A_cl``; ``P`` is the Riccati matrix (``P_kind ==
@@ -101,9 +120,13 @@ class Controller:
     P: Matrix | None = None
     P_kind: str | None = None
     note: str = ""
+    position: tuple[str, ...] = ()
+    velocity: tuple[str, ...] = ()
+    Kp: Matrix | None = None
+    Kd: Matrix | None = None
 
     def matrix(self, name: str) -> np.ndarray | None:
-        """One of K, Q, R, A, B, A_cl, P as a float array (None when absent)."""
+        """One of K, Q, R, A, B, A_cl, P, Kp, Kd as a float array (None when absent)."""
         m = getattr(self, name)
         return None if m is None else np.array(m, dtype=float)
 
@@ -269,6 +292,27 @@ def _show(v: Any) -> str:
     return repr(v)
 
 
+def _unit(ctx: _Ctx, path: KeyPath, v: Any) -> str | None:
+    """An optional unit: None when absent, else a short single-line string (free text)."""
+    if v is None:
+        return None
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        raise ctx.error(path, f"expected a unit such as 'm' or 'rad/s', got the number {_show(v)}",
+                        hint="a unit is text; quote it if YAML reads it as a number: unit: \"1\"")
+    u = _string(ctx, path, v).strip()
+    if not u:
+        raise ctx.error(path, "the unit is empty", hint="write e.g. 'unit: rad', or leave the key out")
+    if not unit_ok(u):
+        raise ctx.error(path, f"a unit is one short line of text (at most {UNIT_MAX_LEN} characters)",
+                        hint="write e.g. 'unit: m/s' or 'unit: N m'")
+    return u
+
+
+def unit_ok(u: str) -> bool:
+    """A unit label is 1..UNIT_MAX_LEN characters of one line, without control characters."""
+    return 0 < len(u) <= UNIT_MAX_LEN and not any(ord(c) < 32 or ord(c) == 127 for c in u)
+
+
 def _mapping(ctx: _Ctx, path: KeyPath, v: Any) -> Mapping:
     if not isinstance(v, dict):
         raise ctx.error(path, f"expected a mapping (key: value), got {_show(v)}")
@@ -424,7 +468,7 @@ def model_from_text(text: str, *, source: str = "<string>", origin: str | None =
     for i, s in enumerate(raw_states):
         p = ("states", i)
         s = _mapping(ctx, p, s)
-        _check_keys(ctx, p, s, ("name", "min", "max"), "a state")
+        _check_keys(ctx, p, s, STATE_KEYS, "a state")
         for req in ("name", "min", "max"):
             if req not in s:
                 raise ctx.error(p + (req,), f"missing required key '{req}'",
@@ -435,7 +479,7 @@ def model_from_text(text: str, *, source: str = "<string>", origin: str | None =
         if not lo < hi:
             raise ctx.error(p + ("max",), f"min ({lo:g}) must be smaller than max ({hi:g}) for state '{n}'")
         taken[n] = "state"
-        states.append(State(n, lo, hi))
+        states.append(State(n, lo, hi, _unit(ctx, p + ("unit",), s.get("unit"))))
 
     # inputs
     inputs: list[Input] = []
@@ -443,7 +487,7 @@ def model_from_text(text: str, *, source: str = "<string>", origin: str | None =
     for i, u in enumerate(_list(ctx, ("inputs",), raw_inputs)):
         p = ("inputs", i)
         u = _mapping(ctx, p, u)
-        _check_keys(ctx, p, u, ("name", "min", "max"), "an input")
+        _check_keys(ctx, p, u, INPUT_KEYS, "an input")
         if "name" not in u:
             raise ctx.error(p + ("name",), "missing required key 'name'")
         n = _name(ctx, p + ("name",), u["name"], taken)
@@ -452,7 +496,7 @@ def model_from_text(text: str, *, source: str = "<string>", origin: str | None =
         if lo is not None and hi is not None and not lo < hi:
             raise ctx.error(p + ("max",), f"min ({lo:g}) must be smaller than max ({hi:g}) for input '{n}'")
         taken[n] = "input"
-        inputs.append(Input(n, lo, hi))
+        inputs.append(Input(n, lo, hi, _unit(ctx, p + ("unit",), u.get("unit"))))
 
     # parameters
     params: list[tuple[str, float]] = []
@@ -506,7 +550,7 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
     if raw is None:
         if inputs:
             raise ctx.error(("controller",), "the model has inputs but no controller",
-                            hint="add 'controller: {type: lqr, Q: [...], R: [...]}' (or linear/expression)")
+                            hint="add 'controller: {type: lqr, Q: [...], R: [...]}' (or linear, pd, expression)")
         return _autonomous(ctx, states, params, dynamics)
     raw = _mapping(ctx, ("controller",), raw)
     if not inputs:
@@ -523,6 +567,8 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
         _check_keys(ctx, ("controller",), raw, ("type", "Q", "R", "equilibrium"), "an lqr controller")
     elif ctype == "linear":
         _check_keys(ctx, ("controller",), raw, ("type", "K", "equilibrium"), "a linear controller")
+    elif ctype == "pd":
+        _check_keys(ctx, ("controller",), raw, PD_KEYS, "a pd controller")
     else:
         _check_keys(ctx, ("controller",), raw, ["type", "equilibrium", *input_names],
                     "an expression controller (one key per input)")
@@ -563,8 +609,10 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
                             hint="give 'equilibrium: {state: value, input: value}' with f(x_eq, u_eq) = 0")
         note = f"no equilibrium: the closed loop at the origin has {bad}"
 
-    Q = R = K = P = None
+    Q = R = K = P = Kp = Kd = None
     P_kind = None
+    position: Sequence[str] = ()
+    velocity: Sequence[str] = ()
     if ctype == "lqr":
         for req in ("Q", "R"):
             if req not in raw:
@@ -581,6 +629,12 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
                             hint=f"K is a {m}×{n} matrix (one row per input): u = u_eq - K (x - x_eq)")
         K = _matrix(ctx, ("controller", "K"), raw["K"] if m > 1 or _nested(raw["K"]) else [raw["K"]],
                     m, n, diag_ok=False)
+        law_t = C.linear_law(K, state_names, x_eq, u_eq)
+    elif ctype == "pd":
+        position, velocity, Kp, Kd, K = _pd(ctx, raw, state_names, m)
+        pd_note = _pd_rate_note(dynamics, position, velocity)
+        if pd_note:
+            note = (note + " " if note else "") + pd_note
         law_t = C.linear_law(K, state_names, x_eq, u_eq)
 
     if ctype == "expression":
@@ -616,7 +670,87 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
         P=_mat(P),
         P_kind=P_kind,
         note=note,
+        position=tuple(position),
+        velocity=tuple(velocity),
+        Kp=_mat(Kp),
+        Kd=_mat(Kd),
     )
+
+
+def _pd(ctx: _Ctx, raw: Mapping, state_names: list[str], m: int):
+    """Read a ``pd`` controller: the position and velocity states and the gains Kp, Kd (m×k).
+
+    The law ``u = u_eq - Kp (x_p - x_p,eq) - Kd (x_v - x_v,eq)`` is the linear law with
+    ``K[:, p_j] = Kp[:, j]`` and ``K[:, v_j] = Kd[:, j]`` (zero columns for the other states);
+    returns ``(position, velocity, Kp, Kd, K)``.
+    """
+    n = len(state_names)
+    for req in ("position", "velocity", "Kp", "Kd"):
+        if req not in raw:
+            raise ctx.error(("controller", req), f"missing required key '{req}'",
+                            hint="a pd controller is {type: pd, position: [states], velocity: [their rates], "
+                                 "Kp: [...], Kd: [...]}")
+    taken: dict[str, str] = {}
+    lists: dict[str, list[str]] = {}
+    for key in ("position", "velocity"):
+        v = raw[key]
+        items = [v] if isinstance(v, str) else _list(ctx, ("controller", key), v)
+        if not items:
+            raise ctx.error(("controller", key), f"'{key}' names no state", hint="give at least one state")
+        names = []
+        for i, nm in enumerate(items):
+            path = ("controller", key) if isinstance(v, str) else ("controller", key, i)
+            nm = _string(ctx, path, nm)
+            if nm not in state_names:
+                raise ctx.error(path, f"'{nm}' is not a state", hint=did_you_mean(nm, state_names, what="states"))
+            if nm in taken:
+                raise ctx.error(path, f"state '{nm}' is already listed under '{taken[nm]}'",
+                                hint="each state is a position, a velocity, or neither (zero gain)")
+            taken[nm] = key
+            names.append(nm)
+        lists[key] = names
+    position, velocity = lists["position"], lists["velocity"]
+    k = len(position)
+    if len(velocity) != k:
+        raise ctx.error(("controller", "velocity"),
+                        f"expected {k} velocity state{'s' if k != 1 else ''} (one per position state), "
+                        f"got {len(velocity)}",
+                        hint="list the rate of each position state, in the same order")
+
+    def gains(key: str) -> np.ndarray:
+        v = raw[key]
+        if not isinstance(v, list):
+            if m != 1 or k != 1:
+                raise ctx.error(("controller", key), f"expected a {m}×{k} matrix (one row per input, one "
+                                "column per position state), got a single number",
+                                hint=f"write {key}: [[...], ...] with {m} rows of {k}")
+            v = [[v]]
+        elif m == 1 and not _nested(v):
+            if len(v) != k:
+                raise ctx.error(("controller", key), f"expected {k} gain{'s' if k != 1 else ''} (one per "
+                                f"position state), got {len(v)}",
+                                hint=f"{key}[j] multiplies the error of "
+                                     + ("velocity[j]" if key == "Kd" else "position[j]"))
+            v = [v]
+        return _matrix(ctx, ("controller", key), v, m, k, diag_ok=False)
+
+    Kp, Kd = gains("Kp"), gains("Kd")
+    K = np.zeros((m, n))
+    for j, (pname, vname) in enumerate(zip(position, velocity)):
+        K[:, state_names.index(pname)] = Kp[:, j]
+        K[:, state_names.index(vname)] = Kd[:, j]
+    return position, velocity, Kp, Kd, K
+
+
+def _pd_rate_note(dynamics, position, velocity) -> str:
+    """A note when a velocity state is not literally the rate of its position (d p/dt = v)."""
+    dyn = dict(dynamics)
+    odd = [f"d{p}/dt is not {v}" for p, v in zip(position, velocity)
+           if not (isinstance(dyn[p], ir.Var) and dyn[p].name == v)]
+    if not odd:
+        return ""
+    return ("pd: " + ", ".join(odd) + "; the derivative gains act on the velocity states as given "
+            "(the law is the same linear law either way)")
 
 
 def _nested(v: Any) -> bool:
