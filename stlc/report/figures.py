@@ -1,23 +1,28 @@
 """The report's figures (the only matplotlib importer of stlc).
 
-Each ``*_plot(data, ax=None)`` takes the certificate's data for one figure (python-control
-style) and returns the axes it drew on: one ``Axes`` or, for multi-panel figures, a list.  With
-``ax=None`` a new :class:`matplotlib.figure.Figure` is made; pyplot is never imported, so no
-global figure state exists or leaks.  :func:`render_svg` turns a figure request of
-:func:`stlc.report.view.figure_requests` into SVG text with the SVG backend; the output is
-deterministic (``svg.hashsalt`` fixed, no date or creator metadata, glyphs as paths), so the
-same certificate gives the same bytes.  :func:`inline_svg` makes that text fit for embedding in
-HTML (no XML prolog, no comments, ids prefixed so that several figures can share a page).
+Each ``*_plot(data, ax=None)`` draws one figure from its data object (python-control style):
+the dicts built by :mod:`stlc.report.figdata` carry every range, series, label and colour limit,
+so the drawing here is thin and the data object is what the tests check.  A plot returns the
+axes it drew on: one ``Axes`` or, for multi-panel figures, a list.  With ``ax=None`` a new
+:class:`matplotlib.figure.Figure` is made; pyplot is never imported, so no global figure state
+exists or leaks.  Legends sit below the axes, never over data.
+
+:func:`render_svg` turns a figure request of :func:`stlc.report.view.figure_requests` into SVG
+text with the SVG backend; the output is deterministic (``svg.hashsalt`` fixed, no date or
+creator metadata, glyphs as paths), so the same certificate gives the same bytes.
+:func:`inline_svg` makes that text fit for embedding in HTML (no XML prolog, no comments, ids
+prefixed so that several figures can share a page).
 
 Figures (Akella & Ames):
-* :func:`histogram_plot`: Monte Carlo robustness ρ(ψ, x, 0) with the zero line (Fig. 3);
+* :func:`histogram_plot`: Monte Carlo robustness per conjunct with the zero line (Fig. 3);
 * :func:`trajectories_plot`: nominal against disturbed trajectories, and h_μ(x(t)) with the
   threshold h = 0 (Fig. 4);
 * :func:`landscape_plot`: the δ⁰ inner objective min over μ of (∂h/∂x·f_cl + α(h)) / ‖∂h/∂x‖
   (eq. (8)) on 2-D slices through the argmin, with the safe-set boundary h = 0;
 * :func:`robustness_map_plot`: nominal robustness over a slice of the initial set (Δ of Thm. 2);
-* :func:`delta0_gamma_plot`: δ⁰ for α(h) = γ h against γ (log axis);
-* :func:`counterexample_plot`: the falsifying run and ‖d(t)‖ against δᵀ;
+* :func:`delta0_gamma_plot`: δ⁰ for α(h) = γ h against γ (log axis), with the boundary value;
+* :func:`tube_plot`: the linearised reach tube proved at the certified δ;
+* :func:`counterexample_plot`: the falsifying run, ‖d(t)‖ against δᵀ and h(t) against time;
 * :func:`interval_plot`: certified δᵀ ≤ true bound ≤ δ_upper, with the paper's value.
 """
 
@@ -32,6 +37,7 @@ from typing import Any, Iterator, Mapping, Sequence
 import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 C_NOMINAL = "#222222"
 C_WORST = "#c0392b"
@@ -74,15 +80,6 @@ def _label(s: Any) -> str:
     return str(s).replace("\\", "\\\\").replace("$", r"\$")
 
 
-def _arr(x: Any) -> np.ndarray:
-    """A JSON list (with nulls) as a float array (NaN for null)."""
-    if x is None:
-        raise ValueError("missing data")
-    a = np.array(x, dtype=object)
-    a = np.where(a == None, np.nan, a)  # noqa: E711 (elementwise)
-    return a.astype(float)
-
-
 def _new_axes(ax: Any, nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float]) -> tuple[Figure, Any]:
     if ax is not None:
         return (ax.figure if hasattr(ax, "figure") else ax[0].figure), ax
@@ -94,321 +91,334 @@ def _new_axes(ax: Any, nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, 
 # ---------------------------------------------------------------------------------------------
 
 
+def _nan(xs: Sequence[Any]) -> np.ndarray:
+    return np.array([np.nan if v is None else v for v in xs], dtype=float)
+
+
+def _grid_arr(rows: Sequence[Sequence[Any]]) -> np.ndarray:
+    return np.array([[np.nan if v is None else v for v in r] for r in rows], dtype=float)
+
+
+def _legend_below(fig: Figure, handles: list, labels: list, ncols: int = 3) -> None:
+    """One figure legend under the axes (never over data)."""
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", ncols=max(1, min(ncols, len(handles))),
+                   frameon=False)
+
+
 def histogram_plot(data: Mapping, ax=None):
-    """Monte Carlo robustness histogram: bars from ``data["histogram"]`` (``edges``, ``counts``),
-    red on the violating side ρ < 0, and the zero line (the paper's Fig. 3)."""
-    hist = data["histogram"]
-    edges, counts = _arr(hist["edges"]), _arr(hist["counts"])
-    if len(edges) != len(counts) + 1 or len(counts) == 0:
-        raise ValueError("histogram needs len(edges) == len(counts) + 1")
-    _, ax = _new_axes(ax, figsize=(10.0, 3.3))
-    left, width = edges[:-1], np.diff(edges)
-    colors = [C_BAD if r <= 0 else C_TYPICAL for r in edges[1:]]
-    ax.bar(left, counts, width=width, align="edge", color=colors, edgecolor="white", linewidth=0.4)
-    ax.axvline(0.0, color=C_BAD, linestyle="--", linewidth=1.2, label="ρ = 0")
-    mr = data.get("min_robustness")
-    if isinstance(mr, (int, float)) and math.isfinite(mr):
-        ax.axvline(mr, color=C_NOMINAL, linewidth=0.9, linestyle=":", label=f"min ρ = {mr:.4g}")
-    lo, hi = min(edges[0], 0.0), max(edges[-1], 0.0)
-    pad = 0.04 * (hi - lo if hi > lo else 1.0)
-    ax.set_xlim(lo - pad, hi + pad)
-    ax.set_xlabel("robustness ρ(ψ, x, 0)")
-    ax.set_ylabel("trials")
-    trials, sat = data.get("trials"), data.get("satisfied")
-    if isinstance(trials, int) and isinstance(sat, int):
-        ax.set_title(f"{sat} of {trials} trials satisfied")
-    ax.legend(loc="upper left", frameon=False)
-    return ax
+    """Monte Carlo robustness (the paper's Fig. 3) from :func:`~stlc.report.figdata.histogram_data`:
+    one panel per conjunct (or one for ψ), bars red on the violating side ρ < 0, the zero line
+    when it is near the data and the minimum ρ."""
+    panels = data["panels"]
+    if not panels:
+        raise ValueError("no histogram panels")
+    fig, axes = _new_axes(ax, 1, len(panels), figsize=(10.0, 3.0))
+    axes = axes if isinstance(axes, list) else [axes]
+    handles: dict[str, Any] = {}
+    for a, p in zip(axes, panels):
+        edges, counts = _nan(p["edges"]), _nan(p["counts"])
+        if len(edges) != len(counts) + 1 or not len(counts):
+            raise ValueError("histogram needs len(edges) == len(counts) + 1")
+        colors = [C_BAD if r <= 0 else C_TYPICAL for r in edges[1:]]
+        a.bar(edges[:-1], counts, width=np.diff(edges), align="edge", color=colors, edgecolor="white",
+              linewidth=0.4)
+        if p["zero_shown"]:
+            handles["ρ = 0 (violation to the left)"] = a.axvline(0.0, color=C_BAD, linestyle="--", linewidth=1.2)
+        mr = p.get("min_robustness")
+        if mr is not None:
+            handles["minimum ρ"] = a.axvline(mr, color=C_NOMINAL, linewidth=0.9, linestyle=":")
+        a.set_xlim(*p["xlim"])
+        a.set_xlabel("robustness ρ")
+        a.set_ylabel("trials")
+        title = _label(p["title"]) + (f"\nmin ρ = {mr:.4g}" if mr is not None else "")
+        if p.get("note"):
+            title += f"; {_label(p['note'])}"
+        a.set_title(title, fontsize=8.5)
+    if data.get("title"):
+        fig.suptitle(_label(data["title"]), fontsize=9.5)
+    _legend_below(fig, list(handles.values()), list(handles.keys()))
+    return axes if len(axes) > 1 else axes[0]
 
 
-def _traj_color(label: str, k: int) -> tuple[str, str, float]:
-    if label == "nominal":
-        return C_NOMINAL, "-", 1.6
-    if label == "worst":
-        return C_WORST, "-", 1.2
-    if label == "typical":
-        return C_TYPICAL, "-", 1.2
-    return C_OTHER[k % len(C_OTHER)], "--", 1.0
+_ROLE = {"nominal": (C_NOMINAL, "--", 1.5), "worst": (C_WORST, "-", 1.4), "typical": (C_TYPICAL, "-", 0.9)}
 
 
 def trajectories_plot(data: Mapping, ax=None):
-    """Nominal against disturbed runs: one panel per state, then one per predicate h_μ(x(t))
-    with the threshold h = 0 (the paper's Fig. 4).  Returns the list of axes."""
-    trajs = [t for t in data["trajectories"] if isinstance(t, Mapping)]
-    if not trajs:
+    """Nominal against disturbed runs (the paper's Fig. 4) from
+    :func:`~stlc.report.figdata.trajectories_data`: one panel per state and per predicate
+    h_μ(x(t)) with its threshold.  Returns the list of axes."""
+    panels, runs = data["panels"], data["runs"]
+    if not runs or not panels:
         raise ValueError("no trajectories")
-    n_states = max(_arr(t["states"]).shape[1] for t in trajs)
-    names = list(data.get("state_names") or [])
-    names += [f"x{j}" for j in range(len(names), n_states)]
-    preds: list[str] = []
-    for t in trajs:
-        for p in (t.get("predicates") or {}):
-            if p not in preds:
-                preds.append(str(p))
-    panels = n_states + len(preds)
-    ncols = 3 if panels > 4 else 2 if panels > 1 else 1
-    nrows = -(-panels // ncols)
+    n = len(panels)
+    ncols = 3 if n > 4 else 2 if n > 1 else 1
+    nrows = -(-n // ncols)
     if ax is None:
-        fig, axes = _new_axes(None, nrows, ncols, figsize=(10.0, 2.5 * nrows + 0.5))
+        fig, axes = _new_axes(None, nrows, ncols, figsize=(10.0, 2.3 * nrows + 0.7))
         axes = axes if isinstance(axes, list) else [axes]
     else:
         axes = list(ax)
         fig = axes[0].figure
-    if len(axes) < panels:
-        raise ValueError(f"trajectories_plot needs {panels} axes, got {len(axes)}")
-    for k, t in enumerate(trajs):
-        label = str(t.get("label", f"trial {k}"))
-        color, ls, lw = _traj_color(label, k)
-        times = _arr(t["times"])
-        states = _arr(t["states"])
-        rho = t.get("robustness")
-        legend = _label(label) + (f" (ρ = {rho:.3g})" if isinstance(rho, (int, float)) else "")
-        for j in range(states.shape[1]):
-            axes[j].plot(times, states[:, j], color=color, linestyle=ls, linewidth=lw, label=legend)
-        for p, vals in (t.get("predicates") or {}).items():
-            axes[n_states + preds.index(str(p))].plot(times, _arr(vals), color=color, linestyle=ls, linewidth=lw)
-    for j in range(n_states):
-        axes[j].set_title(_label(names[j]))
-    for q, p in enumerate(preds):
-        a = axes[n_states + q]
-        a.axhline(0.0, color=C_BAD, linestyle="--", linewidth=1.0)
-        a.set_title(f"h of {_label(p)} (threshold h = 0)")
-    for a in axes[:panels]:
-        a.set_xlabel("t (s)")
-    for a in axes[panels:]:
+    if len(axes) < n:
+        raise ValueError(f"trajectories_plot needs {n} axes, got {len(axes)}")
+    index = {p["key"]: k for k, p in enumerate(panels)}
+    handles: dict[str, Any] = {}
+    others = 0
+    # disturbed runs first, the nominal run on top of them
+    for r in sorted(runs, key=lambda r: r["role"] == "nominal"):
+        color, ls, lw = _ROLE.get(r["role"], (C_OTHER[others % len(C_OTHER)], "-.", 1.0))
+        others += r["role"] == "other"
+        t = _nan(r["times"])
+        for key, vals in r["values"].items():
+            if key in index:
+                line, = axes[index[key]].plot(t, _nan(vals), color=color, linestyle=ls, linewidth=lw)
+                handles.setdefault(_label(r["legend"]), line)
+    for a, p in zip(axes, panels):
+        a.set_title(_label(p["title"]))
+        if p["threshold"] is not None:
+            a.axhline(p["threshold"], color=C_BAD, linestyle=":", linewidth=1.0)
+        a.set_xlim(*data["xlim"])
+        a.set_xlabel(data["xlabel"])
+    for a in axes[n:]:
         a.set_visible(False)
-    handles, labels = axes[0].get_legend_handles_labels()
-    if handles:
-        fig.legend(handles, labels, loc="outside lower center", ncols=min(4, len(handles)), frameon=False)
-    return axes[:panels]
+    _legend_below(fig, list(handles.values()), list(handles.keys()), ncols=2)
+    return axes[:n]
 
 
-def _grid(data: Mapping, key: str = "values") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    x, y, v = _arr(data["x"]), _arr(data["y"]), _arr(data[key])
-    if v.shape != (len(y), len(x)):
-        raise ValueError(f"'{key}' must be len(y) × len(x) = {len(y)} × {len(x)}, got {v.shape}")
-    return x, y, v
+def landscape_plot(data: Mapping, ax=None):
+    """δ⁰ landscape from :func:`~stlc.report.figdata.landscape_data`: per slice the inner
+    objective on a diverging map centred at 0 (its own clipped scale and colour bar), the safe
+    set's boundary h = 0 (black), the objective's zero level (dashed) and the argmin (★)."""
+    from matplotlib.colors import TwoSlopeNorm
 
-
-def landscape_plot(data: Sequence[Mapping], ax=None):
-    """δ⁰ landscape: for each slice, the inner objective (NaN outside the safe set) as a colour
-    map, the contour h = 0 (boundary of C_ω) in black and the argmin as a star.  One panel per
-    slice, a shared colour bar.  Returns the list of axes."""
-    slices = [s for s in data if isinstance(s, Mapping)]
+    slices = data["slices"]
     if not slices:
         raise ValueError("no landscape slices")
     n = len(slices)
     ncols = min(3, n)
     nrows = -(-n // ncols)
     if ax is None:
-        fig, axes = _new_axes(None, nrows, ncols, figsize=(10.0, 3.2 * nrows + 0.3))
+        fig, axes = _new_axes(None, nrows, ncols, figsize=(10.0, 3.3 * nrows + 0.4))
         axes = axes if isinstance(axes, list) else [axes]
     else:
         axes = list(ax)
         fig = axes[0].figure
-    grids = [_grid(s) for s in slices]
-    finite = np.concatenate([g[2][np.isfinite(g[2])] for g in grids] or [np.array([])])
-    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-    if vmax <= vmin:
-        vmax = vmin + 1.0
-    mesh = None
-    for a, s, (x, y, v) in zip(axes, slices, grids):
-        mesh = a.pcolormesh(x, y, np.ma.masked_invalid(v), shading="nearest", cmap="viridis", vmin=vmin, vmax=vmax,
-                             rasterized=True)
-        if not np.isfinite(v).any():
+    handles: dict[str, Any] = {}
+    for a, s in zip(axes, slices):
+        x, y, v = _nan(s["x"]), _nan(s["y"]), _grid_arr(s["values"])
+        if v.shape != (len(y), len(x)):
+            raise ValueError("landscape values must be len(y) × len(x)")
+        nm = s["norm"]
+        norm = TwoSlopeNorm(vmin=nm["vmin"], vcenter=nm["vcenter"], vmax=nm["vmax"])
+        a.set_facecolor("#e8e8e8")  # outside the safe set: grey, not the colour of 0
+        mesh = a.pcolormesh(x, y, np.ma.masked_invalid(v), shading="nearest", cmap=data["cmap"], norm=norm,
+                            rasterized=True)
+        if s["empty"]:
             a.text(0.5, 0.5, "no point of this slice\nlies in the safe set", transform=a.transAxes,
                    ha="center", va="center", color=C_PAPER)
         if s.get("h") is not None:
-            _, _, h = _grid(s, "h")
+            h = _grid_arr(s["h"])
             if np.nanmin(h) < 0 < np.nanmax(h):
                 a.contour(x, y, h, levels=[0.0], colors="black", linewidths=1.2)
-        am = s.get("argmin")
-        if isinstance(am, Sequence) and len(am) == 2 and all(isinstance(q, (int, float)) for q in am):
-            a.plot([am[0]], [am[1]], marker="*", markersize=12, color="#ff4136", markeredgecolor="white",
-                   linestyle="none")
-        axes_names = list(s.get("axes") or ["", ""])
-        a.set_xlabel(_label(axes_names[0]))
-        a.set_ylabel(_label(axes_names[1]))
+                handles["boundary h = 0 of the safe set"] = Line2D([], [], color="black", linewidth=1.2)
+        if s["negative"] and np.nanmax(v) > 0:
+            a.contour(x, y, np.ma.masked_invalid(v), levels=[0.0], colors=C_NOMINAL, linewidths=0.9,
+                      linestyles="--")
+            handles["objective = 0"] = Line2D([], [], color=C_NOMINAL, linewidth=0.9, linestyle="--")
+        if s.get("argmin"):
+            handles["argmin"], = a.plot([s["argmin"][0]], [s["argmin"][1]], marker="*", markersize=12,
+                                        color="#ffb000", markeredgecolor="black", linestyle="none")
+        a.set_xlabel(_label(s["xlabel"]))
+        a.set_ylabel(_label(s["ylabel"]))
         a.grid(False)
+        fig.colorbar(mesh, ax=a, label=_label(data["cbar_label"]), shrink=0.9, extend="both")
     for a in axes[n:]:
         a.set_visible(False)
-    if mesh is not None:
-        fig.colorbar(mesh, ax=axes[:n], label="δ⁰ inner objective", shrink=0.9)
+    _legend_below(fig, list(handles.values()), list(handles.keys()))
     return axes[:n]
 
 
 def robustness_map_plot(data: Mapping, ax=None):
-    """Nominal robustness over a 2-D slice of the initial set (its minimum is Δ, Theorem 2),
-    with the ρ = 0 contour when it crosses the slice and the minimum marked."""
-    x, y, v = _grid(data)
-    fig, ax = _new_axes(ax, figsize=(5.2, 3.9))
-    mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(v), shading="nearest", cmap="RdYlBu", rasterized=True)
-    if np.isfinite(v).any() and np.nanmin(v) < 0 < np.nanmax(v):
-        ax.contour(x, y, v, levels=[0.0], colors="white", linewidths=1.2)
-    if np.isfinite(v).any():
-        k = int(np.nanargmin(v))
-        iy, ix = divmod(k, v.shape[1])
-        ax.plot([x[ix]], [y[iy]], marker="v", color="black", markersize=7, linestyle="none",
-                label=f"min ρ = {v[iy, ix]:.4g}")
-        ax.legend(loc="upper right", frameon=True, framealpha=0.8)
-    names = list(data.get("axes") or ["", ""])
-    ax.set_xlabel(_label(names[0]))
-    ax.set_ylabel(_label(names[1]))
+    """Nominal robustness over a slice of the initial set (Δ of Theorem 2) from
+    :func:`~stlc.report.figdata.robustness_map_data`: colour limits from the data object
+    (a minimum span; diverging at 0 when ρ changes sign), the ρ = 0 contour and the minimum."""
+    from matplotlib.colors import Normalize, TwoSlopeNorm
+
+    x, y, v = _nan(data["x"]), _nan(data["y"]), _grid_arr(data["values"])
+    if v.shape != (len(y), len(x)):
+        raise ValueError("robustness map values must be len(y) × len(x)")
+    fig, ax = _new_axes(ax, figsize=(5.2, 4.2))
+    if data["diverging"]:
+        norm, cmap = TwoSlopeNorm(vmin=data["vmin"], vcenter=0.0, vmax=data["vmax"]), "RdBu"
+    else:
+        norm, cmap = Normalize(vmin=data["vmin"], vmax=data["vmax"]), "viridis"
+    mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(v), shading="nearest", cmap=cmap, norm=norm, rasterized=True)
+    handles = []
+    if data["zero_contour"]:
+        ax.contour(x, y, v, levels=[0.0], colors="black", linewidths=1.2)
+        handles.append(Line2D([], [], color="black", linewidth=1.2, label="ρ = 0"))
+    m = data["min"]
+    handles.append(ax.plot([m["x"]], [m["y"]], marker="v", color="#ffb000", markeredgecolor="black",
+                           markersize=8, linestyle="none", label=f"minimum ρ = Δ = {m['value']:.4g}")[0])
+    ax.set_xlabel(_label(data["xlabel"]))
+    ax.set_ylabel(_label(data["ylabel"]))
     ax.grid(False)
-    fig.colorbar(mesh, ax=ax, label="nominal robustness ρ")
+    fig.colorbar(mesh, ax=ax, label="nominal robustness ρ" + (" (span widened)" if data["widened"] else ""))
+    _legend_below(fig, handles, [h.get_label() for h in handles])
     return ax
 
 
 def tube_plot(data: Mapping, ax=None):
-    """The linearised reach tube proved at the certified δ: per state the band [lower, upper](t)
-    that contains every disturbed trajectory from X₀, and the domain's bounds (dashed)."""
-    names = list(_map_keys(data.get("upper")))
-    n = max(1, len(names))
+    """The linearised reach tube proved at the certified δ, from
+    :func:`~stlc.report.figdata.tube_data`: per state the band [lower, upper](t) that contains
+    every disturbed trajectory from X₀, the equilibrium (dotted) and the domain (dashed)."""
+    states = data["states"]
+    n = max(1, len(states))
     ncols = 2 if n > 1 else 1
     nrows = math.ceil(n / ncols)
-    fig, axes = _new_axes(ax, nrows, ncols, figsize=(7.2, 1.9 * nrows + 0.6))
+    fig, axes = _new_axes(ax, nrows, ncols, figsize=(10.0, 2.0 * nrows + 0.7))
     flat = list(np.atleast_1d(axes).ravel())
-    t = _arr(data.get("t"))
-    step = float(data.get("step") or 0.0)
-    for k, nm in enumerate(names):
-        a = flat[k]
-        lo = _arr(data["lower"][nm])
-        hi = _arr(data["upper"][nm])
-        c = _map_get(data.get("centre"), nm, None)
-        # each sample holds on [t_k, t_k + step]: draw it as steps
-        tt = np.repeat(np.append(t, t[-1] + step), 2)[1:-1] if t.size else t
-        a.fill_between(tt, np.repeat(lo, 2), np.repeat(hi, 2), color="#4c72b0", alpha=0.35,
-                       linewidth=0, label="tube")
-        if c is not None:
-            a.axhline(float(c), color="#4c72b0", linewidth=0.8, linestyle=":")
-        dom = data.get("domain", {}).get(nm) if isinstance(data.get("domain"), Mapping) else None
-        if dom:
-            for v in dom:
-                a.axhline(float(v), color="#c44e52", linestyle="--", linewidth=1.0)
-        a.set_ylabel(_label(nm))
-        a.set_xlabel("t")
-    for a in flat[len(names):]:
+    t = _nan(data["t"])
+    step = float(data["step"])
+    tt = np.repeat(np.append(t, t[-1] + step), 2)[1:-1] if t.size else t
+    handles: dict[str, Any] = {}
+    for a, s in zip(flat, states):
+        lo, hi = _nan(s["lower"]), _nan(s["upper"])
+        handles["tube at the certified δ"] = a.fill_between(tt, np.repeat(lo, 2), np.repeat(hi, 2),
+                                                            color="#4c72b0", alpha=0.35, linewidth=0)
+        if s["centre"] is not None:
+            handles["equilibrium x*"] = a.axhline(s["centre"], color="#4c72b0", linewidth=0.8, linestyle=":")
+        if s["domain"]:
+            for v in s["domain"]:
+                handles["domain X"] = a.axhline(v, color="#c44e52", linestyle="--", linewidth=1.0)
+        a.set_ylabel(_label(s["label"]))
+        a.set_xlabel(data["xlabel"])
+        a.set_xlim(*data["xlim"])
+    for a in flat[len(states):]:
         a.set_visible(False)
-    if flat:
-        flat[0].legend(loc="upper right", frameon=True, framealpha=0.8)
-    return flat if len(flat) > 1 else flat[0]
+    _legend_below(fig, list(handles.values()), list(handles.keys()))
+    return flat[:len(states)] if len(states) > 1 else flat[0]
 
 
-def _map_keys(m: Any) -> list:
-    return list(m.keys()) if isinstance(m, Mapping) else []
-
-
-def _map_get(m: Any, k: str, default: Any) -> Any:
-    return m.get(k, default) if isinstance(m, Mapping) else default
-
-
-def delta0_gamma_plot(data: Sequence[Sequence[float | None]], ax=None, *, chosen: float | None = None):
-    """δ⁰(γ) for α(h) = γ h, γ on a log axis; infeasible points (null) leave gaps; the δ = 0
-    line and (optionally) the γ used are marked."""
-    pts = _arr([list(p)[:2] for p in data])
-    if pts.ndim != 2 or pts.shape[1] != 2 or not len(pts):
-        raise ValueError("delta0_by_gamma must be [[gamma, value], ...]")
-    pts = pts[np.argsort(pts[:, 0])]
-    g, val = pts[:, 0], pts[:, 1]
-    if not (g > 0).all():
+def delta0_gamma_plot(data: Mapping, ax=None):
+    """δ⁰(γ) for α(h) = γh from :func:`~stlc.report.figdata.delta0_gamma_data`: the
+    certificate's values on a log γ axis (nulls leave gaps), δ = 0, the γ used, the largest
+    value over γ and, when recorded, the boundary value (the γ → ∞ asymptote)."""
+    g, val = _nan(data["gamma"]), _nan(data["value"])
+    if not len(g) or not (g > 0).all():
         raise ValueError("γ must be positive for a log axis")
-    _, ax = _new_axes(ax, figsize=(5.2, 3.9))
-    ax.plot(g, val, marker="o", markersize=3.5, color=C_TYPICAL, linewidth=1.4)
+    fig, ax = _new_axes(ax, figsize=(5.2, 4.0))
+    handles = [ax.plot(g, val, marker="o", markersize=3.5, color=C_TYPICAL, linewidth=1.4,
+                       label="δ⁰(γ), the certificate's values")[0]]
     ax.set_xscale("log")
-    ax.axhline(0.0, color=C_BAD, linestyle="--", linewidth=1.0, label="δ⁰ = 0")
-    if np.isfinite(val).any():
-        k = int(np.nanargmax(val))
-        ax.plot([g[k]], [val[k]], marker="*", markersize=11, color="#ff4136", linestyle="none",
-                label=f"best: γ = {g[k]:.3g}, δ⁰ = {val[k]:.4g}")
-    if chosen is not None:
-        ax.axvline(chosen, color=C_NOMINAL, linestyle=":", linewidth=1.0, label=f"γ used = {chosen:.3g}")
-    ax.set_xlabel("γ in α(h) = γ h")
-    ax.set_ylabel("δ⁰(γ)")
-    ax.legend(loc="lower right", frameon=False)
+    handles.append(ax.axhline(0.0, color=C_BAD, linestyle="--", linewidth=1.0, label="δ⁰ = 0"))
+    if data.get("boundary_value") is not None:
+        bv = data["boundary_value"]
+        handles.append(ax.axhline(bv, color=C_NOMINAL, linestyle=":", linewidth=1.2,
+                                  label=f"γ → ∞ limit (boundary value) = {bv:.4g}"))
+    top = data.get("largest")
+    if top:
+        handles.append(ax.plot([top["gamma"]], [top["value"]], marker="*", markersize=11, color="#ffb000",
+                               markeredgecolor="black", linestyle="none",
+                               label=f"largest plotted: δ⁰ = {top['value']:.4g} at γ = {top['gamma']:.3g}")[0])
+    if data.get("gamma_used") is not None:
+        handles.append(ax.axvline(data["gamma_used"], color=C_PAPER, linestyle="-.", linewidth=1.0,
+                                  label=f"γ used = {data['gamma_used']:.3g}"))
+    ax.set_ylim(*data["ylim"])
+    ax.set_xlabel(data["xlabel"])
+    ax.set_ylabel(data["ylabel"])
+    _legend_below(fig, handles, [h.get_label() for h in handles], ncols=1)
     return ax
 
 
 def counterexample_plot(data: Mapping, ax=None):
-    """The falsifying run: states against time, and ‖d(t)‖₂ against the certified δᵀ and the
-    counterexample's δ.  ``data = {"falsification": {...}, "certified": δᵀ, "state_names": [...]}``.
-    Returns the two axes."""
-    ce = data["falsification"]["counterexample"]
-    times = _arr(ce["times"])
-    states = _arr(ce["states"])
+    """The falsifier's counterexample against time from
+    :func:`~stlc.report.figdata.counterexample_data`: the states, ‖d(t)‖₂ (held between
+    samples) against δᵀ, and h(t) of each predicate with the threshold 0 and the failing point.
+    Returns the three axes (two without predicates)."""
+    with_h = bool(data["predicates"])
+    k = 3 if with_h else 2
     if ax is None:
-        fig, axes = _new_axes(None, 1, 2, figsize=(10.0, 3.4))
+        fig, axes = _new_axes(None, 1, k, figsize=(10.0, 3.6))
     else:
         axes = list(ax)
         fig = axes[0].figure
-    names = list(data.get("state_names") or [])
-    names += [f"x{j}" for j in range(len(names), states.shape[1])]
-    for j in range(states.shape[1]):
-        axes[0].plot(times, states[:, j], color=C_OTHER[j % len(C_OTHER)] if j else C_WORST, linewidth=1.2,
-                     label=_label(names[j]))
-    axes[0].set_xlabel("t (s)")
-    axes[0].set_title("states of the counterexample" + (f" (ρ = {ce['robustness']:.3g})"
-                                                         if isinstance(ce.get("robustness"), (int, float)) else ""))
-    axes[0].legend(loc="best", frameon=False, ncols=2)
-    d = ce.get("disturbance")
-    if d is not None:
-        D = _arr(d)
-        norm = np.linalg.norm(D.reshape(len(D), -1), axis=1)
-        tt = times if len(times) == len(norm) else np.arange(len(norm))
-        axes[1].step(tt, norm, where="post", color=C_WORST, linewidth=1.3, label="‖d(t)‖₂")
-    dce = ce.get("delta")
-    if isinstance(dce, (int, float)):
-        axes[1].axhline(dce, color=C_WORST, linestyle=":", linewidth=1.0, label=f"counterexample δ = {dce:.4g}")
-    cert = data.get("certified")
-    if isinstance(cert, (int, float)):
-        axes[1].axhline(cert, color=C_OK, linestyle="--", linewidth=1.2, label=f"certified δᵀ = {cert:.4g}")
-    axes[1].set_xlabel("t (s)")
-    axes[1].set_title("disturbance norm")
-    axes[1].set_ylim(bottom=0.0)
-    axes[1].legend(loc="lower right", frameon=False)
-    return axes
+    t = _nan(data["times"])
+    a0 = axes[0]
+    for j, s in enumerate(data["states"]):
+        a0.plot(t, _nan(s["values"]), color=(C_WORST, *C_OTHER)[j % (1 + len(C_OTHER))], linewidth=1.2,
+                label=_label(s["label"]))
+    a0.set_title("states of the counterexample")
+    a1 = axes[1]
+    if data["d_times"]:
+        a1.step(_nan(data["d_times"]), _nan(data["d_norm"]), where="post", color=C_WORST, linewidth=1.3,
+                label="‖d(t)‖₂")
+    if data["delta"] is not None:
+        a1.axhline(data["delta"], color=C_WORST, linestyle=":", linewidth=1.0,
+                   label=f"counterexample δ = {data['delta']:.4g}")
+    if data["certified"] is not None:
+        a1.axhline(data["certified"], color=C_OK, linestyle="--", linewidth=1.2,
+                   label=f"certified δᵀ = {data['certified']:.4g}")
+    a1.set_ylim(bottom=0.0)
+    a1.set_title("disturbance norm")
+    if with_h:
+        a2 = axes[2]
+        b = data.get("binding")
+        for j, p in enumerate(data["predicates"]):
+            main = b is not None and p["name"] == b["predicate"]
+            a2.plot(t, _nan(p["values"]), color=C_WORST if main else C_OTHER[j % len(C_OTHER)],
+                    linewidth=1.5 if main else 1.0, label=_label(p["label"]))
+        a2.axhline(0.0, color=C_BAD, linestyle="--", linewidth=1.0, label="threshold h = 0")
+        if b is not None and b.get("value") is not None:
+            a2.plot([b["time"]], [b["value"]], marker="X", markersize=9, color=C_BAD, markeredgecolor="black",
+                    linestyle="none", label=_label(b["label"]))
+        a2.set_title("predicates h(x(t))" + (f" (ρ = {data['robustness']:.3g})" if data["robustness"] is not None
+                                             else ""))
+    for a in axes[:k]:
+        a.set_xlim(*data["xlim"])
+        a.set_xlabel(data["xlabel"])
+        a.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), frameon=False, ncols=2, fontsize=7.5)
+    return axes[:k]
 
 
 def interval_plot(data: Mapping, ax=None):
-    """The verdict chart: a band from the certified δᵀ to the falsified δ_upper (where the true
-    largest safe bound lies), the paper's value and the Monte Carlo δ as markers.  Log axis when
-    the values span more than a decade."""
-    vals = {k: data.get(k) for k in ("certified", "paper", "upper", "validated", "cap")}
-    pos = [v for v in vals.values() if isinstance(v, (int, float)) and v > 0 and math.isfinite(v)]
-    if not pos:
-        raise ValueError("no positive δ to show")
-    fig, ax = _new_axes(ax, figsize=(5.0, 2.1))
-    lo, hi = min(pos), max(pos)
-    log = hi / lo > 10.0
-    cert, upper = vals["certified"], vals["upper"]
-    unsound = data.get("verdict") == "unsound" or (isinstance(cert, (int, float)) and isinstance(upper, (int, float))
-                                                   and upper < cert)
-    if isinstance(cert, (int, float)) and isinstance(upper, (int, float)) and not unsound:
-        ax.axvspan(cert, upper, ymin=0.3, ymax=0.7, color="#cfe8d4", label="true bound lies here")
-    elif isinstance(cert, (int, float)) and upper is None and isinstance(vals["cap"], (int, float)):
-        ax.axvspan(cert, vals["cap"], ymin=0.3, ymax=0.7, color="#eeeeee", label="not falsified up to the cap")
-    if unsound and isinstance(cert, (int, float)) and isinstance(upper, (int, float)):
-        ax.axvspan(upper, cert, ymin=0.3, ymax=0.7, color="#f5b7b1", label="contradiction: violated below δᵀ")
-    marks = [("certified", "certified δᵀ", C_OK, "D"), ("upper", "falsified δ_upper", C_BAD, "X"),
-             ("paper", "paper", C_PAPER, "o"), ("validated", "Monte Carlo δ", C_TYPICAL, "|")]
-    for key, label, color, marker in marks:
-        v = vals[key]
-        if isinstance(v, (int, float)) and v > 0:
-            ax.plot([v], [0.5], marker=marker, markersize=9 if marker != "|" else 16, color=color,
-                    linestyle="none", label=f"{label} = {v:.4g}", markeredgewidth=2 if marker == "|" else 1)
-    if log:
+    """The verdict chart from :func:`~stlc.report.figdata.interval_data`: the band where the
+    true largest safe δ lies, the markers, the ticks and range of the data object (scaled to
+    the values, never to the search cap), off-scale values at the left edge."""
+    fig, ax = _new_axes(ax, figsize=(5.0, 2.4))
+    band = data.get("band")
+    handles = []
+    colors = {"true": "#cfe8d4", "open": "#eeeeee", "contradiction": "#f5b7b1"}
+    if band:
+        handles.append(ax.axvspan(band["lo"], band["hi"], ymin=0.3, ymax=0.7, color=colors[band["kind"]],
+                                  label=band["label"]))
+    style_ = {"certified": (C_OK, "D", 9), "upper": (C_BAD, "X", 9), "paper": (C_PAPER, "o", 8),
+              "validated": (C_TYPICAL, "|", 16)}
+    for m in data["markers"]:
+        color, marker, size = style_[m["key"]]
+        handles.append(ax.plot([m["value"]], [0.5], marker=marker, markersize=size, color=color, linestyle="none",
+                               markeredgewidth=2 if marker == "|" else 1, label=m["label"])[0])
+    for o in data.get("off_scale", []):
+        if o["value"] > 0:  # a positive value far left: a mark on the edge
+            handles.append(ax.plot([data["xlim"][0]], [0.5], marker="<", markersize=8, color=C_PAPER,
+                                   linestyle="none", clip_on=False, label=o["label"])[0])
+        else:  # no bound at all: named in the legend only
+            handles.append(Line2D([], [], color="none", marker="none", label=o["label"]))
+    if data["log"]:
         ax.set_xscale("log")
-        ax.set_xlim(lo / 2.0, hi * 2.0)
-    else:
-        span = hi - lo if hi > lo else hi
-        ax.set_xlim(max(0.0, lo - 0.25 * span), hi + 0.25 * span)
+    ax.set_xlim(*data["xlim"])
+    ax.set_xticks(data["ticks"], data["tick_labels"])
+    ax.minorticks_off()
     ax.set_ylim(0, 1)
     ax.set_yticks([])
     ax.spines["left"].set_visible(False)
-    ax.set_xlabel("disturbance bound δ = sup ‖d(t)‖₂")
+    ax.set_xlabel(data["xlabel"])
     ax.grid(True, axis="x")
     ax.grid(False, axis="y")
-    fig.legend(loc="outside lower center", ncols=2, frameon=False)
+    _legend_below(fig, handles, [h.get_label() for h in handles], ncols=2)
     return ax
+
 
 
 PLOTS = {
@@ -471,7 +481,14 @@ def inline_svg(svg: str, prefix: str) -> str:
     body = svg[start:]
     body = re.sub(r"<!--.*?-->", "", body, flags=re.S)
     body = re.sub(r"<metadata>.*?</metadata>", "", body, flags=re.S)
-    body = _ID.sub(lambda m: f'id="{prefix}-{m.group(1)}"', body)
+    seen: dict[str, int] = {}
+
+    def _unique(m: re.Match) -> str:
+        # matplotlib names an image by its content's hash: two identical rasters share an id
+        n = seen[m.group(1)] = seen.get(m.group(1), 0) + 1
+        return f'id="{prefix}-{m.group(1)}"' if n == 1 else f'id="{prefix}-{m.group(1)}-{n}"'
+
+    body = _ID.sub(_unique, body)
     body = _REF.sub(lambda m: f"{m.group(1)}{prefix}-{m.group(2)}", body)
     body = re.sub(r"\n\s*\n", "\n", body)
     return body.strip() + "\n"

@@ -21,8 +21,8 @@ from typing import Any, Mapping, Sequence
 
 from ..errors import UsageError
 from ..results import SCHEMA, STATUSES, VERDICTS
-
-DASH = "—"
+from . import figdata
+from .notation import _GREEK, _SUB, _SUP, DASH, display_name, is_number, math_name, num, state_label
 
 # ---------------------------------------------------------------------------------------------
 # loading and checking a certificate document
@@ -115,41 +115,6 @@ def as_document(cert: Any) -> dict:
 # ---------------------------------------------------------------------------------------------
 # numbers
 
-_SUP = str.maketrans("0123456789-+", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻⁺")
-_SUB = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
-
-
-def is_number(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
-def num(x: Any, sig: int = 4, *, plain: bool = False, missing: str = DASH) -> str:
-    """A number for people: ``sig`` significant digits, ``2.14 × 10⁻³`` style outside
-    [10⁻³, 10⁵) (``2.14e-03`` with ``plain=True``), ``missing`` for None or non-numbers."""
-    if isinstance(x, bool) or x is None:
-        return missing if x is None else ("yes" if x else "no")
-    if isinstance(x, int):
-        return str(x)
-    if not isinstance(x, float):
-        return missing
-    if math.isnan(x):
-        return "nan"
-    if math.isinf(x):
-        return "∞" if x > 0 else "−∞"
-    if x == 0:
-        return "0"
-    ax = abs(x)
-    if 1e-3 <= ax < 1e5:
-        s = f"{x:.{sig}g}"
-        return s if plain else s.replace("-", "−")
-    mant, exp = f"{x:.{sig - 1}e}".split("e")
-    mant = mant.rstrip("0").rstrip(".") if "." in mant else mant
-    e = int(exp)
-    if plain:
-        return f"{mant}e{e:+03d}"
-    return f"{mant.replace('-', '−')} × 10{str(e).translate(_SUP)}"
-
-
 def seconds(x: Any) -> str:
     """A duration: ``850 ms``, ``3.84 s``, ``2 min 05 s``."""
     if not is_number(x):
@@ -195,13 +160,6 @@ def fmt_any(x: Any, *, plain: bool = False) -> str:
 # ---------------------------------------------------------------------------------------------
 # math notation: canonical spec text → Unicode tokens
 
-_GREEK = {
-    "alpha": "α", "beta": "β", "gamma": "γ", "delta": "δ", "epsilon": "ε", "zeta": "ζ", "eta": "η",
-    "theta": "θ", "iota": "ι", "kappa": "κ", "lambda": "λ", "mu": "μ", "nu": "ν", "xi": "ξ",
-    "rho": "ρ", "sigma": "σ", "tau": "τ", "phi": "φ", "chi": "χ", "psi": "ψ", "omega": "ω",
-    "Gamma": "Γ", "Delta": "Δ", "Theta": "Θ", "Lambda": "Λ", "Sigma": "Σ", "Phi": "Φ", "Psi": "Ψ",
-    "Omega": "Ω",
-}
 _OPS = {">=": "≥", "<=": "≤", "!=": "≠", "==": "=", "&": "∧", "|": "∨", "!": "¬", "->": "→",
         "<->": "↔", "*": "·", "-": "−", "**": "^"}
 _FUNCS = {"sqrt": "√", "pi": "π"}
@@ -210,19 +168,6 @@ _TOKEN = re.compile(r"(?P<num>\d+(?:\.\d*)?(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d
                     r"|(?P<op><->|->|>=|<=|==|!=|\*\*|[-+*/^&|!<>=(),\[\]:;{}])"
                     r"|(?P<ws>\s+)|(?P<other>.)")
 _TEMPORAL = {"G", "F", "U", "R", "W"}
-_NAME_PARTS = re.compile(r"^(d?)([A-Za-z]+?)_?(\d*)$")
-
-
-def math_name(name: str) -> tuple[str, str]:
-    """A variable name in math notation: ``mu1`` → (μ, 1), ``dtheta`` → (dθ, ''),
-    ``theta`` → (θ, ''); other names unchanged.  Returns (base, subscript)."""
-    m = _NAME_PARTS.match(name)
-    if m and m.group(2) in _GREEK:
-        # a combining dot over a Greek letter renders badly in common fonts: dtheta → dθ
-        return ("d" if m.group(1) else "") + _GREEK[m.group(2)], m.group(3)
-    return name, ""
-
-
 def _tok(text: str, kind: str = "") -> dict:
     return {"t": text, "sub": kind == "sub", "sup": kind == "sup"}
 
@@ -536,19 +481,16 @@ def _verdict_view(doc: Mapping) -> dict:
                      "css": "ok" if met is True else "bad" if met is False else "warn"})
     cset = _map(doc.get("certified_set"))
     shown = [doc.get("delta"), doc.get("paper_delta"), fals.get("delta_upper"), val.get("delta")]
-    interval_why = "" if any(is_number(x) and x > 0 for x in shown) else (
-        "not available: no positive δ was certified, computed or falsified")
+    if any(is_number(x) and x > 0 for x in shown):
+        interval, interval_why = _build(figdata.interval_data, doc)
+    else:
+        interval, interval_why = None, "not available: no positive δ was certified, computed or falsified"
     return {
         "code": verdict, "label": label, "css": css, "headline": headline,
         "reason": _str(doc.get("reason")) or "",
         "delta": delta_text, "rows": rows,
         "certified_on": _str(cset.get("description")) or "",
-        "interval": {"certified": delta if is_number(delta) else None,
-                     "paper": doc.get("paper_delta") if is_number(doc.get("paper_delta")) else None,
-                     "upper": fals.get("delta_upper") if is_number(fals.get("delta_upper")) else None,
-                     "cap": fals.get("cap") if is_number(fals.get("cap")) else None,
-                     "validated": val.get("delta") if is_number(val.get("delta")) else None,
-                     "verdict": verdict},
+        "interval": interval,
         "interval_why": interval_why,
     }
 
@@ -698,6 +640,7 @@ def _repro_view(doc: Mapping) -> dict:
 
 
 _NARROW = ("delta0_gamma_plot", "robustness_map_plot")
+_MALFORMED = (KeyError, IndexError, TypeError, ValueError)
 
 
 def _fig(key: str, title: str, caption: str, plot: str, data: Any, why: str = "") -> dict:
@@ -706,81 +649,130 @@ def _fig(key: str, title: str, caption: str, plot: str, data: Any, why: str = ""
             "css": "fig narrow" if plot in _NARROW else "fig wide"}
 
 
+def _build(builder, *args) -> tuple[Any, str]:
+    """(data object, "") or (None, the "not available" note) for malformed figure data."""
+    try:
+        return builder(*args), ""
+    except _MALFORMED as exc:
+        return None, f"not available: the figure data is malformed ({type(exc).__name__}: {exc})"
+
+
+def _tube_of(c: Mapping) -> Mapping:
+    det = _map(c.get("details"))
+    return _map(_map(det.get("linearised")).get("tube")) or _map(
+        _map(_map(_map(det.get("theorem2")).get("details")).get("linearised")).get("tube"))
+
+
 def figure_requests(doc: Mapping) -> list[dict]:
-    """The report's figures, in order, each ``{key, anchor, title, caption, plot, data, why}``.
-    ``why`` is the "not available" note when the data is missing (``data`` is then None)."""
+    """The report's figures, in order, each ``{key, anchor, title, caption, plot, data, why}``:
+    ``data`` is the figure's data object (:mod:`stlc.report.figdata`), ``why`` the "not
+    available" note when the certificate lacks the data or it is malformed (``data`` is then
+    None)."""
     figs: list[dict] = []
     val = doc.get("validation")
     val = val if isinstance(val, Mapping) else None
-    hist = _map(val.get("histogram")) if val else {}
-    figs.append(_fig(
-        "histogram", "Monte Carlo robustness",
-        (f"Robustness ρ(ψ, x, 0) of {num(val.get('trials'))} disturbed trials with ‖d‖ ≤ {num(val.get('delta'))}; "
-         "every trial right of the red zero line satisfies the task (the paper's Fig. 3).") if val else "",
-        "histogram_plot", val,
-        "" if hist.get("counts") else ("not available: Monte Carlo validation was not run" if not val
-                                       else "not available: the validation recorded no histogram")))
+    if val is None:
+        figs.append(_fig("histogram", "Monte Carlo robustness", "", "histogram_plot", None,
+                         "not available: Monte Carlo validation was not run"))
+    elif not (_map(val.get("histogram")).get("counts") or any(
+            _map(_map(c).get("histogram")).get("counts") for c in _list(val.get("conjuncts")))):
+        figs.append(_fig("histogram", "Monte Carlo robustness", "", "histogram_plot", None,
+                         "not available: the validation recorded no histogram"))
+    else:
+        data, why = _build(figdata.histogram_data, doc)
+        per = bool(data and data["per_conjunct"])
+        left = data["left_domain"] if data else None
+        figs.append(_fig(
+            "histogram", "Monte Carlo robustness" + (" per conjunct" if per else ""),
+            f"Robustness of {num(val.get('trials'))} disturbed trials with ‖d‖ ≤ {num(val.get('delta'))}"
+            + (", one panel per conjunct" if per else " (of the whole task ψ; this certificate records no "
+                                                       "per-conjunct histograms)")
+            + "; a trial right of the red zero line satisfies it (the paper's Fig. 3)."
+            + (f" {num(left)} trials left the domain X: the model is not trusted there, so they are not "
+               "counted satisfied." if left else ""),
+            "histogram_plot", data, why))
     trajs = _list(val.get("trajectories")) if val else []
-    figs.append(_fig(
-        "trajectories", "Nominal and disturbed trajectories",
-        "States of the nominal run and of the worst and a typical disturbed trial, and the predicate "
-        "functions h(x(t)) with their threshold h = 0 (the paper's Fig. 4).",
-        "trajectories_plot", val,
-        "" if trajs else ("not available: Monte Carlo validation was not run" if not val
-                          else "not available: the validation recorded no trajectories")))
+    if not trajs:
+        figs.append(_fig("trajectories", "Nominal and disturbed trajectories", "", "trajectories_plot", None,
+                         "not available: Monte Carlo validation was not run" if not val
+                         else "not available: the validation recorded no trajectories"))
+    else:
+        data, why = _build(figdata.trajectories_data, doc)
+        start = {"worst": "from the worst trial's x₀, so the gap between the dashed and the red curves is the "
+                          "disturbance's effect",
+                 "other": "from the x₀ in its legend", "unknown": "from an x₀ this certificate does not record"}
+        nominal = (f"The dashed black curve is the undisturbed run {start[data['nominal_from']]}. "
+                   if data and data["nominal_from"] else "")
+        figs.append(_fig(
+            "trajectories", "Nominal and disturbed trajectories",
+            "States of the worst and of typical disturbed trials and the predicate functions h(x(t)) with "
+            f"their threshold h = 0 (the paper's Fig. 4). {nominal}".rstrip(),
+            "trajectories_plot", data, why))
     conj = [c for c in _list(doc.get("conjuncts")) if isinstance(c, Mapping)]
     d0 = [(i, c) for i, c in enumerate(conj) if c.get("fragment") == "delta0"]
-    d1 = [(i, c) for i, c in enumerate(conj) if c.get("fragment") == "delta1"]
     if not d0:
         figs.append(_fig("landscape", "δ⁰ landscape", "", "landscape_plot", None,
                          "not available: no conjunct is in the δ⁰ fragment"))
         figs.append(_fig("delta0-gamma", "δ⁰(γ)", "", "delta0_gamma_plot", None,
                          "not available: no conjunct is in the δ⁰ fragment"))
     for i, c in d0:
-        land = _list(_map(c.get("details")).get("landscape"))
+        if not _list(_map(c.get("details")).get("landscape")):
+            data, why = None, "not available: the certificate records no landscape slices"
+        else:
+            data, why = _build(figdata.landscape_data, doc, c)
         figs.append(_fig(
             f"landscape-{i}", f"δ⁰ landscape of conjunct {i}: {c.get('formula')}",
-            "The inner objective of the δ⁰ problem (Theorem 1) on 2-D slices of the domain through the "
-            "argmin (★); the black curve is the boundary h = 0 of the safe set, blank cells lie outside it.",
-            "landscape_plot", land, "" if land else "not available: the certificate records no landscape slices"))
+            "The inner objective of the δ⁰ problem (Theorem 1) on 2-D slices of the domain through the argmin (★); "
+            "the black curve is the boundary h = 0 of the safe set, the dashed curve the objective's zero level, "
+            "grey cells lie outside the safe set. " + (figdata.landscape_caption(data) if data else ""),
+            "landscape_plot", data, why))
     for i, c in d0:
-        curve = _list(c.get("delta0_by_gamma"))
-        figs.append(_fig(
-            f"delta0-gamma-{i}", f"δ⁰(γ) of conjunct {i}: {c.get('formula')}",
-            "The δ⁰ bound for α(h) = γ h as a function of γ; gaps mark γ where the problem had no value.",
-            "delta0_gamma_plot", curve, "" if curve else "not available: the certificate records no δ⁰(γ) curve"))
-    if not d1:
-        figs.append(_fig("robustness-map", "Nominal robustness map", "", "robustness_map_plot", None,
-                         "not available: no conjunct is in the δ¹ fragment"))
-    for i, c in d1:
-        rmap = _map(_map(c.get("details")).get("robustness_map"))
+        if not _list(c.get("delta0_by_gamma")):
+            data, why = None, "not available: the certificate records no δ⁰(γ) curve"
+        else:
+            data, why = _build(figdata.delta0_gamma_data, c)
+        figs.append(_fig(f"delta0-gamma-{i}", f"δ⁰(γ) of conjunct {i}: {c.get('formula')}",
+                         figdata.delta0_gamma_caption(data) if data else "", "delta0_gamma_plot", data, why))
+    maps = [(i, c) for i, c in enumerate(conj) if _map(_map(c.get("details")).get("robustness_map")).get("values")]
+    if not maps:
+        why = ("not available: no conjunct is in the δ¹ fragment"
+               if not any(c.get("fragment") == "delta1" for c in conj)
+               else "not available: the certificate records no robustness map")
+        figs.append(_fig("robustness-map", "Nominal robustness map", "", "robustness_map_plot", None, why))
+    for i, c in maps:
+        data, why = _build(figdata.robustness_map_data, doc, c)
         figs.append(_fig(
             f"robustness-map-{i}", f"Nominal robustness of conjunct {i}: {c.get('formula')}",
-            "Robustness of the undisturbed closed loop over a 2-D slice of the initial set; its minimum "
-            "is the Δ of Theorem 2, and the white curve (if any) is ρ = 0.",
-            "robustness_map_plot", rmap, "" if rmap.get("values") else "not available: the certificate records no robustness map"))
+            "Robustness of the undisturbed closed loop over a 2-D slice of the initial set; its minimum (▼) "
+            "is the Δ of Theorem 2. " + (figdata.robustness_map_caption(data) if data else ""),
+            "robustness_map_plot", data, why))
     for i, c in enumerate(conj):
         if not str(c.get("method") or "").endswith("linearised"):
             continue
-        det = _map(c.get("details"))
-        tube = _map(_map(det.get("linearised")).get("tube")) or _map(
-            _map(_map(_map(det.get("theorem2")).get("details")).get("linearised")).get("tube"))
+        tube = _tube_of(c)
+        data, why = _build(figdata.tube_data, doc, tube) if tube.get("upper") else (
+            None, "not available: the certificate records no tube")
         figs.append(_fig(
             f"tube-{i}", f"Linearised reach tube of conjunct {i}: {c.get('formula')}",
             "The box tube proved at the certified δ (linearisation at the equilibrium x*, dotted, with "
             "an interval remainder): every trajectory from X₀ under every disturbance with ‖d‖ ≤ δ "
             "stays in the band; dashed lines are the domain's bounds.",
-            "tube_plot", tube, "" if tube.get("upper") else "not available: the certificate records no tube"))
+            "tube_plot", data, why))
     fals = doc.get("falsification")
     ce = _map(fals).get("counterexample") if isinstance(fals, Mapping) else None
-    figs.append(_fig(
-        "counterexample", "Falsification counterexample",
-        "The smallest violating disturbance found: the states from x₀ and the disturbance norm ‖d(t)‖ against the certified δᵀ.",
-        "counterexample_plot", {"falsification": fals, "certified": doc.get("delta"),
-                                "state_names": [s.get("name") for s in _list(_map(doc.get("model")).get("states"))
-                                                if isinstance(s, Mapping)]},
-        "" if isinstance(ce, Mapping) else ("not available: falsification was not run" if not isinstance(fals, Mapping)
-                                            else "not available: no violating disturbance was found (the certificate was not contradicted)")))
+    if not isinstance(ce, Mapping):
+        figs.append(_fig("counterexample", "Falsification counterexample", "", "counterexample_plot", None,
+                         "not available: falsification was not run" if not isinstance(fals, Mapping) else
+                         "not available: no violating disturbance was found (the certificate was not contradicted)"))
+    else:
+        data, why = _build(figdata.counterexample_data, doc)
+        b = data.get("binding") if data else None
+        figs.append(_fig(
+            "counterexample", "Falsification counterexample",
+            "The smallest violating disturbance found, against time: the states from x₀, the disturbance norm "
+            "‖d(t)‖₂ (held between samples) against the certified δᵀ, and the predicates h(x(t)) with the "
+            "threshold 0" + (f"; {b['label']} ({b['how']})" if b else "") + ".",
+            "counterexample_plot", data, why))
     return figs
 
 

@@ -1,0 +1,640 @@
+"""Figure data objects: each report figure as a small, testable dict built from the certificate.
+
+A report is a pure function of the certificate; so is each figure.  The functions here read
+the ``stlc.certificate/1`` document and return plain JSON-like dicts (lists, floats, strings):
+axis ranges, series, labels, colour limits.  :mod:`stlc.report.figures` only draws them, so a
+test can check a figure's truth (the time axis ends at the horizon, the colour map is centred
+at 0, the plotted values equal the certificate's) without matplotlib.
+
+Stdlib only.  Every builder raises :class:`ValueError` (or ``KeyError``/``TypeError``/
+``IndexError``) on malformed data; :func:`stlc.report.view.figure_requests` turns that into a
+"not available" note.
+
+Conventions shared by all figures:
+
+* time is in seconds (``t (s)``);
+* a state's label is its math name and, when the model gives one, its unit: ``θ (rad)``,
+  plain ``θ`` without a unit (:func:`state_label`);
+* ranges are set by the values shown, never by a search cap or a singularity; where that
+  hides something (a value off-scale, clipped colours) the data object says so and the
+  caption repeats it.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from typing import Any, Mapping, Sequence
+
+from .notation import display_name, num, state_label
+
+# ---------------------------------------------------------------------------------------------
+# small helpers
+
+
+def _map(x: Any) -> Mapping:
+    return x if isinstance(x, Mapping) else {}
+
+
+def _list(x: Any) -> list:
+    return list(x) if isinstance(x, (list, tuple)) else []
+
+
+def _isnum(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _float_or_none(x: Any) -> float | None:
+    if x is None:
+        return None
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise TypeError(f"expected a number, got {type(x).__name__}")
+    return float(x) if math.isfinite(x) else None
+
+
+def _series(xs: Any) -> list[float | None]:
+    """A JSON list of numbers (nulls allowed) as floats (None for null or non-finite)."""
+    if not isinstance(xs, (list, tuple)):
+        raise TypeError(f"expected a list, got {type(xs).__name__}")
+    return [_float_or_none(v) for v in xs]
+
+
+def _matrix(rows: Any) -> list[list[float | None]]:
+    if not isinstance(rows, (list, tuple)) or not rows:
+        raise ValueError("expected a non-empty list of rows")
+    out = [_series(r) for r in rows]
+    if len({len(r) for r in out}) != 1:
+        raise ValueError("rows of unequal length")
+    return out
+
+
+def _finite(xs: Sequence[float | None]) -> list[float]:
+    return [v for v in xs if v is not None and math.isfinite(v)]
+
+
+def quantile(values: Sequence[float], q: float) -> float:
+    """The ``q``-quantile of ``values`` by linear interpolation between order statistics
+    (numpy's default, ``method="linear"``): position ``q (n − 1)`` of the sorted values."""
+    xs = sorted(values)
+    if not xs:
+        raise ValueError("quantile of no values")
+    pos = q * (len(xs) - 1)
+    lo = int(math.floor(pos))
+    hi = min(lo + 1, len(xs) - 1)
+    return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
+
+
+def fmt(x: Any, sig: int = 4) -> str:
+    """A number for a figure label (:func:`~stlc.report.notation.num`): ``0.2057``, ``1.5 × 10⁻⁴``."""
+    return num(float(x) if isinstance(x, int) and not isinstance(x, bool) else x, sig)
+
+
+def state_labels(doc: Mapping) -> dict[str, str]:
+    """{state name: label with unit} for the model's states (and inputs)."""
+    model = _map(doc.get("model"))
+    out: dict[str, str] = {}
+    for key in ("states", "inputs"):
+        for s in _list(model.get(key)):
+            if isinstance(s, Mapping) and isinstance(s.get("name"), str):
+                out[s["name"]] = state_label(s["name"], s.get("unit"))
+    return out
+
+
+def _label_of(labels: Mapping[str, str], name: str) -> str:
+    return labels.get(name) or display_name(name)
+
+
+def nice_ticks(lo: float, hi: float, target: int = 5) -> list[float]:
+    """Round tick positions (1, 2, 2.5, 5 × 10ᵏ steps) covering [lo, hi]."""
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
+        return [lo]
+    raw = (hi - lo) / max(1, target)
+    mag = 10.0 ** math.floor(math.log10(raw))
+    step = next(m * mag for m in (1.0, 2.0, 2.5, 5.0, 10.0) if m * mag >= raw)
+    first = math.ceil(lo / step - 1e-9) * step
+    ticks = []
+    k = 0
+    while first + k * step <= hi + 1e-9 * step:
+        ticks.append(round(first + k * step, 12))
+        k += 1
+    return ticks
+
+
+def log_ticks(lo: float, hi: float) -> list[float]:
+    """Decades inside [lo, hi]; with fewer than two, the 1-2-5 sequence instead."""
+    e0, e1 = math.floor(math.log10(lo)), math.ceil(math.log10(hi))
+    decades = [10.0 ** e for e in range(e0, e1 + 1) if lo <= 10.0 ** e <= hi]
+    if len(decades) >= 2:
+        step = max(1, math.ceil(len(decades) / 7))
+        return decades[::step]
+    return [m * 10.0 ** e for e in range(e0, e1 + 1) for m in (1.0, 2.0, 5.0) if lo <= m * 10.0 ** e <= hi]
+
+
+# ---------------------------------------------------------------------------------------------
+# certified ≤ true ≤ falsified
+
+
+def interval_data(doc: Mapping) -> dict:
+    """The verdict chart: certified δᵀ, the falsifier's δ_upper, the Monte Carlo δ and the
+    paper's value on one axis, with the band [δᵀ, δ_upper] where the true largest safe bound
+    lies.
+
+    The axis is scaled to those values only: the falsifier's search cap never sets the range
+    (when nothing was falsified, the band runs to the right edge and the legend names the cap),
+    and a paper value more than 100× below the others is shown as an off-scale mark at the left
+    edge.  Log scale when the shown values span more than a factor 4.  Returns
+    ``{markers, band, xlim, log, ticks, tick_labels, off_scale, cap}``."""
+    fals = _map(doc.get("falsification"))
+    val = _map(doc.get("validation"))
+    delta = doc.get("delta")
+    values = {
+        "certified": delta if _isnum(delta) else None,
+        "upper": fals.get("delta_upper") if _isnum(fals.get("delta_upper")) else None,
+        "validated": val.get("delta") if _isnum(val.get("delta")) else None,
+        "paper": doc.get("paper_delta") if _isnum(doc.get("paper_delta")) else None,
+    }
+    cap = fals.get("cap") if _isnum(fals.get("cap")) else None
+    labels = {"certified": "certified δᵀ", "upper": "falsified: violation at ‖d‖", "validated": "Monte Carlo δ",
+              "paper": "paper's formula"}
+    main = [values[k] for k in ("certified", "upper", "validated") if values[k] is not None and values[k] > 0]
+    off_scale = []
+    p = values["paper"]
+    if p is not None and p > 0 and (not main or p >= min(main) / 100.0):
+        main.append(p)
+    elif p is not None:
+        off_scale.append({"key": "paper", "label": f"{labels['paper']} = {fmt(p)}"
+                                                   + (" (no bound)" if p <= 0 else " (off-scale, left)"),
+                          "value": p})
+    if not main:
+        raise ValueError("no positive δ to show")
+    lo, hi = min(main), max(main)
+    log = hi / lo > 4.0
+    if log:
+        xlim = [lo / 1.6, hi * 1.6]
+        ticks = log_ticks(xlim[0], xlim[1])
+    else:  # padding of 30 % of the span, within a factor 2 of the values
+        span = hi - lo if hi > lo else 0.5 * hi
+        xlim = [lo - min(0.3 * span, 0.5 * lo), hi + min(0.3 * span, hi)]
+        ticks = [t for t in nice_ticks(xlim[0], xlim[1]) if xlim[0] <= t <= xlim[1]]
+    markers = [{"key": k, "label": f"{labels[k]} = {fmt(v)}", "value": v}
+               for k, v in values.items() if v is not None and v > 0 and not any(o["key"] == k for o in off_scale)]
+    verdict = doc.get("verdict")
+    cert, upper = values["certified"], values["upper"]
+    band = None
+    if cert is not None and cert > 0 and upper is not None and upper > 0:
+        if upper >= cert and verdict != "unsound":
+            band = {"kind": "true", "lo": cert, "hi": upper, "label": "the true largest safe δ lies here"}
+        else:
+            band = {"kind": "contradiction", "lo": min(upper, cert), "hi": max(upper, cert),
+                    "label": "contradiction: violated below δᵀ"}
+    elif cert is not None and cert > 0 and upper is None and fals:
+        band = {"kind": "open", "lo": cert, "hi": xlim[1],
+                "label": "no violation found" + (f" up to the search cap {fmt(cap)}" if cap is not None else "")}
+    return {"markers": markers, "band": band, "xlim": xlim, "log": log, "ticks": ticks,
+            "tick_labels": [fmt(t, 3) for t in ticks], "off_scale": off_scale, "cap": cap,
+            "xlabel": "disturbance bound δ = sup ‖d(t)‖₂", "verdict": verdict}
+
+
+# ---------------------------------------------------------------------------------------------
+# Monte Carlo histograms
+
+
+def _hist_panel(title: str, hist: Mapping, min_rho: Any) -> dict:
+    edges, counts = _series(hist.get("edges")), _series(hist.get("counts"))
+    if len(edges) != len(counts) + 1 or not counts or any(e is None for e in edges):
+        raise ValueError("histogram needs finite edges and len(edges) == len(counts) + 1")
+    lo, hi = edges[0], edges[-1]
+    span = hi - lo if hi > lo else max(abs(hi), 1e-9)
+    # the zero line belongs on the chart when it is near the data; far away it would squash the
+    # distribution into a sliver (the margin is then stated in the panel's note)
+    zero_shown = lo - 2.0 * span <= 0.0 <= hi + 2.0 * span
+    a, b = (min(lo, 0.0), max(hi, 0.0)) if zero_shown else (lo, hi)
+    pad = 0.04 * (b - a if b > a else 1.0)
+    note = "" if zero_shown else f"ρ = 0 lies {'left' if lo > 0 else 'right'} of the chart"
+    return {"title": title, "edges": edges, "counts": [c or 0.0 for c in counts],
+            "min_robustness": min_rho if _isnum(min_rho) else None, "xlim": [a - pad, b + pad],
+            "zero_shown": zero_shown, "note": note}
+
+
+def histogram_data(doc: Mapping) -> dict:
+    """Monte Carlo robustness: one panel per conjunct when the validation records
+    ``conjuncts[i].histogram`` (so that a G conjunct's margin is not hidden behind an F
+    conjunct's), else the aggregate ρ(ψ) histogram.  Counts trajectories that left the domain
+    (not counted satisfied) for the title."""
+    val = _map(doc.get("validation"))
+    per = [c for c in _list(val.get("conjuncts")) if isinstance(c, Mapping) and _map(c.get("histogram")).get("counts")]
+    panels = []
+    if per:
+        for i, c in enumerate(per):
+            panels.append(_hist_panel(f"ρ of {c.get('formula', f'conjunct {i}')}", _map(c.get("histogram")),
+                                      c.get("min_robustness")))
+    else:
+        hist = _map(val.get("histogram"))
+        if not hist.get("counts"):
+            raise ValueError("the validation records no histogram")
+        panels.append(_hist_panel("ρ(ψ, x, 0)", hist, val.get("min_robustness")))
+    trials, sat = val.get("trials"), val.get("satisfied")
+    left = val.get("left_domain_count", val.get("left_domain"))
+    title = (f"{int(sat)} of {int(trials)} trials satisfied" if _isnum(trials) and _isnum(sat) else "")
+    if _isnum(left) and left:
+        title += f"; {int(left)} left the domain X (not counted satisfied)"
+    return {"panels": panels, "title": title, "per_conjunct": bool(per), "delta": val.get("delta"),
+            "trials": trials, "left_domain": left if _isnum(left) else None,
+            "in_domain_violations": val.get("in_domain_violations") if _isnum(val.get("in_domain_violations")) else None}
+
+
+# ---------------------------------------------------------------------------------------------
+# trajectories
+
+
+def _x0_close(a: Any, b: Any) -> bool:
+    a, b = _map(a), _map(b)
+    if not a or set(a) != set(b):
+        return False
+    return all(_isnum(a[k]) and _isnum(b[k]) and math.isclose(a[k], b[k], rel_tol=1e-9, abs_tol=1e-12) for k in a)
+
+
+def _x0_text(x0: Mapping) -> str:
+    return "(" + ", ".join(f"{display_name(k)} = {fmt(v, 3)}" for k, v in x0.items()) + ")"
+
+
+def trajectories_data(doc: Mapping) -> dict:
+    """Monte Carlo representatives: one panel per state (with its unit) and one per predicate
+    h_μ(x(t)) with the threshold h = 0 (the paper's Fig. 4).
+
+    The undisturbed run labelled "nominal" is named after where it starts: "nominal from the
+    worst trial's x₀" when it starts at the worst trial's x₀ (then the gap between the two is
+    the disturbance's effect), else "nominal from x₀ = (…)"."""
+    val = _map(doc.get("validation"))
+    runs_in = [t for t in _list(val.get("trajectories")) if isinstance(t, Mapping)]
+    if not runs_in:
+        raise ValueError("no trajectories")
+    labels = state_labels(doc)
+    names = [str(n) for n in _list(val.get("state_names"))] or [
+        str(s.get("name")) for s in _list(_map(doc.get("model")).get("states")) if isinstance(s, Mapping)]
+    worst = next((t for t in runs_in if t.get("label") == "worst"), None)
+    runs = []
+    preds: list[str] = []
+    n_states = 0
+    t_end = None
+    nominal_from = None
+    for k, t in enumerate(runs_in):
+        times = _series(t.get("times"))
+        states = _matrix(t.get("states"))
+        if len(states) != len(times):
+            raise ValueError("states and times differ in length")
+        n_states = max(n_states, len(states[0]))
+        label = str(t.get("label", f"trial {k}"))
+        role = label if label in ("nominal", "worst", "typical") else "other"
+        legend = label
+        if label == "nominal":
+            x0 = _map(t.get("x0"))
+            if worst is not None and _x0_close(x0, worst.get("x0")):
+                legend, nominal_from = "nominal (no disturbance) from the worst trial's x₀", "worst"
+            elif x0:
+                legend, nominal_from = f"nominal (no disturbance) from x₀ = {_x0_text(x0)}", "other"
+            else:
+                legend, nominal_from = "nominal (no disturbance)", "unknown"
+        elif label == "worst":
+            legend = "worst disturbed trial"
+        elif label == "typical":
+            legend = "typical disturbed trial"
+        rho = t.get("robustness")
+        if _isnum(rho):
+            legend += f" (ρ = {fmt(rho, 3)})"
+        values = {f"state:{j}": [r[j] for r in states] for j in range(len(states[0]))}
+        for p, vals in _map(t.get("predicates")).items():
+            s = _series(vals)
+            if len(s) != len(times):
+                raise ValueError(f"predicate {p} and times differ in length")
+            values[f"pred:{p}"] = s
+            if str(p) not in preds:
+                preds.append(str(p))
+        ft = _finite(times)
+        if ft:
+            t_end = max(t_end or ft[-1], ft[-1])
+        runs.append({"label": label, "role": role, "legend": legend, "times": times, "values": values})
+    names += [f"x{j}" for j in range(len(names), n_states)]
+    panels = [{"key": f"state:{j}", "title": _label_of(labels, names[j]), "threshold": None}
+              for j in range(n_states)]
+    panels += [{"key": f"pred:{p}", "title": f"h of {display_name(p)} (threshold h = 0)", "threshold": 0.0}
+               for p in preds]
+    horizon = val.get("horizon") if _isnum(val.get("horizon")) else t_end
+    return {"panels": panels, "runs": runs, "xlim": [0.0, float(horizon if horizon is not None else 1.0)],
+            "xlabel": "t (s)", "nominal_from": nominal_from}
+
+
+# ---------------------------------------------------------------------------------------------
+# δ⁰ landscape and robustness map
+
+
+_CLIP_Q = (0.02, 0.98)
+
+
+def _grid(s: Mapping, key: str = "values") -> tuple[list[float | None], list[float | None], list[list[float | None]]]:
+    x, y = _series(s.get("x")), _series(s.get("y"))
+    v = _matrix(s.get(key))
+    if len(v) != len(y) or len(v[0]) != len(x):
+        raise ValueError(f"'{key}' must be len(y) × len(x) = {len(y)} × {len(x)}, got {len(v)} × {len(v[0])}")
+    return x, y, v
+
+
+def diverging_norm(values: Sequence[float], q: tuple[float, float] = _CLIP_Q) -> dict:
+    """Colour limits for a diverging map centred at 0: the ``q`` quantiles of ``values``
+    (vmin < 0 < vmax; a side without data mirrors the other), and how many values are clipped."""
+    if values:
+        q_lo, q_hi = quantile(values, q[0]), quantile(values, q[1])
+        data_min, data_max = min(values), max(values)
+    else:
+        q_lo = q_hi = data_min = data_max = 0.0
+    vmax = q_hi if q_hi > 0 else (-q_lo if q_lo < 0 else 1.0)
+    vmin = q_lo if q_lo < 0 else -vmax
+    return {"vmin": vmin, "vcenter": 0.0, "vmax": vmax, "q_lo": q[0], "q_hi": q[1],
+            "data_min": data_min, "data_max": data_max,
+            "clipped_low": sum(1 for v in values if v < vmin), "clipped_high": sum(1 for v in values if v > vmax)}
+
+
+def landscape_data(doc: Mapping, conjunct: Mapping) -> dict:
+    """δ⁰ landscape: the inner objective on 2-D slices through the argmin, with h = 0.
+
+    Colours, per slice: a diverging map centred at 0 (negative values, which decide δ⁰, red;
+    positive blue), limits at the 2 % and 98 % quantiles of the slice's finite values
+    (:func:`diverging_norm`), so that the singularity where ∇h = 0 (values up to 10⁵) does not
+    wash out the rest; values beyond the limits take the end colours.  Each slice has its own
+    scale because the slices' ranges differ by orders of magnitude."""
+    slices_in = [s for s in _list(_map(conjunct.get("details")).get("landscape")) if isinstance(s, Mapping)]
+    if not slices_in:
+        raise ValueError("no landscape slices")
+    labels = state_labels(doc)
+    slices = []
+    for s in slices_in:
+        x, y, v = _grid(s)
+        h = _grid(s, "h")[2] if s.get("h") is not None else None
+        axes = [str(a) for a in _list(s.get("axes"))] or ["", ""]
+        am = _list(s.get("argmin"))
+        argmin = [float(am[0]), float(am[1])] if len(am) == 2 and all(_isnum(q) for q in am) else None
+        finite = _finite([q for row in v for q in row])
+        slices.append({"x": x, "y": y, "values": v, "h": h, "argmin": argmin,
+                       "xlabel": _label_of(labels, axes[0]), "ylabel": _label_of(labels, axes[1]),
+                       "norm": diverging_norm(finite), "negative": any(q < 0 for q in finite),
+                       "empty": not finite})
+    return {"slices": slices, "cmap": "RdBu", "cbar_label": "δ⁰ inner objective"}
+
+
+def landscape_caption(data: Mapping) -> str:
+    parts = []
+    for s in data["slices"]:
+        n = s["norm"]
+        if s["empty"]:
+            continue
+        text = f"{s['xlabel']}–{s['ylabel']}: colours [{fmt(n['vmin'], 3)}, {fmt(n['vmax'], 3)}]"
+        if n["clipped_low"] or n["clipped_high"]:
+            text += f", values [{fmt(n['data_min'], 3)}, {fmt(n['data_max'], 3)}]"
+        parts.append(text)
+    return ("Colours: a diverging map centred at 0 (red < 0, where the δ⁰ condition fails; blue > 0), one scale "
+            "per slice, clipped at the slice's 2 % and 98 % quantiles; values beyond take the end colours "
+            "(the objective grows without bound near points where ∇h = 0)"
+            + (" (" + "; ".join(parts) + ")" if parts else "") + ".")
+
+
+MIN_SPAN_FRACTION = 0.02
+
+
+def robustness_map_data(doc: Mapping, conjunct: Mapping) -> dict:
+    """Nominal robustness over a 2-D slice of the initial set (its minimum is Δ of Theorem 2).
+
+    The colour scale spans at least ``MIN_SPAN_FRACTION`` (2 %) of the largest |ρ| on the map:
+    a span of 10⁻⁴ would turn sampling noise into apparent structure.  The data object records
+    the true span and whether it was widened; values on both sides of 0 get a diverging map
+    centred at 0."""
+    rmap = _map(_map(conjunct.get("details")).get("robustness_map"))
+    x, y, v = _grid(rmap)
+    finite = _finite([q for row in v for q in row])
+    if not finite:
+        raise ValueError("the robustness map has no finite value")
+    lo, hi = min(finite), max(finite)
+    span = hi - lo
+    min_span = max(MIN_SPAN_FRACTION * max(abs(lo), abs(hi)), 1e-12)
+    widened = span < min_span
+    vmin, vmax = lo, hi
+    if widened:
+        mid = 0.5 * (lo + hi)
+        vmin, vmax = mid - 0.5 * min_span, mid + 0.5 * min_span
+    diverging = vmin < 0 < vmax
+    labels = state_labels(doc)
+    axes = [str(a) for a in _list(rmap.get("axes"))] or ["", ""]
+    k = min(range(len(x) * len(y)), key=lambda i: v[i // len(x)][i % len(x)]
+            if v[i // len(x)][i % len(x)] is not None else math.inf)
+    iy, ix = divmod(k, len(x))
+    return {"x": x, "y": y, "values": v, "xlabel": _label_of(labels, axes[0]), "ylabel": _label_of(labels, axes[1]),
+            "vmin": vmin, "vmax": vmax, "span": span, "min_span": min_span, "widened": widened,
+            "diverging": diverging, "min": {"x": x[ix], "y": y[iy], "value": v[iy][ix]},
+            "zero_contour": lo < 0 < hi}
+
+
+def robustness_map_caption(data: Mapping) -> str:
+    text = f"The values span {fmt(data['span'], 2)} (from {fmt(data['min']['value'])} to " \
+           f"{fmt(data['min']['value'] + data['span'])})"
+    if data["widened"]:
+        text += (f"; the colour scale spans {fmt(data['vmax'] - data['vmin'], 2)} "
+                 f"({100 * MIN_SPAN_FRACTION:.0f} % of the largest |ρ|) so that sampling noise does not look like structure")
+    return text + "."
+
+
+# ---------------------------------------------------------------------------------------------
+# δ⁰(γ)
+
+
+def delta0_gamma_data(conjunct: Mapping) -> dict:
+    """δ⁰ for α(h) = γh against γ, exactly the certificate's ``delta0_by_gamma`` values (nulls,
+    where the problem had no value, leave gaps), the γ used, and the boundary value
+    min_{h = 0} ∇h·f/‖∇h‖ (the γ → ∞ limit) as an asymptote when ``details.boundary_value``
+    is recorded.  ``consistent`` says whether the curve's largest value is the conjunct's
+    paper δ⁰ (older certificates stored grid minima, which can lie above it)."""
+    pts = []
+    for p in _list(conjunct.get("delta0_by_gamma")):
+        p = _list(p)
+        if len(p) < 2:
+            raise ValueError("delta0_by_gamma must be [[gamma, value], ...]")
+        g, v = _float_or_none(p[0]), _float_or_none(p[1])
+        if g is None or g <= 0:
+            raise ValueError("γ must be positive for a log axis")
+        pts.append((g, v))
+    if not pts:
+        raise ValueError("no δ⁰(γ) values")
+    pts.sort(key=lambda q: q[0])
+    gamma, value = [p[0] for p in pts], [p[1] for p in pts]
+    det = _map(conjunct.get("details"))
+    bv = det.get("boundary_value")
+    boundary = float(bv) if _isnum(bv) else None
+    used = det.get("alpha_gamma") if _isnum(det.get("alpha_gamma")) else None
+    fin = [(g, v) for g, v in pts if v is not None]
+    top = max(fin, key=lambda q: q[1]) if fin else None
+    paper = conjunct.get("paper")
+    consistent = top is None or not _isnum(paper) or math.isclose(top[1], paper, rel_tol=1e-6, abs_tol=1e-9)
+    shown = [v for v in value if v is not None] + ([boundary] if boundary is not None else []) + [0.0]
+    lo, hi = min(shown), max(shown)
+    pad = 0.06 * (hi - lo if hi > lo else 1.0)
+    return {"gamma": gamma, "value": value, "boundary_value": boundary, "gamma_used": used,
+            "largest": {"gamma": top[0], "value": top[1]} if top else None, "paper": paper if _isnum(paper) else None,
+            "consistent": consistent, "ylim": [lo - pad, hi + pad], "xlabel": "γ in α(h) = γh", "ylabel": "δ⁰(γ)"}
+
+
+def delta0_gamma_caption(data: Mapping) -> str:
+    text = "The δ⁰ bound for α(h) = γh as a function of γ (the certificate's values); gaps mark γ where the problem had no value."
+    if data["boundary_value"] is not None:
+        text += (f" The dotted line is the γ → ∞ limit, min over {{h = 0}} of ∇h·f/‖∇h‖ = "
+                 f"{fmt(data['boundary_value'])}.")
+    if not data["consistent"] and data["largest"] is not None:
+        text += (f" Note: the curve's largest value {fmt(data['largest']['value'])} is not the table's δ⁰ = "
+                 f"{fmt(data['paper'])}: this certificate stores grid values, not refined ones.")
+    return text
+
+
+# ---------------------------------------------------------------------------------------------
+# the linearised tube
+
+
+def tube_data(doc: Mapping, tube: Mapping) -> dict:
+    """The proved box tube per state, [lower, upper](t) held on [t_k, t_k + step], with the
+    domain's bounds and the equilibrium; labels with units."""
+    upper, lower = _map(tube.get("upper")), _map(tube.get("lower"))
+    names = list(upper)
+    if not names:
+        raise ValueError("the tube has no states")
+    t = _series(tube.get("t"))
+    step = _float_or_none(tube.get("step")) or 0.0
+    labels = state_labels(doc)
+    out = []
+    for nm in names:
+        lo, hi = _series(lower[nm]), _series(upper[nm])
+        if len(lo) != len(t) or len(hi) != len(t):
+            raise ValueError(f"tube of {nm} and t differ in length")
+        dom = _list(_map(tube.get("domain")).get(nm))
+        c = _map(tube.get("centre")).get(nm)
+        out.append({"name": nm, "label": _label_of(labels, nm), "lower": lo, "upper": hi,
+                    "domain": [float(q) for q in dom] if len(dom) == 2 and all(_isnum(q) for q in dom) else None,
+                    "centre": float(c) if _isnum(c) else None})
+    ft = _finite(t)
+    t_end = (ft[-1] + step) if ft else 1.0
+    return {"t": t, "step": step, "states": out, "xlim": [0.0, t_end], "xlabel": "t (s)"}
+
+
+# ---------------------------------------------------------------------------------------------
+# the counterexample
+
+
+_SIMPLE = re.compile(r"^\s*([GF])\s*\[\s*([-+0-9.eE]+)\s*,\s*([-+0-9.eE]+)\s*\]\s*([A-Za-z_][A-Za-z_0-9]*)\s*$")
+
+
+def _binding_from_predicates(doc: Mapping, times: list[float | None], preds: Mapping[str, list]) -> dict | None:
+    """Which predicate failed and when, from h(t) alone (when the counterexample does not say).
+
+    For each conjunct of the simple forms ``G[a,b] μ`` / ``F[a,b] μ`` the robustness over its
+    window decides (lowest first): G fails first where h < 0 in [a, b]; F fails because h < 0
+    all over [a, b] (the time is where h is highest).  Otherwise: the predicate with the lowest
+    h, at its first crossing below 0 (or its minimum)."""
+    cands = []
+    for c in _list(doc.get("conjuncts")):
+        m = _SIMPLE.match(str(_map(c).get("formula", "")))
+        if not m or m.group(4) not in preds:
+            continue
+        op, a, b, p = m.group(1), float(m.group(2)), float(m.group(3)), m.group(4)
+        idx = [k for k, t in enumerate(times) if t is not None and a - 1e-9 <= t <= b + 1e-9
+               and preds[p][k] is not None]
+        if not idx:
+            continue
+        h = preds[p]
+        if op == "G":
+            k_min = min(idx, key=lambda k: h[k])
+            rho = h[k_min]
+            first = next((k for k in idx if h[k] < 0), k_min)
+            cands.append((rho, {"predicate": p, "time": times[first], "value": h[first], "conjunct": c.get("formula"),
+                                "how": "first below 0", "lowest": {"time": times[k_min], "value": h[k_min]}}))
+        else:
+            k_max = max(idx, key=lambda k: h[k])
+            rho = h[k_max]
+            cands.append((rho, {"predicate": p, "time": times[k_max], "value": rho, "conjunct": c.get("formula"),
+                                "how": f"highest on [{fmt(a)}, {fmt(b)}] s", "lowest": None}))
+    if cands:
+        return min(cands, key=lambda q: q[0])[1]
+    best = None
+    for p, h in preds.items():
+        idx = [k for k, v in enumerate(h) if v is not None and times[k] is not None]
+        if not idx:
+            continue
+        k_min = min(idx, key=lambda k: h[k])
+        if best is None or h[k_min] < best[0]:
+            first = next((k for k in idx if h[k] < 0), k_min)
+            best = (h[k_min], {"predicate": p, "time": times[first], "value": h[first], "conjunct": None,
+                               "how": "first below 0" if h[first] < 0 else "lowest",
+                               "lowest": {"time": times[k_min], "value": h[k_min]}})
+    return best[1] if best else None
+
+
+def counterexample_data(doc: Mapping) -> dict:
+    """The falsifier's counterexample against time: the states from x₀, ‖d(t)‖₂ (``disturbance[k]``
+    held on [t_k, t_{k+1})) against the certified δᵀ, and h(t) of each predicate with the
+    threshold 0, marking which predicate failed and when (the counterexample's ``binding``
+    when recorded, else :func:`_binding_from_predicates`).  All three panels share the time
+    axis [0, horizon]."""
+    fals = _map(doc.get("falsification"))
+    ce = fals.get("counterexample")
+    if not isinstance(ce, Mapping):
+        raise ValueError("no counterexample")
+    times = _series(ce.get("times"))
+    states = _matrix(ce.get("states"))
+    if len(states) != len(times):
+        raise ValueError("states and times differ in length")
+    if any(t is None for t in times):
+        raise ValueError("times must be finite")
+    labels = state_labels(doc)
+    names = [str(s.get("name")) for s in _list(_map(doc.get("model")).get("states")) if isinstance(s, Mapping)]
+    names += [f"x{j}" for j in range(len(names), len(states[0]))]
+    state_series = [{"label": _label_of(labels, names[j]), "values": [r[j] for r in states]}
+                    for j in range(len(states[0]))]
+    horizon = fals.get("horizon") if _isnum(fals.get("horizon")) else times[-1]
+    d_times: list[float] = []
+    d_norm: list[float | None] = []
+    d = ce.get("disturbance")
+    if d is not None:
+        rows = _matrix(d)
+        if len(rows) > len(times):
+            raise ValueError("more disturbance samples than time samples")
+        for k, r in enumerate(rows):
+            d_times.append(times[k])
+            d_norm.append(math.sqrt(sum(q * q for q in r)) if all(q is not None for q in r) else None)
+        # the last value is held until the next sample (or the horizon): a step plot needs its end
+        d_end = times[len(rows)] if len(rows) < len(times) else horizon
+        d_times.append(d_end)
+        d_norm.append(d_norm[-1] if d_norm else None)
+    preds = {str(p): _series(v) for p, v in _map(ce.get("predicates")).items()}
+    for p, v in preds.items():
+        if len(v) != len(times):
+            raise ValueError(f"predicate {p} and times differ in length")
+    binding = None
+    b = ce.get("binding")
+    if isinstance(b, Mapping) and str(b.get("predicate")) in preds and _isnum(b.get("time")):
+        p, t = str(b["predicate"]), float(b["time"])
+        k = min(range(len(times)), key=lambda i: abs(times[i] - t))
+        binding = {"predicate": p, "time": t, "value": preds[p][k], "conjunct": b.get("conjunct"),
+                   "how": "recorded by the falsifier", "lowest": None}
+    elif preds:
+        binding = _binding_from_predicates(doc, times, preds)
+    if binding is not None:
+        binding["label"] = (f"{display_name(binding['predicate'])} fails: h = {fmt(binding['value'], 3)} "
+                            f"at t = {fmt(binding['time'], 3)} s")
+    cert = doc.get("delta") if _isnum(doc.get("delta")) else None
+    dce = ce.get("delta", fals.get("delta_upper"))
+    rho = ce.get("robustness")
+    return {"times": times, "states": state_series, "d_times": d_times, "d_norm": d_norm,
+            "delta": float(dce) if _isnum(dce) else None, "certified": cert,
+            "predicates": [{"name": p, "label": f"h of {display_name(p)}", "values": v} for p, v in preds.items()],
+            "binding": binding, "xlim": [min(0.0, times[0]), float(horizon)], "xlabel": "t (s)",
+            "robustness": float(rho) if _isnum(rho) else None}
+
+
+__all__ = ["interval_data", "histogram_data", "trajectories_data", "landscape_data", "landscape_caption",
+           "robustness_map_data", "robustness_map_caption", "delta0_gamma_data", "delta0_gamma_caption",
+           "tube_data", "counterexample_data", "state_label", "state_labels", "display_name", "quantile",
+           "nice_ticks", "log_ticks", "fmt", "MIN_SPAN_FRACTION"]
