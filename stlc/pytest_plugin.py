@@ -2,7 +2,8 @@
 
 Opt in with ``pytest --stlc`` (or ``stlc = true`` under ``[tool.pytest.ini_options]``).  Each
 collected spec runs :func:`stlc.check` with its ``model`` line and passes when the certificate
-is certified and meets the requirement; a failure shows the certificate summary.  The options
+is certified and meets the requirement; a failure names what failed (``BELOW REQUIREMENT
+(certified 0.2045 < 0.5)``, ``NOT CERTIFIED``, ``UNSOUND``) and shows the certificate summary.  The options
 ``stlc_trials`` and ``stlc_falsify_budget`` (ini) trade thoroughness for speed.
 """
 
@@ -59,7 +60,11 @@ class StlcItem(pytest.Item):
         self.user_properties.append(("delta", cert.delta))
         if not cert.passed:
             from .report import format_summary
-            raise StlcFailure(format_summary(cert.to_json()))
+            from .report.explain import verdict_label
+
+            doc = cert.to_json()
+            # the first line says what failed (e.g. BELOW REQUIREMENT (certified 0.2045 < 0.5)), the summary why
+            raise StlcFailure(f"{self.path.name}: {verdict_label(doc, plain=True)}\n{format_summary(doc)}")
 
     def repr_failure(self, excinfo, style=None):
         from .errors import StlcError

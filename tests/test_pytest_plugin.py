@@ -40,4 +40,5 @@ def test_plugin_collects_specs_with_require_only_when_asked(tmp_path):
     assert r.returncode == 1, out
     assert "1 failed, 1 passed" in out, out
     assert "below the requirement" in out                       # the failure shows the summary
+    assert "bad.stl: BELOW REQUIREMENT (certified " in out       # and says what failed, not "CERTIFIED"
     assert "norequire" not in out

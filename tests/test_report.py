@@ -22,7 +22,7 @@ import pytest
 from stlc import cli
 from stlc.errors import UsageError
 from stlc.report import html as report_html
-from stlc.report import junit, terminal, view
+from stlc.report import explain, junit, terminal, view
 
 DATA = Path(__file__).parent / "data" / "certificates"
 NAMES = ["certified", "not_certified", "unsound", "minimal"]
@@ -455,12 +455,222 @@ def test_terminal_summary():
     assert any(ln.startswith("time:") and "bounds 3.84 s" in ln and "total 19.4 s" in ln for ln in lines)
     assert "\033[" not in text
     cert = terminal.format_summary(load("certified"))
-    assert cert.startswith("stlc: CERTIFIED  δᵀ = 0.00214  (paper 0.01, falsified ≤ 0.5158)")
-    assert "smallest violating ‖d‖ found = 0.5158" in cert
+    assert cert.startswith("stlc: CERTIFIED  δᵀ = 0.00214  (paper 0.01)")
+    assert "falsification: a violating disturbance exists at ‖d‖ = 0.5158" in cert
+    assert "falsified ≤" not in cert and "smallest violating" not in cert
     buf = io.StringIO()  # not a TTY: no colour
     terminal.print_summary(load("unsound"), buf)
     assert buf.getvalue().startswith("stlc: UNSOUND") and "\033[" not in buf.getvalue()
     assert "\033[1;31mUNSOUND" in terminal.format_summary(load("unsound"), color=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# the verdict: method, paper values, the certified set, the falsifier, reasons, limits
+
+
+def segway_like() -> dict:
+    """The certified test certificate shaped like the Segway run of `stlc check examples/segway.stl`:
+    F by a time-resolved contraction tube (unbounded), G by the linearised tube after a negative δ⁰."""
+    doc = load("certified")
+    f, g = doc["conjuncts"]
+    f.update(method="contraction_tr", theorem="Theorem 2 (delta1)", paper=2.7635614155547164e-35, L_f=38.6357,
+             b=2.0, certified=None, unbounded=True)
+    g.update(method="theorem 2: linearised", theorem="Theorem 2 (linearised tube, sound)", paper=-0.7544,
+             certified=0.2057)
+    for c in (f, g):
+        c["assumptions"] = [{"name": "initial set covered", "status": "verified", "detail": "the tube starts from X₀"},
+                            {"name": "Delta >= 0", "status": "verified", "detail": "nominal robustness 0.89"}]
+    g["details"]["theorem2"] = {"details": {"dt": 0.01, "cells": 4096, "cells_per_dim": 8, "linearised": {
+        "equilibrium": {"x": 0.0, "v": 0.0, "theta": 0.0, "dtheta": 0.0}, "delta": 0.2057, "fails_at": 0.20574,
+        "fails_because": "pessimistic robustness -0.0001523 < 0",
+        "tube_max_half_width": {"x": 0.7706, "v": 0.51, "theta": 0.248, "dtheta": 0.574}}}}
+    g["details"]["resolution"] = 23
+    doc.update(delta=0.2057, paper_delta=-0.7544, require=None, meets_requirement=None)
+    doc["certified_set"]["description"] = "X₀ (the initial set)"
+    doc["settings"].update(resolution=None, cells=None, dt_certification=None)
+    doc["falsification"].update(delta_upper=0.3632)
+    doc["falsification"]["counterexample"]["delta"] = 0.3632
+    return doc
+
+
+def paper_like() -> dict:
+    """Not certified the way `stlc check examples/segway_paper.stl` is: a false `assume lipschitz 1`."""
+    doc = load("not_certified")
+    doc["conjuncts"] = doc["conjuncts"][:2]
+    f, g = doc["conjuncts"]
+    f.update(certified=None, unbounded=False, method=None,
+             reason="not certified: paper: Δ_certified = -1.85 (must be >= 0); linearised: the tube leaves the "
+                    "domain X at t = 0")
+    f["assumptions"] = [
+        {"name": "invariance", "status": "violated", "detail": "no region keeps the disturbed tube"},
+        {"name": "lipschitz", "status": "violated", "detail": "`assume lipschitz 1` is false: ‖Df_cl(x)‖₂ = 38.64 "
+         "at (x=-1, v=-1, theta=0.4, dtheta=-1.5), so no Lipschitz constant below 38.64 exists on X (the paper's "
+         "value below takes the assumption at face value)"},
+        {"name": "Delta >= 0", "status": "violated", "detail": "nominal robustness over X₀: estimate -1.539"}]
+    g.update(certified=None, unbounded=False, reason="not certified: no invariance region could be verified")
+    g["assumptions"] = [{"name": "delta0 >= 0", "status": "violated",
+                         "detail": "the paper's δ⁰ is negative (-0.7544) on C_ω over the domain"}]
+    doc.update(verdict="not_certified", delta=None, require=None, meets_requirement=None,
+               reason="conjunct 0 `F[0, 2] mu1`: not certified; conjunct 1 `G[0, 2] mu2`: not certified")
+    doc["falsification"] = {"delta_upper": 0.0, "cap": 498.2, "evaluations": 83, "budget_s": 10.0,
+                            "counterexample": {"x0": {"x": -1.0, "v": -1.0, "theta": -0.4, "dtheta": -1.5},
+                                               "delta": 0.0, "robustness": -5.86, "method": "nominal"}}
+    return doc
+
+
+def test_method_column_names_the_theorem_or_tube():
+    text = terminal.format_summary(segway_like())
+    header = next(ln for ln in text.splitlines() if "binding assumption" in ln)
+    assert "method" in header.split()
+    row1 = next(ln for ln in text.splitlines() if ln.strip().startswith("1  G[0, 2] mu2"))
+    assert "linearised tube (Thm 2)" in row1 and "0.2057" in row1
+    row0 = next(ln for ln in text.splitlines() if ln.strip().startswith("0  F[0, 2] mu1"))
+    assert "contraction tube, time-resolved (Thm 2)" in row0 and "unbounded (every δ)" in row0
+    c = {"fragment": "delta0", "theorem": "Theorem 1 (delta0)", "method": "lyapunov", "certified": 0.1}
+    assert explain.method_label(c) == "CBF on C_ω ∩ a Lyapunov ellipsoid (Thm 1)"
+    c["evidence"] = {"kind": "faces"}     # a typed evidence wins over the method string
+    assert explain.method_label(c) == "CBF with the domain's faces as barriers (Thm 1)"
+    assert explain.method_label({"fragment": "delta1", "method": None, "certified": None}) == "none verified"
+    html = "".join(strict_parse(report_html.render_html(segway_like())).text)
+    assert "linearised tube (Thm 2) (theorem 2: linearised)" in html
+
+
+def test_tiny_paper_values_are_explained():
+    text = terminal.format_summary(segway_like())
+    row0 = next(ln for ln in text.splitlines() if ln.strip().startswith("0  F[0, 2] mu1"))
+    assert "2.764e-35 ≈ 0 (e^{L_f b} = e^{77})" in row0
+    assert explain.paper_text({"paper": 0.0135, "L_f": 1.0, "b": 2.0}, plain=True) == "0.0135"
+
+
+def test_certified_set_is_printed_with_its_relation_to_x0():
+    text = terminal.format_summary(segway_like())
+    line = next(ln for ln in text.splitlines() if "certified set:" in ln)
+    assert line.strip() == ("certified set: all of X₀ = {x ∈ [-0.025, 0.025], v ∈ [-0.025, 0.025], "
+                            "θ ∈ [-0.025, 0.025], dθ ∈ [-0.025, 0.025]}")
+    assert "certified set: none" in terminal.format_summary(paper_like())
+    doc = segway_like()
+    doc["conjuncts"][1]["assumptions"][0].update(status="violated", detail="X₀ leaves C_ω")
+    assert explain.certified_set_relation(doc).startswith("part of X₀ only")
+    plain = "".join(strict_parse(report_html.render_html(segway_like())).text)
+    assert "certified set: all of X₀ = {x ∈ [−0.025, 0.025]" in plain
+
+
+def test_falsifier_result_is_stated_as_a_fact():
+    text = terminal.format_summary(segway_like())
+    assert "falsification: a violating disturbance exists at ‖d‖ = 0.3632" in text
+    text = terminal.format_summary(paper_like())
+    assert ("falsification: the task fails with no disturbance, from x₀ = (x = -1, v = -1, θ = -0.4, dθ = -1.5)"
+            in text)
+    assert explain.falsification_statement({"cap": 498.2}, plain=True) == \
+        "no violating disturbance found with ‖d‖ ≤ 498.2"
+
+
+def test_not_certified_reasons_are_structured_binding_cause_first():
+    doc = paper_like()
+    text = terminal.format_summary(doc)
+    lines = text.splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.strip().startswith("why not certified"))
+    assert "--verbose for all" in lines[k]
+    assert lines[k + 1].strip() == ("conjunct 0 `F[0, 2] mu1`: your `assume lipschitz 1` is false: ‖Df_cl(x)‖₂ = "
+                                    "38.64 at (x=-1, v=-1, theta=0.4, dtheta=-1.5)")
+    assert lines[k + 2].strip().startswith("conjunct 1 `G[0, 2] mu2`: the paper's δ⁰ is negative")
+    assert "no region keeps the disturbed tube" not in text          # only in --verbose
+    assert "conjunct 0: blocked by a false `assume` line; try: remove or correct it" in text
+    row0 = next(ln for ln in lines if ln.strip().startswith("0  F[0, 2] mu1"))
+    assert "lipschitz (violated)" in row0                            # the same binding cause as the reasons
+    verbose = terminal.format_summary(doc, verbose=True)
+    assert "--verbose" not in verbose
+    for needle in ("no region keeps the disturbed tube", "the task fails without disturbance: nominal robustness",
+                   "method linearised: the tube leaves the domain X at t = 0", "so no Lipschitz constant below"):
+        assert needle in verbose, needle
+    assert "so no Lipschitz constant below" not in text
+    # the HTML carries the full list, binding cause first
+    root = as_xml(report_html.render_html(doc))
+    items = [li for ol in root.iter(f"{XHTML}ol") for li in ol if li.tag == f"{XHTML}li"]
+    first = "".join(items[0].itertext())
+    assert first.startswith("conjunct 0 F[0, 2] mu1: your `assume lipschitz 1` is false")
+    assert "no region keeps the disturbed tube" in first and "method linearised" in first
+
+
+def test_what_limits_delta_and_what_to_try():
+    text = terminal.format_summary(segway_like())
+    line = next(ln for ln in text.splitlines() if ln.strip().startswith("δᵀ from conjunct 1"))
+    assert "limited by the task's margin" in line and "widest state is x (half-width 0.771 of the domain's 1)" in line
+    assert "try: a smaller X₀" in line
+    doc = segway_like()
+    lin = doc["conjuncts"][1]["details"]["theorem2"]["details"]["linearised"]
+    lin["fails_because"] = "the tube leaves the domain X at t = 2"
+    lim = explain.limits(doc)[1]
+    assert lim["binds"] and lim["limit"].startswith("the domain X: at δ = 0.2057 the linearised tube leaves it at t = 2")
+    assert lim["try"].startswith("a larger domain for x")
+    # a tube method whose RK4 defect is a large part of δ: a smaller dt
+    single = {"verdict": "certified", "certified_set": {}, "conjuncts": [{
+        "formula": "F[0, 2] reach", "fragment": "delta1", "theorem": "Theorem 2 (delta1)", "method": "lognorm_tr",
+        "certified": 0.0318, "b": 2.0, "details": {"dt": 0.01, "defect_max": 0.014,
+                                                   "rates": {"X": {"mu2": {"bound": 0.0}}}}}]}
+    lim = explain.limits(single)[0]
+    assert "RK4 integration defect (≤ 0.014 per step, 44 % of δ)" in lim["limit"]
+    assert lim["try"] == "a smaller --dt (now 0.01)"
+    plain = "".join(strict_parse(report_html.render_html(segway_like())).text)
+    assert "what limits δ, and what to try" in plain.lower() and "limited by the task's margin" in plain
+
+
+def test_below_requirement_is_not_called_certified(tmp_path, capsys):
+    doc = segway_like()
+    doc.update(require=0.5, meets_requirement=False, reason="certified δ = 0.2057 is below the requirement 0.5")
+    text = terminal.format_summary(doc)
+    assert text.startswith("stlc: BELOW REQUIREMENT (certified 0.2057 < 0.5)") and "require δ ≥ 0.5: NOT met" in text
+    assert "CERTIFIED" not in text.splitlines()[0].replace("BELOW REQUIREMENT", "")
+    v = view.build_view(doc)["verdict"]
+    assert v["label"] == "BELOW REQUIREMENT (certified 0.2057 < 0.5)" and v["css"] == "warn"
+
+
+def test_reproducibility_shows_effective_settings():
+    rows = {r["name"]: r["value"] for r in view.build_view(segway_like())["repro"]["settings"]}
+    assert rows["resolution"] == "23 (automatic)"
+    assert rows["cells"] == "4096, 8 per dimension (automatic)"
+    assert rows["dt_certification"] == "0.01 (automatic)"
+    doc = load("minimal")
+    doc["settings"] = {"resolution": None}
+    assert {r["name"]: r["value"] for r in view.build_view(doc)["repro"]["settings"]}["resolution"] == \
+        "automatic (not recorded)"
+
+
+def test_monte_carlo_per_conjunct_and_out_of_domain_count():
+    from test_figures import new_style
+
+    doc = new_style()
+    doc["validation"].update(trials=1000, satisfied=996)
+    text = terminal.format_summary(doc)
+    assert "2 left the domain X (not counted satisfied)" in text and "0 in-domain violations" in text
+    assert "F[0, 2] mu1: 998/1000 satisfied, min ρ = 0.02" in text
+    html = report_html.render_html(doc)
+    plain = "".join(strict_parse(html).text)
+    assert "2 trials left the domain X" in plain
+    assert "violations inside the domain (these contradict a certificate)" in plain
+    figs = _figures(html)
+    assert len([g for g in figs["fig-histogram"].iter(f"{SVG}g") if (g.get("id") or "").endswith("axes_2")]) == 1
+    # an old certificate: no per-conjunct lines, a note in the HTML
+    old = "".join(strict_parse(rendered("certified")).text)
+    assert "records no per-conjunct results" in old
+
+
+def test_verbose_flag_on_the_commands(tmp_path, capsys):
+    src = tmp_path / "cert.json"
+    src.write_text(json.dumps(paper_like()), encoding="utf-8")
+    assert cli.main(["report", str(src)]) == 0
+    short = capsys.readouterr().out
+    assert cli.main(["report", str(src), "--verbose"]) == 0
+    full = capsys.readouterr().out
+    assert "no region keeps the disturbed tube" in full and "no region keeps the disturbed tube" not in short
+    from stlc.commands import certify, check
+
+    for mod in (check, certify):
+        import argparse
+
+        p = argparse.ArgumentParser()
+        mod.add_arguments(p)
+        assert p.parse_args(["x.stl", "--verbose"]).verbose is True
 
 
 def test_a_certificate_object_renders_like_its_json():
@@ -548,6 +758,20 @@ def test_pdf_has_pages_and_shows_the_verdict(tmp_path):
     assert pages >= 1
     text = subprocess.run(["pdftotext", "-layout", str(out), "-"], capture_output=True, text=True, check=True).stdout
     assert "NOT CERTIFIED" in text and "1 Verdict" in text and "5 Reproducibility" in text
+    # the kernel source is left out of the PDF, its hash is kept
+    doc = load("not_certified")
+    assert "def f_cl(X):" in doc["kernel"]["source"] and "def f_cl(X):" not in text
+    assert doc["kernel"]["sha256"] in text.replace("\n", "") and "left out of the PDF" in text
+    # no near-blank page: on every page but the last, ink reaches at least half-way down
+    import numpy as np
+    from PIL import Image
+
+    subprocess.run(["pdftoppm", "-r", "30", "-gray", "-png", str(out), str(tmp_path / "p")], check=True)
+    fills = []
+    for png in sorted(tmp_path.glob("p-*.png")):
+        ink = np.where(np.asarray(Image.open(png).convert("L")).min(axis=1) < 200)[0]
+        fills.append((ink.max() + 1) / Image.open(png).height if ink.size else 0.0)
+    assert len(fills) == pages and all(f >= 0.5 for f in fills[:-1]), fills
 
 
 # ---------------------------------------------------------------------------------------------

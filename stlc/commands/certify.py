@@ -21,6 +21,8 @@ def add_arguments(p) -> None:
                    help="run the δ⁰ grid and the Δ_d simulations in N worker processes (results are identical)")
     p.add_argument("--scheduler", metavar="ADDR",
                    help="run them on a Dask cluster: tcp://host:port, or `local` (needs stlc[dask])")
+    p.add_argument("--verbose", action="store_true",
+                   help="list every reason a conjunct is not certified and every conjunct's limit")
 
 
 def run(args) -> int:
@@ -39,5 +41,5 @@ def run(args) -> int:
     if args.json:
         write_json(args.json, cert.to_json(), inputs=[args.spec])
     if args.json != "-":
-        print(format_summary(cert.to_json()))
+        print(format_summary(cert.to_json(), verbose=args.verbose))
     return EXIT_OK if cert.passed else EXIT_FAIL

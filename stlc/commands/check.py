@@ -46,6 +46,8 @@ def add_arguments(p) -> None:
                    help="run the same stages on a Dask cluster: tcp://host:port, or `local` "
                         "(needs stlc[dask])")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--verbose", action="store_true",
+                   help="list every reason a conjunct is not certified and every conjunct's limit")
 
 
 def check_outputs(args) -> None:
@@ -123,5 +125,5 @@ def run(args) -> int:
     write_outputs(cert, args)
     if not args.quiet and args.json != "-":
         from ..report import format_summary
-        sys.stdout.write(format_summary(cert.to_json()) + "\n")
+        sys.stdout.write(format_summary(cert.to_json(), verbose=args.verbose) + "\n")
     return EXIT_OK if cert.passed else EXIT_FAIL

@@ -19,6 +19,8 @@ def add_arguments(p) -> None:
     p.add_argument("--suite", metavar="NAME", help="the <spec-stem> of the JUnit test names "
                                                    "(default: the spec file's stem)")
     p.add_argument("--quiet", action="store_true", help="do not print the summary")
+    p.add_argument("--verbose", action="store_true",
+                   help="list every reason a conjunct is not certified and every conjunct's limit")
 
 
 def run(args) -> int:
@@ -61,5 +63,5 @@ def run(args) -> int:
     if not args.quiet:
         from ..report.terminal import print_summary
 
-        print_summary(doc, source_name=name)
+        print_summary(doc, source_name=name, verbose=args.verbose)
     return 0

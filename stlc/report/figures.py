@@ -339,11 +339,7 @@ def counterexample_plot(data: Mapping, ax=None):
     Returns the three axes (two without predicates)."""
     with_h = bool(data["predicates"])
     k = 3 if with_h else 2
-    if ax is None:
-        fig, axes = _new_axes(None, 1, k, figsize=(10.0, 3.6))
-    else:
-        axes = list(ax)
-        fig = axes[0].figure
+    axes = _new_axes(None, 1, k, figsize=(10.0, 3.6))[1] if ax is None else list(ax)
     t = _nan(data["times"])
     a0 = axes[0]
     for j, s in enumerate(data["states"]):

@@ -21,8 +21,8 @@ from typing import Any, Mapping, Sequence
 
 from ..errors import UsageError
 from ..results import SCHEMA, STATUSES, VERDICTS
-from . import figdata
-from .notation import _GREEK, _SUB, _SUP, DASH, display_name, is_number, math_name, num, state_label
+from . import explain, figdata
+from .notation import _SUB, _SUP, DASH, is_number, math_name, num
 
 # ---------------------------------------------------------------------------------------------
 # loading and checking a certificate document
@@ -366,7 +366,8 @@ def binding_assumption(c: Mapping) -> str:
     one, else the first merely assumed one, else ``details.binding`` if recorded."""
     assumptions = [a for a in _list(c.get("assumptions")) if isinstance(a, Mapping)]
     for status in ("violated", "assumed"):
-        for a in assumptions:
+        # the same order as the reasons (explain): the user's false statement, then Δ < 0, ...
+        for a in sorted(assumptions, key=explain.cause_rank):
             if a.get("status") == status:
                 return f"{a.get('name')} ({status})"
     binding = _str(_map(c.get("details")).get("binding"))
@@ -428,11 +429,11 @@ def _conjunct_view(i: int, c: Mapping) -> dict:
         "fragment_label": frag_label,
         "fragment_text": frag_text,
         "theorem": _str(c.get("theorem")) or DASH,
-        "paper": num(c.get("paper"), missing="not available"),
+        "paper": explain.paper_text(c),
         "certified": conjunct_value(c),
         "value_css": value_css,
         "reason": _str(c.get("reason")) or "",
-        "method": method or DASH,
+        "method": explain.method_label(c) + (f" ({method})" if method else ""),
         "bounds": bounds,
         "params": params,
         "argmin": ", ".join(f"{k} = {num(v, 5)}" for k, v in argmin.items()) if argmin else "",
@@ -442,9 +443,24 @@ def _conjunct_view(i: int, c: Mapping) -> dict:
     }
 
 
+def validation_css(val: Mapping) -> str:
+    """``bad`` for a violation inside the domain (the only thing that contradicts a certificate),
+    ``warn`` when trials left the domain (not counted satisfied), else ``ok``."""
+    left = left_domain_count(val) or 0
+    if not is_number(val.get("trials")) or not val.get("trials"):
+        return ""  # skipped: neither good nor bad
+    if is_number(val.get("in_domain_violations")):
+        return "bad" if val["in_domain_violations"] > 0 else "warn" if left else "ok"
+    return "ok" if val.get("trials") == val.get("satisfied") else "warn" if left else "bad"
+
+
 def _verdict_view(doc: Mapping) -> dict:
     verdict = str(doc["verdict"])
-    label, css = _VERDICT[verdict]
+    _, css = _VERDICT[verdict]
+    label = explain.verdict_label(doc)
+    below = verdict == "certified" and doc.get("meets_requirement") is False
+    if below:
+        css = "warn"
     delta = doc.get("delta")
     if doc.get("unbounded"):
         delta_text = "unbounded: the task holds for every δ"
@@ -465,14 +481,17 @@ def _verdict_view(doc: Mapping) -> dict:
         {"name": "certified δᵀ (Theorem 3)", "value": delta_text, "css": css},
         {"name": "paper's formulas, assumptions at face value", "value": num(doc.get("paper_delta"),
                                                                              missing="not available"), "css": ""},
-        {"name": "falsified upper bound δ_upper", "value":
-            (num(fals.get("delta_upper")) if is_number(fals.get("delta_upper"))
-             else "none found" + (f" up to the cap {num(fals.get('cap'))}" if is_number(fals.get("cap")) else "")
-             ) if fals else "not available: falsification was not run", "css": ""},
+        {"name": "falsification", "value": explain.falsification_statement(fals) if fals
+            else "not available: falsification was not run", "css": ""},
     ]
     if val:
         rows.append({"name": "Monte Carlo at δ = " + num(val.get("delta")), "value": validation_line(val),
-                     "css": "ok" if val.get("trials") == val.get("satisfied") else "bad"})
+                     "css": validation_css(val)})
+        left = left_domain_count(val)
+        if left is not None:
+            rows.append({"name": "Monte Carlo trials that left the domain X",
+                         "value": f"{num(int(left))} (not counted satisfied: the model is not trusted outside X)"
+                         if left else "0", "css": "warn" if left else ""})
     req = doc.get("require")
     if is_number(req):
         met = doc.get("meets_requirement")
@@ -485,18 +504,35 @@ def _verdict_view(doc: Mapping) -> dict:
         interval, interval_why = _build(figdata.interval_data, doc)
     else:
         interval, interval_why = None, "not available: no positive δ was certified, computed or falsified"
+    reasons = [{**r, "who": f"conjunct {r['index']}" if r["index"] is not None else "the certificate"}
+               for r in (explain.reasons(doc) if verdict == "not_certified" else [])]
+    limits = []
+    for lim in explain.limits(doc):
+        who = f"δᵀ from conjunct {lim['index']}" if lim["binds"] else f"conjunct {lim['index']}"
+        verb = {"limit": "limited by ", "blocked": "blocked by ", "none": ""}[lim["kind"]]
+        limits.append({"who": who, "formula": lim["formula"], "text": verb + lim["limit"], "try": lim["try"],
+                       "binds": lim["binds"]})
     return {
         "code": verdict, "label": label, "css": css, "headline": headline,
-        "reason": _str(doc.get("reason")) or "",
+        "reason": (_str(doc.get("reason")) or "") if not reasons else "",
+        "reasons": reasons, "limits": limits,
         "delta": delta_text, "rows": rows,
         "certified_on": _str(cset.get("description")) or "",
+        "certified_set": explain.certified_set_line(doc),
         "interval": interval,
         "interval_why": interval_why,
     }
 
 
+def left_domain_count(val: Mapping) -> Any:
+    """Trials that left the domain X (``left_domain_count``; older certificates: ``left_domain``)."""
+    n = val.get("left_domain_count", val.get("left_domain"))
+    return n if is_number(n) else None
+
+
 def validation_line(val: Mapping, *, plain: bool = False) -> str:
-    """``1000/1000 trials satisfied at δ = …; min ρ = …; P(violation) ≤ … (95 %)``."""
+    """``1000/1000 trials satisfied at δ = …; min ρ = …; P(violation) ≤ … (95 %)``, and the
+    trials that left the domain (never counted satisfied: the model is not trusted there)."""
     if val.get("skipped") and not val.get("trials"):
         return f"skipped: {_str(val['skipped'])}"
     trials, sat = val.get("trials"), val.get("satisfied")
@@ -507,34 +543,53 @@ def validation_line(val: Mapping, *, plain: bool = False) -> str:
         parts.append(f"min ρ = {num(val['min_robustness'], plain=plain)}")
     if is_number(val.get("violation_upper95")):
         parts.append(f"P(violation) ≤ {percent(val['violation_upper95'])} (95 %)")
-    if is_number(val.get("left_domain")) and val["left_domain"]:
-        parts.append(f"{num(val['left_domain'])} left the domain")
+    left = left_domain_count(val)
+    if left:
+        parts.append(f"{num(int(left))} left the domain X (not counted satisfied)")
+    if is_number(val.get("in_domain_violations")):
+        parts.append(f"{num(int(val['in_domain_violations']))} in-domain violations")
     return "; ".join(parts)
 
 
+def validation_conjuncts(val: Mapping, *, plain: bool = False) -> list[str]:
+    """One line per conjunct when the validation records them: ``F[0, 2] mu1: 1000/1000
+    satisfied, min ρ = 0.204``."""
+    out = []
+    trials = val.get("trials")
+    for c in _list(val.get("conjuncts")):
+        if not isinstance(c, Mapping):
+            continue
+        sat = c.get("satisfied")
+        text = f"{c.get('formula')}: "
+        text += f"{num(sat)}/{num(trials)} satisfied" if is_number(sat) else "satisfied: " + fmt_any(sat)
+        if is_number(c.get("min_robustness")):
+            text += f", min ρ = {num(c['min_robustness'], plain=plain)}"
+        out.append(text)
+    return out
+
+
 def falsification_line(fals: Mapping, *, plain: bool = False) -> str:
+    """The falsifier's result as a fact (:func:`~stlc.report.explain.falsification_statement`)
+    and how it was found."""
     ce = fals.get("counterexample")
-    how = ", ".join(x for x in (_str(fals.get("method")),
-                                f"{num(fals.get('evaluations'))} evaluations" if is_number(fals.get("evaluations")) else None,
-                                f"budget {seconds(fals.get('budget_s'))}" if is_number(fals.get("budget_s")) else None)
-                    if x)
-    how = f" ({how})" if how else ""
-    if isinstance(ce, Mapping):
-        d = ce.get("delta", fals.get("delta_upper"))
-        return (f"smallest violating ‖d‖ found = {num(d, plain=plain)}, robustness "
-                f"{num(ce.get('robustness'), plain=plain)}{how}")
-    cap = fals.get("cap")
-    return ("no violating disturbance found" + (f" with ‖d‖ ≤ {num(cap, plain=plain)}" if is_number(cap) else "")
-            + how)
+    method = _str(fals.get("method")) or (_str(ce.get("method")) if isinstance(ce, Mapping) else None)
+    how = [f"found by {method}" if method else None,
+           f"{num(fals.get('evaluations'))} evaluations" if is_number(fals.get("evaluations")) else None,
+           f"budget {seconds(fals.get('budget_s'))}" if is_number(fals.get("budget_s")) else None]
+    if isinstance(ce, Mapping) and is_number(ce.get("robustness")):
+        how.insert(0, f"robustness {num(ce['robustness'], plain=plain)}")
+    how_text = "; ".join(x for x in how if x)
+    return explain.falsification_statement(fals, plain=plain) + (f" ({how_text})" if how_text else "")
 
 
 def _validation_view(doc: Mapping) -> dict:
     val = doc.get("validation")
     if not isinstance(val, Mapping):
         return {"available": False, "why": "not available: Monte Carlo validation was not run "
-                                           "(--trials 0) or this certificate predates it", "rows": [], "line": ""}
+                                           "(--trials 0) or this certificate predates it", "rows": [], "line": "",
+                "conjuncts": [], "left_domain": None}
     trials, sat = val.get("trials"), val.get("satisfied")
-    ok = is_number(trials) and trials == sat
+    left = left_domain_count(val)
     rows = [
         {"name": "trials", "value": num(trials)},
         {"name": "satisfied", "value": f"{num(sat)} / {num(trials)}"
@@ -542,12 +597,22 @@ def _validation_view(doc: Mapping) -> dict:
         {"name": "disturbance bound δ", "value": num(val.get("delta"))},
         {"name": "minimum robustness", "value": num(val.get("min_robustness"))},
         {"name": "violation probability, 95 % upper bound (Clopper–Pearson)", "value": percent(val.get("violation_upper95"))},
-        {"name": "trajectories that left the domain X", "value": num(val.get("left_domain"))},
+        {"name": "trajectories that left the domain X (not counted satisfied)",
+         "value": num(int(left)) if left is not None else DASH},
     ]
+    if is_number(val.get("in_domain_violations")):
+        rows.append({"name": "violations inside the domain (these contradict a certificate)",
+                     "value": num(int(val["in_domain_violations"]))})
     dist = _map(val.get("disturbances"))
     if dist:
         rows.append({"name": "disturbance families", "value": ", ".join(f"{k}: {num(v)}" for k, v in dist.items())})
-    return {"available": True, "why": "", "rows": rows, "css": "ok" if ok else "bad", "line": validation_line(val)}
+    per = [{"formula": str(c.get("formula")), "math": math_tokens(str(c.get("formula"))),
+            "satisfied": f"{num(c.get('satisfied'))} / {num(trials)}" if is_number(c.get("satisfied")) else DASH,
+            "min_robustness": num(c.get("min_robustness"))}
+           for c in _list(val.get("conjuncts")) if isinstance(c, Mapping)]
+    return {"available": True, "why": "", "rows": rows, "css": validation_css(val), "line": validation_line(val),
+            "conjuncts": per, "left_domain": num(int(left)) if left else None,
+            "conjuncts_why": "" if per else "this certificate records no per-conjunct results (only the whole task ψ)"}
 
 
 def _falsification_view(doc: Mapping) -> dict:
@@ -555,14 +620,18 @@ def _falsification_view(doc: Mapping) -> dict:
     if not isinstance(fals, Mapping):
         return {"available": False, "why": "not available: falsification was not run (--no-falsify)",
                 "rows": [], "line": "", "counterexample": None}
+    ce = fals.get("counterexample")
     rows = [
-        {"name": "falsified upper bound δ_upper", "value": num(fals.get("delta_upper"), missing="none found")},
-        {"name": "search cap on ‖d‖", "value": num(fals.get("cap"))},
-        {"name": "method", "value": _str(fals.get("method")) or DASH},
+        {"name": "result", "value": explain.falsification_statement(fals)},
+        {"name": "smallest violating ‖d‖ found (δ_upper)", "value": num(fals.get("delta_upper"), missing="none found")},
+        {"name": "search cap on ‖d‖ (not a bound: where the search stops)", "value": num(fals.get("cap"))},
+        {"name": "method", "value": _str(fals.get("method")) or (_str(ce.get("method")) if isinstance(ce, Mapping)
+                                                                 else None) or DASH},
         {"name": "evaluations", "value": num(fals.get("evaluations"))},
         {"name": "time budget", "value": seconds(fals.get("budget_s"))},
     ]
-    ce = fals.get("counterexample")
+    if _str(fals.get("stopped")):
+        rows.append({"name": "stopped", "value": _str(fals.get("stopped"))})
     cview = None
     if isinstance(ce, Mapping):
         cview = {"delta": num(ce.get("delta")), "robustness": num(ce.get("robustness")),
@@ -574,6 +643,7 @@ def _falsification_view(doc: Mapping) -> dict:
 def _model_view(doc: Mapping) -> dict:
     model = _map(doc.get("model"))
     states = [{"name": str(s.get("name")), "math": math_tokens(str(s.get("name"))),
+               "unit": s["unit"].strip() if isinstance(s.get("unit"), str) else "",
                "min": num(s.get("min")), "max": num(s.get("max"))}
               for s in _list(model.get("states")) if isinstance(s, Mapping)]
     inputs = []
@@ -581,7 +651,8 @@ def _model_view(doc: Mapping) -> dict:
         if isinstance(u, Mapping):
             lo, hi = u.get("min"), u.get("max")
             rng = ("saturated to " + interval([lo, hi])) if (lo is not None or hi is not None) else "not saturated"
-            inputs.append({"name": str(u.get("name")), "range": rng})
+            unit = u["unit"].strip() if isinstance(u.get("unit"), str) and u["unit"].strip() else ""
+            inputs.append({"name": str(u.get("name")) + (f" ({unit})" if unit else ""), "range": rng})
     equations = [{"lhs": _derivative(str(k)), "rhs": math_tokens(str(v)), "text": f"d{k}/dt = {v}"}
                  for k, v in _map(model.get("equations")).items()]
     ctl = _map(model.get("controller"))
@@ -595,23 +666,55 @@ def _model_view(doc: Mapping) -> dict:
             "why_equations": "" if equations else "not available: the certificate records no equations"}
 
 
-def _box_rows(box: Any) -> list[dict]:
-    return [{"name": str(k), "math": math_tokens(str(k)), "value": interval(v)} for k, v in _map(box).items()]
+def _units(doc: Mapping) -> dict[str, str]:
+    return {str(s.get("name")): s["unit"].strip() for s in _list(_map(doc.get("model")).get("states"))
+            if isinstance(s, Mapping) and isinstance(s.get("unit"), str) and s["unit"].strip()}
+
+
+def _box_rows(box: Any, units: Mapping[str, str]) -> list[dict]:
+    return [{"name": str(k), "math": math_tokens(str(k)), "unit": units.get(str(k), ""), "value": interval(v)}
+            for k, v in _map(box).items()]
 
 
 def _sets_view(doc: Mapping) -> dict:
     cs = _map(doc.get("certified_set"))
-    domain = _box_rows(cs.get("domain"))
+    domain = _box_rows(cs.get("domain"), _units(doc))
     if not domain:  # fall back on the model's state box, which is the default domain
-        domain = [{"name": r["name"], "math": r["math"], "value": f"[{r['min']}, {r['max']}]"}
+        domain = [{"name": r["name"], "math": r["math"], "unit": r["unit"], "value": f"[{r['min']}, {r['max']}]"}
                   for r in _model_view(doc)["states"]]
-    initial = _box_rows(cs.get("initial_box"))
+    initial = _box_rows(cs.get("initial_box"), _units(doc))
     region = [{"name": str(k), "value": fmt_any(v)} for k, v in _map(cs.get("region")).items()]
     return {"description": _str(cs.get("description")) or "not available: the certificate does not describe the set",
             "domain": domain, "initial": initial,
             "initial_note": "" if initial else "the whole domain X (no initial box recorded)",
             "constraints": [str(c) for c in _list(cs.get("initial_constraints"))],
             "region": region}
+
+
+# settings left to "automatic" (null) and the detail keys that record what was used
+_EFFECTIVE = {"resolution": ("resolution",), "cells": ("cells", "cells_per_dim"), "dt_certification": ("dt",)}
+
+
+def _effective(doc: Mapping, key: str) -> str:
+    """What an automatic setting resolved to, read from the conjuncts' details (δ⁰: resolution;
+    δ¹ and Theorem 2 inside G: dt, cells): ``23 (automatic)``, or per conjunct when they differ."""
+    found: list[tuple[int, str]] = []
+    for i, c in enumerate(_list(doc.get("conjuncts"))):
+        det = _map(_map(c).get("details"))
+        for d in (det, _map(_map(det.get("theorem2")).get("details"))):
+            main = d.get(_EFFECTIVE[key][0])
+            if is_number(main):
+                text = num(main)
+                if key == "cells" and is_number(d.get("cells_per_dim")):
+                    text += f", {num(d['cells_per_dim'])} per dimension"
+                found.append((i, text))
+                break
+    if not found:
+        return "automatic (not recorded)"
+    values = list(dict.fromkeys(t for _, t in found))
+    if len(values) == 1:
+        return f"{values[0]} (automatic)"
+    return "automatic: " + ", ".join(f"{t} (conjunct {i})" for i, t in found)
 
 
 def _repro_view(doc: Mapping) -> dict:
@@ -626,7 +729,8 @@ def _repro_view(doc: Mapping) -> dict:
     return {
         "command": _str(doc.get("command")) or "",
         "seed": num(seed) if seed is not None else "not recorded",
-        "settings": [{"name": str(k), "value": fmt_any(v)} for k, v in settings.items()],
+        "settings": [{"name": str(k), "value": _effective(doc, str(k)) if v is None and str(k) in _EFFECTIVE
+                      else fmt_any(v)} for k, v in settings.items()],
         "versions": [{"name": str(k), "value": fmt_any(v)} for k, v in _map(doc.get("versions")).items()],
         "timings": trows, "total": seconds(total) if trows else DASH,
         "kernel_sha": _str(kernel.get("sha256")) or "",
