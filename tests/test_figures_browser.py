@@ -34,6 +34,12 @@ window.addEventListener('load', function () {
     out.svgs.push({id: f.id, vb: [vb.x, vb.y, vb.width, vb.height], bbox: [b.x, b.y, b.width, b.height],
                    left: r.left, right: r.right, top: r.top, bottom: r.bottom});
   });
+  // content wider than its own grid cell or table cell runs into its neighbour
+  out.overflows = [];
+  document.querySelectorAll('.two > *, .three > *, td, th, pre, figcaption').forEach(function (el) {
+    if (el.scrollWidth > el.clientWidth + 1 && getComputedStyle(el).overflowX === 'visible')
+      out.overflows.push(el.tagName + '.' + el.className + ': ' + el.textContent.slice(0, 60));
+  });
   console.log('STLC-CHECK ' + JSON.stringify(out));
 });
 </script>
@@ -63,6 +69,7 @@ def browse(html: str, tmp_path: Path, tag: str, width: int, height: int) -> tupl
 def assert_fits(m: dict, width: int) -> None:
     assert m["innerWidth"] == width
     assert m["scrollWidth"] <= width, f"the page overflows horizontally at {width} px: {m['scrollWidth']}"
+    assert not m["overflows"], f"content overflows its box at {width} px: {m['overflows'][:5]}"
     assert m["svgs"], "no figure was measured"
     for s in m["svgs"]:
         x, y, w, h = s["vb"]
@@ -85,11 +92,13 @@ def assert_not_blank(png: Path, box: dict | None = None) -> None:
     assert ink > 0.01, f"{png.name} is blank (ink {ink:.4f})"
 
 
-def test_whole_report_at_800_px_no_console_errors_nothing_clipped(tmp_path):
+@pytest.mark.parametrize("width", [800, pytest.param(1400, marks=pytest.mark.slow)])
+def test_whole_report_no_console_errors_nothing_clipped(tmp_path, width):
     doc = new_style()
-    png, m, console = browse(report_html.render_html(doc), tmp_path, "report-800", 800, 3000)
+    doc["settings"]["spec_file"] = "/home/someone/projects/controllers/specs/segway_with_a_long_file_name.stl"
+    png, m, console = browse(report_html.render_html(doc), tmp_path, f"report-{width}", width, 3000)
     assert not console, console
-    assert_fits(m, 800)
+    assert_fits(m, width)
     ids = {s["id"] for s in m["svgs"]}
     assert {"fig-interval", "fig-histogram", "fig-trajectories", "fig-counterexample"} <= ids
     assert_not_blank(png)
@@ -113,10 +122,16 @@ def test_the_measurement_catches_a_clipped_label_and_an_overflow(tmp_path):
     html = ("<!DOCTYPE html><html><body><figure id=\"probe\"><svg xmlns=\"http://www.w3.org/2000/svg\" "
             "width=\"200\" height=\"100\" viewBox=\"0 0 200 100\"><rect width=\"200\" height=\"100\" "
             "fill=\"white\"/><path d=\"M 150 50 L 230 50\" stroke=\"black\"/></svg></figure>"
+            "<div class=\"two\" style=\"display: grid; grid-template-columns: 80px 80px\">"
+            "<div>/a/very/long/unbroken/path/to/a/spec.stl</div><div>next</div></div>"
             "<div style=\"width: 1000px\">wide</div></body></html>")
     _, m, _ = browse(html, tmp_path, "probe", 800, 400)
     assert m["scrollWidth"] > 800
     m["scrollWidth"] = 800
+    assert any("/a/very/long" in o for o in m["overflows"]), m["overflows"]
+    with pytest.raises(AssertionError, match="overflows its box"):
+        assert_fits(m, 800)
+    m["overflows"] = []
     with pytest.raises(AssertionError, match="exceeds its box"):
         assert_fits(m, 800)
 

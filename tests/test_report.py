@@ -575,7 +575,7 @@ def test_not_certified_reasons_are_structured_binding_cause_first():
                                     "38.64 at (x=-1, v=-1, theta=0.4, dtheta=-1.5)")
     assert lines[k + 2].strip().startswith("conjunct 1 `G[0, 2] mu2`: the paper's δ⁰ is negative")
     assert "no region keeps the disturbed tube" not in text          # only in --verbose
-    assert "conjunct 0: blocked by a false `assume` line; try: remove or correct it" in text
+    assert "conjunct 0: blocked by a false `assume lipschitz 1` line; try: remove or correct it" in text
     row0 = next(ln for ln in lines if ln.strip().startswith("0  F[0, 2] mu1"))
     assert "lipschitz (violated)" in row0                            # the same binding cause as the reasons
     verbose = terminal.format_summary(doc, verbose=True)
@@ -623,6 +623,8 @@ def test_below_requirement_is_not_called_certified(tmp_path, capsys):
     assert "CERTIFIED" not in text.splitlines()[0].replace("BELOW REQUIREMENT", "")
     v = view.build_view(doc)["verdict"]
     assert v["label"] == "BELOW REQUIREMENT (certified 0.2057 < 0.5)" and v["css"] == "warn"
+    msgs = [f.get("message") for f in ET.fromstring(junit.render_junit(doc).encode()).iter("failure")]
+    assert msgs and msgs[0].startswith("BELOW REQUIREMENT (certified 0.2057 < 0.5)")
 
 
 def test_reproducibility_shows_effective_settings():
@@ -650,9 +652,12 @@ def test_monte_carlo_per_conjunct_and_out_of_domain_count():
     assert "violations inside the domain (these contradict a certificate)" in plain
     figs = _figures(html)
     assert len([g for g in figs["fig-histogram"].iter(f"{SVG}g") if (g.get("id") or "").endswith("axes_2")]) == 1
-    # an old certificate: no per-conjunct lines, a note in the HTML
+    # an old certificate: no per-conjunct lines, a note in the HTML; `left_domain` is the fraction of trials
     old = "".join(strict_parse(rendered("certified")).text)
     assert "records no per-conjunct results" in old
+    assert view.left_domain_count({"left_domain": 0.012, "trials": 1000}) == 12
+    assert view.left_domain_count({"left_domain": 0.0, "trials": 1000}) == 0
+    assert view.left_domain_count({"left_domain_count": 3, "left_domain": 0.003, "trials": 1000}) == 3
 
 
 def test_verbose_flag_on_the_commands(tmp_path, capsys):

@@ -369,8 +369,9 @@ def _not_certified_hint(c: Mapping, doc: Mapping, units: Mapping[str, str], *, p
     assumptions = [a for a in c.get("assumptions") or [] if isinstance(a, Mapping) and a.get("status") == "violated"]
     names = {str(a.get("name")) for a in assumptions}
     det = _tube_details(c)
-    if any(str(a.get("detail", "")).startswith("`assume") for a in assumptions):
-        return {"kind": "blocked", "limit": "a false `assume` line",
+    false = [m.group(1) for a in assumptions for m in [re.match(r"^`([^`]+)`", str(a.get("detail", "")))] if m]
+    if false:
+        return {"kind": "blocked", "limit": f"a false `{false[0]}` line",
                 "try": "remove or correct it (stlc computes sound rates without it)"}
     if "Delta >= 0" in names:
         am = _map(det.get("Delta_argmin"))

@@ -234,7 +234,9 @@ def histogram_data(doc: Mapping) -> dict:
             raise ValueError("the validation records no histogram")
         panels.append(_hist_panel("ρ(ψ, x, 0)", hist, val.get("min_robustness")))
     trials, sat = val.get("trials"), val.get("satisfied")
-    left = val.get("left_domain_count", val.get("left_domain"))
+    left = val.get("left_domain_count")
+    if not _isnum(left) and _isnum(val.get("left_domain")) and _isnum(val.get("trials")):
+        left = round(val["left_domain"] * val["trials"])   # older certificates: the fraction of trials
     title = (f"{int(sat)} of {int(trials)} trials satisfied" if _isnum(trials) and _isnum(sat) else "")
     if _isnum(left) and left:
         title += f"; {int(left)} left the domain X (not counted satisfied)"
@@ -617,7 +619,8 @@ def counterexample_data(doc: Mapping) -> dict:
     if isinstance(b, Mapping) and str(b.get("predicate")) in preds and _isnum(b.get("time")):
         p, t = str(b["predicate"]), float(b["time"])
         k = min(range(len(times)), key=lambda i: abs(times[i] - t))
-        binding = {"predicate": p, "time": t, "value": preds[p][k], "conjunct": b.get("conjunct"),
+        value = float(b["value"]) if _isnum(b.get("value")) else preds[p][k]
+        binding = {"predicate": p, "time": t, "value": value, "conjunct": b.get("conjunct"),
                    "how": "recorded by the falsifier", "lowest": None}
     elif preds:
         binding = _binding_from_predicates(doc, times, preds)

@@ -199,7 +199,8 @@ def landscape_plot(data: Mapping, ax=None):
     ncols = min(3, n)
     nrows = -(-n // ncols)
     if ax is None:
-        fig, axes = _new_axes(None, nrows, ncols, figsize=(10.0, 3.3 * nrows + 0.4))
+        # about 5 in per slice: one slice of a planar system should not be stretched to the full width
+        fig, axes = _new_axes(None, nrows, ncols, figsize=(min(10.0, 5.0 * ncols + 0.6), 3.3 * nrows + 0.4))
         axes = axes if isinstance(axes, list) else [axes]
     else:
         axes = list(ax)
@@ -228,7 +229,8 @@ def landscape_plot(data: Mapping, ax=None):
             handles["objective = 0"] = Line2D([], [], color=C_NOMINAL, linewidth=0.9, linestyle="--")
         if s.get("argmin"):
             handles["argmin"], = a.plot([s["argmin"][0]], [s["argmin"][1]], marker="*", markersize=12,
-                                        color="#ffb000", markeredgecolor="black", linestyle="none")
+                                        color="#ffb000", markeredgecolor="black", linestyle="none",
+                                        clip_on=False, zorder=5)  # argmins often lie on the domain's corner
         a.set_xlabel(_label(s["xlabel"]))
         a.set_ylabel(_label(s["ylabel"]))
         a.grid(False)
@@ -260,7 +262,8 @@ def robustness_map_plot(data: Mapping, ax=None):
         handles.append(Line2D([], [], color="black", linewidth=1.2, label="ρ = 0"))
     m = data["min"]
     handles.append(ax.plot([m["x"]], [m["y"]], marker="v", color="#ffb000", markeredgecolor="black",
-                           markersize=8, linestyle="none", label=f"minimum ρ = Δ = {m['value']:.4g}")[0])
+                           markersize=8, linestyle="none", clip_on=False, zorder=5,
+                           label=f"minimum ρ = Δ = {m['value']:.4g}")[0])
     ax.set_xlabel(_label(data["xlabel"]))
     ax.set_ylabel(_label(data["ylabel"]))
     ax.grid(False)

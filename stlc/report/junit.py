@@ -26,6 +26,7 @@ from pathlib import PurePosixPath, PureWindowsPath
 from typing import Any, Iterable, Mapping
 
 from ..io import write_atomic
+from . import explain
 from . import view as _v
 
 
@@ -74,12 +75,14 @@ def _conjunct_case(cls: str, i: int, c: Mapping, doc: Mapping) -> dict:
     frag = c.get("fragment")
     certified, unbounded = c.get("certified"), bool(c.get("unbounded"))
     case["out"] = [f"fragment: {frag}", f"theorem: {c.get('theorem') or '-'}",
-                   f"paper: {_v.num(c.get('paper'), plain=True)}",
-                   f"certified: {_v.conjunct_value(c, plain=True)}", f"method: {c.get('method') or '-'}"]
+                   f"paper: {explain.paper_text(c, plain=True)}",
+                   f"certified: {_v.conjunct_value(c, plain=True)}",
+                   f"method: {explain.method_label(c)}" + (f" ({c['method']})" if c.get("method") else "")]
     for a in c.get("assumptions") or []:
         if isinstance(a, Mapping):
             case["out"].append(f"assumption {a.get('status')}: {a.get('name')}: {a.get('detail') or ''}")
-    violated = [a for a in c.get("assumptions") or [] if isinstance(a, Mapping) and a.get("status") == "violated"]
+    violated = sorted((a for a in c.get("assumptions") or [] if isinstance(a, Mapping) and a.get("status") == "violated"),
+                      key=explain.cause_rank)  # the binding cause first, as in the terminal and the HTML
     req = doc.get("require")
     if frag == "monitor-only":
         case["failure"] = ("not_certifiable", f"monitor-only conjunct: {c.get('reason') or 'no theorem applies'}")
@@ -88,9 +91,10 @@ def _conjunct_case(cls: str, i: int, c: Mapping, doc: Mapping) -> dict:
         more = f" (and {len(violated) - 1} more)" if len(violated) > 1 else ""
         case["failure"] = ("assumption_violated", f"assumption '{a.get('name')}' violated: {a.get('detail') or ''}{more}")
     elif not unbounded and not _v.is_number(certified):
-        case["failure"] = ("not_certified", f"not certified: {c.get('reason') or 'no certified bound'}")
+        case["failure"] = ("not_certified", f"not certified: {explain.conjunct_reasons(c, full=True)[0]}")
     elif not unbounded and _v.is_number(req) and certified < req:
-        case["failure"] = ("below_requirement", f"certified δ = {_v.num(certified, plain=True)} is below the "
+        case["failure"] = ("below_requirement", f"BELOW REQUIREMENT (certified {_v.num(certified, plain=True)} < "
+                                                f"{_v.num(req, plain=True)}): the certified δ is below the "
                                                 f"requirement δ ≥ {_v.num(req, plain=True)}")
     return case
 

@@ -22,7 +22,7 @@ from typing import Any, Mapping, Sequence
 from ..errors import UsageError
 from ..results import SCHEMA, STATUSES, VERDICTS
 from . import explain, figdata
-from .notation import _SUB, _SUP, DASH, is_number, math_name, num
+from .notation import _SUB, _SUP, DASH, display_name, is_number, math_name, num
 
 # ---------------------------------------------------------------------------------------------
 # loading and checking a certificate document
@@ -436,7 +436,7 @@ def _conjunct_view(i: int, c: Mapping) -> dict:
         "method": explain.method_label(c) + (f" ({method})" if method else ""),
         "bounds": bounds,
         "params": params,
-        "argmin": ", ".join(f"{k} = {num(v, 5)}" for k, v in argmin.items()) if argmin else "",
+        "argmin": ", ".join(f"{display_name(k)} = {num(v, 5)}" for k, v in argmin.items()) if argmin else "",
         "assumptions": assumptions,
         "counts": ", ".join(f"{n} {s}" for s, n in counts.items() if n) or "none recorded",
         "binding": binding_assumption(c),
@@ -525,9 +525,15 @@ def _verdict_view(doc: Mapping) -> dict:
 
 
 def left_domain_count(val: Mapping) -> Any:
-    """Trials that left the domain X (``left_domain_count``; older certificates: ``left_domain``)."""
-    n = val.get("left_domain_count", val.get("left_domain"))
-    return n if is_number(n) else None
+    """Trials that left the domain X: ``left_domain_count``; older certificates record only
+    ``left_domain``, the fraction of trials (a float in [0, 1]), scaled here by ``trials``."""
+    n = val.get("left_domain_count")
+    if is_number(n):
+        return int(n)
+    frac, trials = val.get("left_domain"), val.get("trials")
+    if is_number(frac) and is_number(trials) and 0 <= frac <= 1:
+        return int(round(frac * trials))
+    return None
 
 
 def validation_line(val: Mapping, *, plain: bool = False) -> str:
@@ -636,7 +642,7 @@ def _falsification_view(doc: Mapping) -> dict:
     if isinstance(ce, Mapping):
         cview = {"delta": num(ce.get("delta")), "robustness": num(ce.get("robustness")),
                  "method": _str(ce.get("method")) or DASH,
-                 "x0": ", ".join(f"{k} = {num(v, 5)}" for k, v in _map(ce.get("x0")).items()) or DASH}
+                 "x0": ", ".join(f"{display_name(k)} = {num(v, 5)}" for k, v in _map(ce.get("x0")).items()) or DASH}
     return {"available": True, "why": "", "rows": rows, "line": falsification_line(fals), "counterexample": cview}
 
 
