@@ -335,6 +335,15 @@ def test_robustness_map_shows_its_span_and_keeps_a_minimum_span():
     assert not data["widened"] and (data["vmin"], data["vmax"]) == pytest.approx((0.1, 0.1 + 0.01 * (len(rmap["x"]) - 1)))
 
 
+def test_robustness_map_of_a_point_initial_set_is_a_note_not_an_empty_chart():
+    doc = load("certified")
+    rmap = doc["conjuncts"][0]["details"]["robustness_map"]
+    rmap["x"] = [0.0] * len(rmap["x"])
+    rmap["y"] = [0.0] * len(rmap["y"])
+    req = {f["key"]: f for f in view.figure_requests(doc)}["robustness-map-0"]
+    assert req["data"] is None and "single point" in req["why"]
+
+
 def test_robustness_map_changing_sign_is_diverging_at_zero():
     doc = load("certified")
     c = doc["conjuncts"][0]
@@ -386,7 +395,16 @@ def test_histogram_falls_back_on_the_aggregate_for_old_certificates():
 # layout: no clipped text, no legend over data
 
 
-FIGURE_DOCS = {"certified": lambda: load("certified"), "new_style": new_style,
+def off_scale_paper() -> dict:
+    """The single integrator's verdict chart: a paper value 2000× below δᵀ (a long legend entry)."""
+    doc = load("certified")
+    doc.update(delta=0.03182, paper_delta=1.53e-05)
+    doc["falsification"].update(delta_upper=0.1764)
+    doc["validation"]["delta"] = 0.03182
+    return doc
+
+
+FIGURE_DOCS = {"certified": lambda: load("certified"), "new_style": new_style, "off_scale": off_scale_paper,
                "unsound": lambda: load("unsound"), "not_certified": lambda: load("not_certified")}
 
 

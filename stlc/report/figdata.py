@@ -154,8 +154,8 @@ def interval_data(doc: Mapping) -> dict:
         "paper": doc.get("paper_delta") if _isnum(doc.get("paper_delta")) else None,
     }
     cap = fals.get("cap") if _isnum(fals.get("cap")) else None
-    labels = {"certified": "certified δᵀ", "upper": "falsified: violation at ‖d‖", "validated": "Monte Carlo δ",
-              "paper": "paper's formula"}
+    labels = {"certified": "certified δᵀ", "upper": "violation found at ‖d‖", "validated": "Monte Carlo δ",
+              "paper": "paper"}
     main = [values[k] for k in ("certified", "upper", "validated") if values[k] is not None and values[k] > 0]
     off_scale = []
     p = values["paper"]
@@ -163,7 +163,7 @@ def interval_data(doc: Mapping) -> dict:
         main.append(p)
     elif p is not None:
         off_scale.append({"key": "paper", "label": f"{labels['paper']} = {fmt(p)}"
-                                                   + (" (no bound)" if p <= 0 else " (off-scale, left)"),
+                                                   + (" (no bound)" if p <= 0 else " (off-scale)"),
                           "value": p})
     if not main:
         raise ValueError("no positive δ to show")
@@ -411,6 +411,8 @@ def robustness_map_data(doc: Mapping, conjunct: Mapping) -> dict:
     centred at 0."""
     rmap = _map(_map(conjunct.get("details")).get("robustness_map"))
     x, y, v = _grid(rmap)
+    if len(set(_finite(x))) < 2 or len(set(_finite(y))) < 2:
+        raise ValueError("the slice is a single point or line of the initial set: there is no map to draw")
     finite = _finite([q for row in v for q in row])
     if not finite:
         raise ValueError("the robustness map has no finite value")

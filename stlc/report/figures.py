@@ -100,9 +100,15 @@ def _grid_arr(rows: Sequence[Sequence[Any]]) -> np.ndarray:
 
 
 def _legend_below(fig: Figure, handles: list, labels: list, ncols: int = 3) -> None:
-    """One figure legend under the axes (never over data)."""
+    """One figure legend under the axes (never over data), with no more columns than the
+    figure's width holds for its longest label (a legend wider than the figure is clipped)."""
     if handles:
-        fig.legend(handles, labels, loc="outside lower center", ncols=max(1, min(ncols, len(handles))),
+        size = matplotlib.rcParams["legend.fontsize"]
+        size = size if isinstance(size, (int, float)) else 8.0
+        per_char = 0.55 * size / 72.0                       # inches per character, DejaVu Sans
+        longest = max(len(str(lb)) for lb in labels) + 5    # the handle and the column gap
+        fit = max(1, int(fig.get_figwidth() / (per_char * longest)))
+        fig.legend(handles, labels, loc="outside lower center", ncols=max(1, min(ncols, len(handles), fit)),
                    frameon=False)
 
 

@@ -850,7 +850,14 @@ def figure_requests(doc: Mapping) -> list[dict]:
                else "not available: the certificate records no robustness map")
         figs.append(_fig("robustness-map", "Nominal robustness map", "", "robustness_map_plot", None, why))
     for i, c in maps:
-        data, why = _build(figdata.robustness_map_data, doc, c)
+        rm = _map(_map(c.get("details")).get("robustness_map"))
+        if len({v for v in _list(rm.get("x")) if is_number(v)}) < 2 or len({v for v in _list(rm.get("y"))
+                                                                           if is_number(v)}) < 2:
+            vals = [v for row in _list(rm.get("values")) for v in _list(row) if is_number(v)]
+            data, why = None, ("not available: the initial set is a single point (or line) in this slice, so the map "
+                               "has nothing to show" + (f"; Δ = {num(min(vals))}" if vals else ""))
+        else:
+            data, why = _build(figdata.robustness_map_data, doc, c)
         figs.append(_fig(
             f"robustness-map-{i}", f"Nominal robustness of conjunct {i}: {c.get('formula')}",
             "Robustness of the undisturbed closed loop over a 2-D slice of the initial set; its minimum (▼) "
