@@ -404,7 +404,24 @@ def off_scale_paper() -> dict:
     return doc
 
 
+def undisturbed() -> dict:
+    """A counterexample at ‖d‖ = 0: the task fails without disturbance."""
+    doc = new_style()
+    ce = doc["falsification"]["counterexample"]
+    ce["delta"] = 0.0
+    ce["disturbance"] = [[0.0] * 4 for _ in ce["disturbance"]]
+    doc["falsification"]["delta_upper"] = 0.0
+    return doc
+
+
+def test_counterexample_without_disturbance_says_so():
+    data = figdata.counterexample_data(undisturbed())
+    assert data["delta"] == 0.0 and data["d_title"] == "‖d‖ = 0: fails undisturbed"
+    assert set(data["d_norm"]) == {0.0}
+
+
 FIGURE_DOCS = {"certified": lambda: load("certified"), "new_style": new_style, "off_scale": off_scale_paper,
+               "undisturbed": undisturbed,
                "unsound": lambda: load("unsound"), "not_certified": lambda: load("not_certified")}
 
 

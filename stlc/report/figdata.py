@@ -632,7 +632,8 @@ def counterexample_data(doc: Mapping) -> dict:
     cert = doc.get("delta") if _isnum(doc.get("delta")) else None
     dce = ce.get("delta", fals.get("delta_upper"))
     rho = ce.get("robustness")
-    return {"times": times, "states": state_series, "d_times": d_times, "d_norm": d_norm,
+    d_title = "‖d‖ = 0: fails undisturbed" if _isnum(dce) and dce == 0 else "disturbance norm"
+    return {"times": times, "states": state_series, "d_times": d_times, "d_norm": d_norm, "d_title": d_title,
             "delta": float(dce) if _isnum(dce) else None, "certified": cert,
             "predicates": [{"name": p, "label": f"h of {display_name(p)}", "values": v} for p, v in preds.items()],
             "binding": binding, "xlim": [min(0.0, times[0]), float(horizon)], "xlabel": "t (s)",

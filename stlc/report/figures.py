@@ -366,7 +366,7 @@ def counterexample_plot(data: Mapping, ax=None):
         a1.axhline(data["certified"], color=C_OK, linestyle="--", linewidth=1.2,
                    label=f"certified δᵀ = {data['certified']:.4g}")
     a1.set_ylim(bottom=0.0)
-    a1.set_title("disturbance norm")
+    a1.set_title(data["d_title"])
     if with_h:
         a2 = axes[2]
         b = data.get("binding")

@@ -595,6 +595,9 @@ def _validation_view(doc: Mapping) -> dict:
                                            "(--trials 0) or this certificate predates it", "rows": [], "line": "",
                 "conjuncts": [], "left_domain": None}
     trials, sat = val.get("trials"), val.get("satisfied")
+    if val.get("skipped") and not trials:
+        return {"available": False, "why": f"not run: {_str(val['skipped']) or 'skipped'}", "rows": [], "line": "",
+                "conjuncts": [], "left_domain": None}
     left = left_domain_count(val)
     rows = [
         {"name": "trials", "value": num(trials)},
