@@ -474,7 +474,7 @@ def _verdict_view(doc: Mapping) -> dict:
     elif verdict == "unsound":
         headline = "UNSOUND: a disturbance inside the certified bound violates the task"
     else:
-        headline = "not certified"
+        headline = "no disturbance bound is certified"
     fals = _map(doc.get("falsification"))
     val = _map(doc.get("validation"))
     rows = [
@@ -485,7 +485,8 @@ def _verdict_view(doc: Mapping) -> dict:
             else "not available: falsification was not run", "css": ""},
     ]
     if val:
-        rows.append({"name": "Monte Carlo at δ = " + num(val.get("delta")), "value": validation_line(val),
+        rows.append({"name": "Monte Carlo" + (f" at δ = {num(val['delta'])}" if is_number(val.get("delta")) else ""),
+                     "value": validation_line(val),
                      "css": validation_css(val)})
         left = left_domain_count(val)
         if left is not None:
