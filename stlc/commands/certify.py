@@ -27,6 +27,8 @@ def add_arguments(p) -> None:
     p.add_argument("--scheduler", metavar="ADDR",
                    help="run them on a Dask cluster: tcp://host:port, or `local` (needs stlc[dask])")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--verbose", action="store_true",
+                   help="list every reason a conjunct is not certified and every conjunct's limit")
 
 
 def run(args) -> int:
@@ -60,5 +62,5 @@ def run(args) -> int:
     if args.json:
         plan.commit({"json": dumps_json(doc)})
     if not args.quiet and not plan.to_stdout:
-        sys.stdout.write(format_summary(doc) + "\n")
+        sys.stdout.write(format_summary(doc, verbose=args.verbose) + "\n")
     return EXIT_OK if cert.passed else EXIT_FAIL

@@ -52,6 +52,8 @@ def add_arguments(p) -> None:
                         "(needs stlc[dask])")
     p.add_argument("--quiet", action="store_true",
                    help="print nothing but errors (no progress on stderr, no summary)")
+    p.add_argument("--verbose", action="store_true",
+                   help="list every reason a conjunct is not certified and every conjunct's limit")
 
 
 #: default of --time-budget: a stage estimated to take longer than an hour is refused up front
@@ -159,5 +161,5 @@ def run(args) -> int:
     plan.commit(render_outputs(doc, args, plan))
     if not args.quiet and not plan.to_stdout:
         from ..report import format_summary
-        sys.stdout.write(format_summary(doc) + "\n")
+        sys.stdout.write(format_summary(doc, verbose=args.verbose) + "\n")
     return EXIT_OK if cert.passed else EXIT_FAIL

@@ -21,8 +21,8 @@ from typing import Any, Mapping, Sequence
 
 from ..errors import UsageError
 from ..results import SCHEMA, STATUSES, VERDICTS
-
-DASH = "—"
+from . import explain, figdata
+from .notation import _SUB, _SUP, DASH, display_name, is_number, math_name, num
 
 # ---------------------------------------------------------------------------------------------
 # loading and checking a certificate document
@@ -162,41 +162,6 @@ def as_document(cert: Any) -> dict:
 # ---------------------------------------------------------------------------------------------
 # numbers
 
-_SUP = str.maketrans("0123456789-+", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻⁺")
-_SUB = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
-
-
-def is_number(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
-def num(x: Any, sig: int = 4, *, plain: bool = False, missing: str = DASH) -> str:
-    """A number for people: ``sig`` significant digits, ``2.14 × 10⁻³`` style outside
-    [10⁻³, 10⁵) (``2.14e-03`` with ``plain=True``), ``missing`` for None or non-numbers."""
-    if isinstance(x, bool) or x is None:
-        return missing if x is None else ("yes" if x else "no")
-    if isinstance(x, int):
-        return str(x)
-    if not isinstance(x, float):
-        return missing
-    if math.isnan(x):
-        return "nan"
-    if math.isinf(x):
-        return "∞" if x > 0 else "−∞"
-    if x == 0:
-        return "0"
-    ax = abs(x)
-    if 1e-3 <= ax < 1e5:
-        s = f"{x:.{sig}g}"
-        return s if plain else s.replace("-", "−")
-    mant, exp = f"{x:.{sig - 1}e}".split("e")
-    mant = mant.rstrip("0").rstrip(".") if "." in mant else mant
-    e = int(exp)
-    if plain:
-        return f"{mant}e{e:+03d}"
-    return f"{mant.replace('-', '−')} × 10{str(e).translate(_SUP)}"
-
-
 def seconds(x: Any) -> str:
     """A duration: ``850 ms``, ``3.84 s``, ``2 min 05 s``."""
     if not is_number(x):
@@ -242,13 +207,6 @@ def fmt_any(x: Any, *, plain: bool = False) -> str:
 # ---------------------------------------------------------------------------------------------
 # math notation: canonical spec text → Unicode tokens
 
-_GREEK = {
-    "alpha": "α", "beta": "β", "gamma": "γ", "delta": "δ", "epsilon": "ε", "zeta": "ζ", "eta": "η",
-    "theta": "θ", "iota": "ι", "kappa": "κ", "lambda": "λ", "mu": "μ", "nu": "ν", "xi": "ξ",
-    "rho": "ρ", "sigma": "σ", "tau": "τ", "phi": "φ", "chi": "χ", "psi": "ψ", "omega": "ω",
-    "Gamma": "Γ", "Delta": "Δ", "Theta": "Θ", "Lambda": "Λ", "Sigma": "Σ", "Phi": "Φ", "Psi": "Ψ",
-    "Omega": "Ω",
-}
 _OPS = {">=": "≥", "<=": "≤", "!=": "≠", "==": "=", "&": "∧", "|": "∨", "!": "¬", "->": "→",
         "<->": "↔", "*": "·", "-": "−", "**": "^"}
 _FUNCS = {"sqrt": "√", "pi": "π"}
@@ -257,19 +215,6 @@ _TOKEN = re.compile(r"(?P<num>\d+(?:\.\d*)?(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d
                     r"|(?P<op><->|->|>=|<=|==|!=|\*\*|[-+*/^&|!<>=(),\[\]:;{}])"
                     r"|(?P<ws>\s+)|(?P<other>.)")
 _TEMPORAL = {"G", "F", "U", "R", "W"}
-_NAME_PARTS = re.compile(r"^(d?)([A-Za-z]+?)_?(\d*)$")
-
-
-def math_name(name: str) -> tuple[str, str]:
-    """A variable name in math notation: ``mu1`` → (μ, 1), ``dtheta`` → (dθ, ''),
-    ``theta`` → (θ, ''); other names unchanged.  Returns (base, subscript)."""
-    m = _NAME_PARTS.match(name)
-    if m and m.group(2) in _GREEK:
-        # a combining dot over a Greek letter renders badly in common fonts: dtheta → dθ
-        return ("d" if m.group(1) else "") + _GREEK[m.group(2)], m.group(3)
-    return name, ""
-
-
 def _tok(text: str, kind: str = "") -> dict:
     return {"t": text, "sub": kind == "sub", "sup": kind == "sup"}
 
@@ -468,7 +413,8 @@ def binding_assumption(c: Mapping) -> str:
     one, else the first merely assumed one, else ``details.binding`` if recorded."""
     assumptions = [a for a in _list(c.get("assumptions")) if isinstance(a, Mapping)]
     for status in ("violated", "assumed"):
-        for a in assumptions:
+        # the same order as the reasons (explain): the user's false statement, then Δ < 0, ...
+        for a in sorted(assumptions, key=explain.cause_rank):
             if a.get("status") == status:
                 return f"{a.get('name')} ({status})"
     binding = _str(_map(c.get("details")).get("binding"))
@@ -530,23 +476,38 @@ def _conjunct_view(i: int, c: Mapping) -> dict:
         "fragment_label": frag_label,
         "fragment_text": frag_text,
         "theorem": _str(c.get("theorem")) or DASH,
-        "paper": num(c.get("paper"), missing="not available"),
+        "paper": explain.paper_text(c),
         "certified": conjunct_value(c),
         "value_css": value_css,
         "reason": _str(c.get("reason")) or "",
-        "method": method or DASH,
+        "method": explain.method_label(c) + (f" ({method})" if method else ""),
         "bounds": bounds,
         "params": params,
-        "argmin": ", ".join(f"{k} = {num(v, 5)}" for k, v in argmin.items()) if argmin else "",
+        "argmin": ", ".join(f"{display_name(k)} = {num(v, 5)}" for k, v in argmin.items()) if argmin else "",
         "assumptions": assumptions,
         "counts": ", ".join(f"{n} {s}" for s, n in counts.items() if n) or "none recorded",
         "binding": binding_assumption(c),
     }
 
 
+def validation_css(val: Mapping) -> str:
+    """``bad`` for a violation inside the domain (the only thing that contradicts a certificate),
+    ``warn`` when trials left the domain (not counted satisfied), else ``ok``."""
+    left = left_domain_count(val) or 0
+    if not is_number(val.get("trials")) or not val.get("trials"):
+        return ""  # skipped: neither good nor bad
+    if is_number(val.get("in_domain_violations")):
+        return "bad" if val["in_domain_violations"] > 0 else "warn" if left else "ok"
+    return "ok" if val.get("trials") == val.get("satisfied") else "warn" if left else "bad"
+
+
 def _verdict_view(doc: Mapping) -> dict:
     verdict = str(doc["verdict"])
-    label, css = _VERDICT[verdict]
+    _, css = _VERDICT[verdict]
+    label = explain.verdict_label(doc)
+    below = verdict == "certified" and doc.get("meets_requirement") is False
+    if below:
+        css = "warn"
     delta = doc.get("delta")
     if doc.get("unbounded"):
         delta_text = "unbounded: the task holds for every δ"
@@ -560,21 +521,25 @@ def _verdict_view(doc: Mapping) -> dict:
     elif verdict == "unsound":
         headline = "UNSOUND: a disturbance inside the certified bound violates the task"
     else:
-        headline = "not certified"
+        headline = "no disturbance bound is certified"
     fals = _map(doc.get("falsification"))
     val = _map(doc.get("validation"))
     rows = [
         {"name": "certified δᵀ (Theorem 3)", "value": delta_text, "css": css},
         {"name": "paper's formulas, assumptions at face value", "value": num(doc.get("paper_delta"),
                                                                              missing="not available"), "css": ""},
-        {"name": "falsified upper bound δ_upper", "value":
-            (num(fals.get("delta_upper")) if is_number(fals.get("delta_upper"))
-             else "none found" + (f" up to the cap {num(fals.get('cap'))}" if is_number(fals.get("cap")) else "")
-             ) if fals else "not available: falsification was not run", "css": ""},
+        {"name": "falsification", "value": explain.falsification_statement(fals) if fals
+            else "not available: falsification was not run", "css": ""},
     ]
     if val:
-        rows.append({"name": "Monte Carlo at δ = " + num(val.get("delta")), "value": validation_line(val),
-                     "css": "ok" if val.get("trials") == val.get("satisfied") else "bad"})
+        rows.append({"name": "Monte Carlo" + (f" at δ = {num(val['delta'])}" if is_number(val.get("delta")) else ""),
+                     "value": validation_line(val),
+                     "css": validation_css(val)})
+        left = left_domain_count(val)
+        if left is not None:
+            rows.append({"name": "Monte Carlo trials that left the domain X",
+                         "value": f"{num(int(left))} (not counted satisfied: the model is not trusted outside X)"
+                         if left else "0", "css": "warn" if left else ""})
     req = doc.get("require")
     if is_number(req):
         met = doc.get("meets_requirement")
@@ -583,25 +548,45 @@ def _verdict_view(doc: Mapping) -> dict:
                      "css": "ok" if met is True else "bad" if met is False else "warn"})
     cset = _map(doc.get("certified_set"))
     shown = [doc.get("delta"), doc.get("paper_delta"), fals.get("delta_upper"), val.get("delta")]
-    interval_why = "" if any(is_number(x) and x > 0 for x in shown) else (
-        "not available: no positive δ was certified, computed or falsified")
+    if any(is_number(x) and x > 0 for x in shown):
+        interval, interval_why = _build(figdata.interval_data, doc)
+    else:
+        interval, interval_why = None, "not available: no positive δ was certified, computed or falsified"
+    reasons = [{**r, "who": f"conjunct {r['index']}" if r["index"] is not None else "the certificate"}
+               for r in (explain.reasons(doc) if verdict == "not_certified" else [])]
+    limits = []
+    for lim in explain.limits(doc):
+        who = f"δᵀ from conjunct {lim['index']}" if lim["binds"] else f"conjunct {lim['index']}"
+        verb = {"limit": "limited by ", "blocked": "blocked by ", "none": ""}[lim["kind"]]
+        limits.append({"who": who, "formula": lim["formula"], "text": verb + lim["limit"], "try": lim["try"],
+                       "binds": lim["binds"]})
     return {
         "code": verdict, "label": label, "css": css, "headline": headline,
-        "reason": _str(doc.get("reason")) or "",
+        "reason": (_str(doc.get("reason")) or "") if not reasons else "",
+        "reasons": reasons, "limits": limits,
         "delta": delta_text, "rows": rows,
         "certified_on": _str(cset.get("description")) or "",
-        "interval": {"certified": delta if is_number(delta) else None,
-                     "paper": doc.get("paper_delta") if is_number(doc.get("paper_delta")) else None,
-                     "upper": fals.get("delta_upper") if is_number(fals.get("delta_upper")) else None,
-                     "cap": fals.get("cap") if is_number(fals.get("cap")) else None,
-                     "validated": val.get("delta") if is_number(val.get("delta")) else None,
-                     "verdict": verdict},
+        "certified_set": explain.certified_set_line(doc),
+        "interval": interval,
         "interval_why": interval_why,
     }
 
 
+def left_domain_count(val: Mapping) -> Any:
+    """Trials that left the domain X: ``left_domain_count``; older certificates record only
+    ``left_domain``, the fraction of trials (a float in [0, 1]), scaled here by ``trials``."""
+    n = val.get("left_domain_count")
+    if is_number(n):
+        return int(n)
+    frac, trials = val.get("left_domain"), val.get("trials")
+    if is_number(frac) and is_number(trials) and 0 <= frac <= 1:
+        return int(round(frac * trials))
+    return None
+
+
 def validation_line(val: Mapping, *, plain: bool = False) -> str:
-    """``1000/1000 trials satisfied at δ = …; min ρ = …; P(violation) ≤ … (95 %)``."""
+    """``1000/1000 trials satisfied at δ = …; min ρ = …; P(violation) ≤ … (95 %)``, and the
+    trials that left the domain (never counted satisfied: the model is not trusted there)."""
     if val.get("skipped") and not val.get("trials"):
         return f"skipped: {_str(val['skipped'])}"
     trials, sat = val.get("trials"), val.get("satisfied")
@@ -612,34 +597,56 @@ def validation_line(val: Mapping, *, plain: bool = False) -> str:
         parts.append(f"min ρ = {num(val['min_robustness'], plain=plain)}")
     if is_number(val.get("violation_upper95")):
         parts.append(f"P(violation) ≤ {percent(val['violation_upper95'])} (95 %)")
-    if is_number(val.get("left_domain")) and val["left_domain"]:
-        parts.append(f"{num(val['left_domain'])} left the domain")
+    left = left_domain_count(val)
+    if left:
+        parts.append(f"{num(int(left))} left the domain X (not counted satisfied)")
+    if is_number(val.get("in_domain_violations")):
+        parts.append(f"{num(int(val['in_domain_violations']))} in-domain violations")
     return "; ".join(parts)
 
 
+def validation_conjuncts(val: Mapping, *, plain: bool = False) -> list[str]:
+    """One line per conjunct when the validation records them: ``F[0, 2] mu1: 1000/1000
+    satisfied, min ρ = 0.204``."""
+    out = []
+    trials = val.get("trials")
+    for c in _list(val.get("conjuncts")):
+        if not isinstance(c, Mapping):
+            continue
+        sat = c.get("satisfied")
+        text = f"{c.get('formula')}: "
+        text += f"{num(sat)}/{num(trials)} satisfied" if is_number(sat) else "satisfied: " + fmt_any(sat)
+        if is_number(c.get("min_robustness")):
+            text += f", min ρ = {num(c['min_robustness'], plain=plain)}"
+        out.append(text)
+    return out
+
+
 def falsification_line(fals: Mapping, *, plain: bool = False) -> str:
+    """The falsifier's result as a fact (:func:`~stlc.report.explain.falsification_statement`)
+    and how it was found."""
     ce = fals.get("counterexample")
-    how = ", ".join(x for x in (_str(fals.get("method")),
-                                f"{num(fals.get('evaluations'))} evaluations" if is_number(fals.get("evaluations")) else None,
-                                f"budget {seconds(fals.get('budget_s'))}" if is_number(fals.get("budget_s")) else None)
-                    if x)
-    how = f" ({how})" if how else ""
-    if isinstance(ce, Mapping):
-        d = ce.get("delta", fals.get("delta_upper"))
-        return (f"smallest violating ‖d‖ found = {num(d, plain=plain)}, robustness "
-                f"{num(ce.get('robustness'), plain=plain)}{how}")
-    cap = fals.get("cap")
-    return ("no violating disturbance found" + (f" with ‖d‖ ≤ {num(cap, plain=plain)}" if is_number(cap) else "")
-            + how)
+    method = _str(fals.get("method")) or (_str(ce.get("method")) if isinstance(ce, Mapping) else None)
+    how = [f"found by {method}" if method else None,
+           f"{num(fals.get('evaluations'))} evaluations" if is_number(fals.get("evaluations")) else None,
+           f"budget {seconds(fals.get('budget_s'))}" if is_number(fals.get("budget_s")) else None]
+    if isinstance(ce, Mapping) and is_number(ce.get("robustness")):
+        how.insert(0, f"robustness {num(ce['robustness'], plain=plain)}")
+    how_text = "; ".join(x for x in how if x)
+    return explain.falsification_statement(fals, plain=plain) + (f" ({how_text})" if how_text else "")
 
 
 def _validation_view(doc: Mapping) -> dict:
     val = doc.get("validation")
     if not isinstance(val, Mapping):
         return {"available": False, "why": "not available: Monte Carlo validation was not run "
-                                           "(--trials 0) or this certificate predates it", "rows": [], "line": ""}
+                                           "(--trials 0) or this certificate predates it", "rows": [], "line": "",
+                "conjuncts": [], "left_domain": None}
     trials, sat = val.get("trials"), val.get("satisfied")
-    ok = is_number(trials) and trials == sat
+    if val.get("skipped") and not trials:
+        return {"available": False, "why": f"not run: {_str(val['skipped']) or 'skipped'}", "rows": [], "line": "",
+                "conjuncts": [], "left_domain": None}
+    left = left_domain_count(val)
     rows = [
         {"name": "trials", "value": num(trials)},
         {"name": "satisfied", "value": f"{num(sat)} / {num(trials)}"
@@ -647,12 +654,22 @@ def _validation_view(doc: Mapping) -> dict:
         {"name": "disturbance bound δ", "value": num(val.get("delta"))},
         {"name": "minimum robustness", "value": num(val.get("min_robustness"))},
         {"name": "violation probability, 95 % upper bound (Clopper–Pearson)", "value": percent(val.get("violation_upper95"))},
-        {"name": "trajectories that left the domain X", "value": num(val.get("left_domain"))},
+        {"name": "trajectories that left the domain X (not counted satisfied)",
+         "value": num(int(left)) if left is not None else DASH},
     ]
+    if is_number(val.get("in_domain_violations")):
+        rows.append({"name": "violations inside the domain (these contradict a certificate)",
+                     "value": num(int(val["in_domain_violations"]))})
     dist = _map(val.get("disturbances"))
     if dist:
         rows.append({"name": "disturbance families", "value": ", ".join(f"{k}: {num(v)}" for k, v in dist.items())})
-    return {"available": True, "why": "", "rows": rows, "css": "ok" if ok else "bad", "line": validation_line(val)}
+    per = [{"formula": str(c.get("formula")), "math": math_tokens(str(c.get("formula"))),
+            "satisfied": f"{num(c.get('satisfied'))} / {num(trials)}" if is_number(c.get("satisfied")) else DASH,
+            "min_robustness": num(c.get("min_robustness"))}
+           for c in _list(val.get("conjuncts")) if isinstance(c, Mapping)]
+    return {"available": True, "why": "", "rows": rows, "css": validation_css(val), "line": validation_line(val),
+            "conjuncts": per, "left_domain": num(int(left)) if left else None,
+            "conjuncts_why": "" if per else "this certificate records no per-conjunct results (only the whole task ψ)"}
 
 
 def _falsification_view(doc: Mapping) -> dict:
@@ -660,25 +677,30 @@ def _falsification_view(doc: Mapping) -> dict:
     if not isinstance(fals, Mapping):
         return {"available": False, "why": "not available: falsification was not run (--no-falsify)",
                 "rows": [], "line": "", "counterexample": None}
+    ce = fals.get("counterexample")
     rows = [
-        {"name": "falsified upper bound δ_upper", "value": num(fals.get("delta_upper"), missing="none found")},
-        {"name": "search cap on ‖d‖", "value": num(fals.get("cap"))},
-        {"name": "method", "value": _str(fals.get("method")) or DASH},
+        {"name": "result", "value": explain.falsification_statement(fals)},
+        {"name": "smallest violating ‖d‖ found (δ_upper)", "value": num(fals.get("delta_upper"), missing="none found")},
+        {"name": "search cap on ‖d‖ (not a bound: where the search stops)", "value": num(fals.get("cap"))},
+        {"name": "method", "value": _str(fals.get("method")) or (_str(ce.get("method")) if isinstance(ce, Mapping)
+                                                                 else None) or DASH},
         {"name": "evaluations", "value": num(fals.get("evaluations"))},
         {"name": "time budget", "value": seconds(fals.get("budget_s"))},
     ]
-    ce = fals.get("counterexample")
+    if _str(fals.get("stopped")):
+        rows.append({"name": "stopped", "value": _str(fals.get("stopped"))})
     cview = None
     if isinstance(ce, Mapping):
         cview = {"delta": num(ce.get("delta")), "robustness": num(ce.get("robustness")),
                  "method": _str(ce.get("method")) or DASH,
-                 "x0": ", ".join(f"{k} = {num(v, 5)}" for k, v in _map(ce.get("x0")).items()) or DASH}
+                 "x0": ", ".join(f"{display_name(k)} = {num(v, 5)}" for k, v in _map(ce.get("x0")).items()) or DASH}
     return {"available": True, "why": "", "rows": rows, "line": falsification_line(fals), "counterexample": cview}
 
 
 def _model_view(doc: Mapping) -> dict:
     model = _map(doc.get("model"))
     states = [{"name": str(s.get("name")), "math": math_tokens(str(s.get("name"))),
+               "unit": s["unit"].strip() if isinstance(s.get("unit"), str) else "",
                "min": num(s.get("min")), "max": num(s.get("max"))}
               for s in _list(model.get("states")) if isinstance(s, Mapping)]
     inputs = []
@@ -686,7 +708,8 @@ def _model_view(doc: Mapping) -> dict:
         if isinstance(u, Mapping):
             lo, hi = u.get("min"), u.get("max")
             rng = ("saturated to " + interval([lo, hi])) if (lo is not None or hi is not None) else "not saturated"
-            inputs.append({"name": str(u.get("name")), "range": rng})
+            unit = u["unit"].strip() if isinstance(u.get("unit"), str) and u["unit"].strip() else ""
+            inputs.append({"name": str(u.get("name")) + (f" ({unit})" if unit else ""), "range": rng})
     equations = [{"lhs": _derivative(str(k)), "rhs": math_tokens(str(v)), "text": f"d{k}/dt = {v}"}
                  for k, v in _map(model.get("equations")).items()]
     ctl = _map(model.get("controller"))
@@ -700,23 +723,55 @@ def _model_view(doc: Mapping) -> dict:
             "why_equations": "" if equations else "not available: the certificate records no equations"}
 
 
-def _box_rows(box: Any) -> list[dict]:
-    return [{"name": str(k), "math": math_tokens(str(k)), "value": interval(v)} for k, v in _map(box).items()]
+def _units(doc: Mapping) -> dict[str, str]:
+    return {str(s.get("name")): s["unit"].strip() for s in _list(_map(doc.get("model")).get("states"))
+            if isinstance(s, Mapping) and isinstance(s.get("unit"), str) and s["unit"].strip()}
+
+
+def _box_rows(box: Any, units: Mapping[str, str]) -> list[dict]:
+    return [{"name": str(k), "math": math_tokens(str(k)), "unit": units.get(str(k), ""), "value": interval(v)}
+            for k, v in _map(box).items()]
 
 
 def _sets_view(doc: Mapping) -> dict:
     cs = _map(doc.get("certified_set"))
-    domain = _box_rows(cs.get("domain"))
+    domain = _box_rows(cs.get("domain"), _units(doc))
     if not domain:  # fall back on the model's state box, which is the default domain
-        domain = [{"name": r["name"], "math": r["math"], "value": f"[{r['min']}, {r['max']}]"}
+        domain = [{"name": r["name"], "math": r["math"], "unit": r["unit"], "value": f"[{r['min']}, {r['max']}]"}
                   for r in _model_view(doc)["states"]]
-    initial = _box_rows(cs.get("initial_box"))
+    initial = _box_rows(cs.get("initial_box"), _units(doc))
     region = [{"name": str(k), "value": fmt_any(v)} for k, v in _map(cs.get("region")).items()]
     return {"description": _str(cs.get("description")) or "not available: the certificate does not describe the set",
             "domain": domain, "initial": initial,
             "initial_note": "" if initial else "the whole domain X (no initial box recorded)",
             "constraints": [str(c) for c in _list(cs.get("initial_constraints"))],
             "region": region}
+
+
+# settings left to "automatic" (null) and the detail keys that record what was used
+_EFFECTIVE = {"resolution": ("resolution",), "cells": ("cells", "cells_per_dim"), "dt_certification": ("dt",)}
+
+
+def _effective(doc: Mapping, key: str) -> str:
+    """What an automatic setting resolved to, read from the conjuncts' details (δ⁰: resolution;
+    δ¹ and Theorem 2 inside G: dt, cells): ``23 (automatic)``, or per conjunct when they differ."""
+    found: list[tuple[int, str]] = []
+    for i, c in enumerate(_list(doc.get("conjuncts"))):
+        det = _map(_map(c).get("details"))
+        for d in (det, _map(_map(det.get("theorem2")).get("details"))):
+            main = d.get(_EFFECTIVE[key][0])
+            if is_number(main):
+                text = num(main)
+                if key == "cells" and is_number(d.get("cells_per_dim")):
+                    text += f", {num(d['cells_per_dim'])} per dimension"
+                found.append((i, text))
+                break
+    if not found:
+        return "automatic (not recorded)"
+    values = list(dict.fromkeys(t for _, t in found))
+    if len(values) == 1:
+        return f"{values[0]} (automatic)"
+    return "automatic: " + ", ".join(f"{t} (conjunct {i})" for i, t in found)
 
 
 def _repro_view(doc: Mapping) -> dict:
@@ -731,7 +786,8 @@ def _repro_view(doc: Mapping) -> dict:
     return {
         "command": _str(doc.get("command")) or "",
         "seed": num(seed) if seed is not None else "not recorded",
-        "settings": [{"name": str(k), "value": fmt_any(v)} for k, v in settings.items()],
+        "settings": [{"name": str(k), "value": _effective(doc, str(k)) if v is None and str(k) in _EFFECTIVE
+                      else fmt_any(v)} for k, v in settings.items()],
         "versions": [{"name": str(k), "value": fmt_any(v)} for k, v in _map(doc.get("versions")).items()],
         "timings": trows, "total": seconds(total) if trows else DASH,
         "kernel_sha": _str(kernel.get("sha256")) or "",
@@ -745,6 +801,7 @@ def _repro_view(doc: Mapping) -> dict:
 
 
 _NARROW = ("delta0_gamma_plot", "robustness_map_plot")
+_MALFORMED = (KeyError, IndexError, TypeError, ValueError)
 
 
 def _fig(key: str, title: str, caption: str, plot: str, data: Any, why: str = "") -> dict:
@@ -753,81 +810,137 @@ def _fig(key: str, title: str, caption: str, plot: str, data: Any, why: str = ""
             "css": "fig narrow" if plot in _NARROW else "fig wide"}
 
 
+def _build(builder, *args) -> tuple[Any, str]:
+    """(data object, "") or (None, the "not available" note) for malformed figure data."""
+    try:
+        return builder(*args), ""
+    except _MALFORMED as exc:
+        return None, f"not available: the figure data is malformed ({type(exc).__name__}: {exc})"
+
+
+def _tube_of(c: Mapping) -> Mapping:
+    det = _map(c.get("details"))
+    return _map(_map(det.get("linearised")).get("tube")) or _map(
+        _map(_map(_map(det.get("theorem2")).get("details")).get("linearised")).get("tube"))
+
+
 def figure_requests(doc: Mapping) -> list[dict]:
-    """The report's figures, in order, each ``{key, anchor, title, caption, plot, data, why}``.
-    ``why`` is the "not available" note when the data is missing (``data`` is then None)."""
+    """The report's figures, in order, each ``{key, anchor, title, caption, plot, data, why}``:
+    ``data`` is the figure's data object (:mod:`stlc.report.figdata`), ``why`` the "not
+    available" note when the certificate lacks the data or it is malformed (``data`` is then
+    None)."""
     figs: list[dict] = []
     val = doc.get("validation")
     val = val if isinstance(val, Mapping) else None
-    hist = _map(val.get("histogram")) if val else {}
-    figs.append(_fig(
-        "histogram", "Monte Carlo robustness",
-        (f"Robustness ρ(ψ, x, 0) of {num(val.get('trials'))} disturbed trials with ‖d‖ ≤ {num(val.get('delta'))}; "
-         "every trial right of the red zero line satisfies the task (the paper's Fig. 3).") if val else "",
-        "histogram_plot", val,
-        "" if hist.get("counts") else ("not available: Monte Carlo validation was not run" if not val
-                                       else "not available: the validation recorded no histogram")))
+    if val is None:
+        figs.append(_fig("histogram", "Monte Carlo robustness", "", "histogram_plot", None,
+                         "not available: Monte Carlo validation was not run"))
+    elif not (_map(val.get("histogram")).get("counts") or any(
+            _map(_map(c).get("histogram")).get("counts") for c in _list(val.get("conjuncts")))):
+        figs.append(_fig("histogram", "Monte Carlo robustness", "", "histogram_plot", None,
+                         "not available: the validation recorded no histogram"))
+    else:
+        data, why = _build(figdata.histogram_data, doc)
+        per = bool(data and data["per_conjunct"])
+        left = data["left_domain"] if data else None
+        figs.append(_fig(
+            "histogram", "Monte Carlo robustness" + (" per conjunct" if per else ""),
+            f"Robustness of {num(val.get('trials'))} disturbed trials with ‖d‖ ≤ {num(val.get('delta'))}"
+            + (", one panel per conjunct" if per else " (of the whole task ψ; this certificate records no "
+                                                       "per-conjunct histograms)")
+            + "; a trial right of the red zero line satisfies it (the paper's Fig. 3)."
+            + (f" {num(left)} trials left the domain X: the model is not trusted there, so they are not "
+               "counted satisfied." if left else ""),
+            "histogram_plot", data, why))
     trajs = _list(val.get("trajectories")) if val else []
-    figs.append(_fig(
-        "trajectories", "Nominal and disturbed trajectories",
-        "States of the nominal run and of the worst and a typical disturbed trial, and the predicate "
-        "functions h(x(t)) with their threshold h = 0 (the paper's Fig. 4).",
-        "trajectories_plot", val,
-        "" if trajs else ("not available: Monte Carlo validation was not run" if not val
-                          else "not available: the validation recorded no trajectories")))
+    if not trajs:
+        figs.append(_fig("trajectories", "Nominal and disturbed trajectories", "", "trajectories_plot", None,
+                         "not available: Monte Carlo validation was not run" if not val
+                         else "not available: the validation recorded no trajectories"))
+    else:
+        data, why = _build(figdata.trajectories_data, doc)
+        start = {"worst": "from the worst trial's x₀, so the gap between the dashed and the red curves is the "
+                          "disturbance's effect",
+                 "other": "from the x₀ in its legend", "unknown": "from an x₀ this certificate does not record"}
+        nominal = (f"The dashed black curve is the undisturbed run {start[data['nominal_from']]}. "
+                   if data and data["nominal_from"] else "")
+        figs.append(_fig(
+            "trajectories", "Nominal and disturbed trajectories",
+            "States of the worst and of typical disturbed trials and the predicate functions h(x(t)) with "
+            f"their threshold h = 0 (the paper's Fig. 4). {nominal}".rstrip(),
+            "trajectories_plot", data, why))
     conj = [c for c in _list(doc.get("conjuncts")) if isinstance(c, Mapping)]
     d0 = [(i, c) for i, c in enumerate(conj) if c.get("fragment") == "delta0"]
-    d1 = [(i, c) for i, c in enumerate(conj) if c.get("fragment") == "delta1"]
     if not d0:
         figs.append(_fig("landscape", "δ⁰ landscape", "", "landscape_plot", None,
                          "not available: no conjunct is in the δ⁰ fragment"))
         figs.append(_fig("delta0-gamma", "δ⁰(γ)", "", "delta0_gamma_plot", None,
                          "not available: no conjunct is in the δ⁰ fragment"))
     for i, c in d0:
-        land = _list(_map(c.get("details")).get("landscape"))
+        if not _list(_map(c.get("details")).get("landscape")):
+            data, why = None, "not available: the certificate records no landscape slices"
+        else:
+            data, why = _build(figdata.landscape_data, doc, c)
         figs.append(_fig(
             f"landscape-{i}", f"δ⁰ landscape of conjunct {i}: {c.get('formula')}",
-            "The inner objective of the δ⁰ problem (Theorem 1) on 2-D slices of the domain through the "
-            "argmin (★); the black curve is the boundary h = 0 of the safe set, blank cells lie outside it.",
-            "landscape_plot", land, "" if land else "not available: the certificate records no landscape slices"))
+            "The inner objective of the δ⁰ problem (Theorem 1) on 2-D slices of the domain through the argmin (★); "
+            "the black curve is the boundary h = 0 of the safe set, the dashed curve the objective's zero level, "
+            "grey cells lie outside the safe set. " + (figdata.landscape_caption(data) if data else ""),
+            "landscape_plot", data, why))
     for i, c in d0:
-        curve = _list(c.get("delta0_by_gamma"))
-        figs.append(_fig(
-            f"delta0-gamma-{i}", f"δ⁰(γ) of conjunct {i}: {c.get('formula')}",
-            "The δ⁰ bound for α(h) = γ h as a function of γ; gaps mark γ where the problem had no value.",
-            "delta0_gamma_plot", curve, "" if curve else "not available: the certificate records no δ⁰(γ) curve"))
-    if not d1:
-        figs.append(_fig("robustness-map", "Nominal robustness map", "", "robustness_map_plot", None,
-                         "not available: no conjunct is in the δ¹ fragment"))
-    for i, c in d1:
-        rmap = _map(_map(c.get("details")).get("robustness_map"))
+        if not _list(c.get("delta0_by_gamma")):
+            data, why = None, "not available: the certificate records no δ⁰(γ) curve"
+        else:
+            data, why = _build(figdata.delta0_gamma_data, c)
+        figs.append(_fig(f"delta0-gamma-{i}", f"δ⁰(γ) of conjunct {i}: {c.get('formula')}",
+                         figdata.delta0_gamma_caption(data) if data else "", "delta0_gamma_plot", data, why))
+    maps = [(i, c) for i, c in enumerate(conj) if _map(_map(c.get("details")).get("robustness_map")).get("values")]
+    if not maps:
+        why = ("not available: no conjunct is in the δ¹ fragment"
+               if not any(c.get("fragment") == "delta1" for c in conj)
+               else "not available: the certificate records no robustness map")
+        figs.append(_fig("robustness-map", "Nominal robustness map", "", "robustness_map_plot", None, why))
+    for i, c in maps:
+        rm = _map(_map(c.get("details")).get("robustness_map"))
+        if len({v for v in _list(rm.get("x")) if is_number(v)}) < 2 or len({v for v in _list(rm.get("y"))
+                                                                           if is_number(v)}) < 2:
+            vals = [v for row in _list(rm.get("values")) for v in _list(row) if is_number(v)]
+            data, why = None, ("not available: the initial set is a single point (or line) in this slice, so the map "
+                               "has nothing to show" + (f"; Δ = {num(min(vals))}" if vals else ""))
+        else:
+            data, why = _build(figdata.robustness_map_data, doc, c)
         figs.append(_fig(
             f"robustness-map-{i}", f"Nominal robustness of conjunct {i}: {c.get('formula')}",
-            "Robustness of the undisturbed closed loop over a 2-D slice of the initial set; its minimum "
-            "is the Δ of Theorem 2, and the white curve (if any) is ρ = 0.",
-            "robustness_map_plot", rmap, "" if rmap.get("values") else "not available: the certificate records no robustness map"))
+            "Robustness of the undisturbed closed loop over a 2-D slice of the initial set; its minimum (▼) "
+            "is the Δ of Theorem 2. " + (figdata.robustness_map_caption(data) if data else ""),
+            "robustness_map_plot", data, why))
     for i, c in enumerate(conj):
         if not str(c.get("method") or "").endswith("linearised"):
             continue
-        det = _map(c.get("details"))
-        tube = _map(_map(det.get("linearised")).get("tube")) or _map(
-            _map(_map(_map(det.get("theorem2")).get("details")).get("linearised")).get("tube"))
+        tube = _tube_of(c)
+        data, why = _build(figdata.tube_data, doc, tube) if tube.get("upper") else (
+            None, "not available: the certificate records no tube")
         figs.append(_fig(
             f"tube-{i}", f"Linearised reach tube of conjunct {i}: {c.get('formula')}",
             "The box tube proved at the certified δ (linearisation at the equilibrium x*, dotted, with "
             "an interval remainder): every trajectory from X₀ under every disturbance with ‖d‖ ≤ δ "
             "stays in the band; dashed lines are the domain's bounds.",
-            "tube_plot", tube, "" if tube.get("upper") else "not available: the certificate records no tube"))
+            "tube_plot", data, why))
     fals = doc.get("falsification")
     ce = _map(fals).get("counterexample") if isinstance(fals, Mapping) else None
-    figs.append(_fig(
-        "counterexample", "Falsification counterexample",
-        "The smallest violating disturbance found: the states from x₀ and the disturbance norm ‖d(t)‖ against the certified δᵀ.",
-        "counterexample_plot", {"falsification": fals, "certified": doc.get("delta"),
-                                "state_names": [s.get("name") for s in _list(_map(doc.get("model")).get("states"))
-                                                if isinstance(s, Mapping)]},
-        "" if isinstance(ce, Mapping) else ("not available: falsification was not run" if not isinstance(fals, Mapping)
-                                            else "not available: no violating disturbance was found (the certificate was not contradicted)")))
+    if not isinstance(ce, Mapping):
+        figs.append(_fig("counterexample", "Falsification counterexample", "", "counterexample_plot", None,
+                         "not available: falsification was not run" if not isinstance(fals, Mapping) else
+                         "not available: no violating disturbance was found (the certificate was not contradicted)"))
+    else:
+        data, why = _build(figdata.counterexample_data, doc)
+        b = data.get("binding") if data else None
+        figs.append(_fig(
+            "counterexample", "Falsification counterexample",
+            "The smallest violating disturbance found, against time: the states from x₀, the disturbance norm "
+            "‖d(t)‖₂ (held between samples) against the certified δᵀ, and the predicates h(x(t)) with the "
+            "threshold 0" + (f"; {b['label']} ({b['how']})" if b else "") + ".",
+            "counterexample_plot", data, why))
     return figs
 
 
