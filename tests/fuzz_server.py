@@ -98,6 +98,7 @@ def main() -> None:
     import stlc.spec.parse as P
 
     P._parser()
+    stlc.cli.build_parser()       # imports every command module now, once
     sys.stdout.write(json.dumps({"ready": True}) + "\n")
     sys.stdout.flush()
     for line in sys.stdin:
