@@ -7,7 +7,7 @@ Public API (imported lazily so that ``import stlc`` and ``stlc --help`` stay lig
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from ._version import __version__
 
 _LAZY = {
     "parse_spec": ("stlc.api", "parse_spec"),

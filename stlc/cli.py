@@ -16,7 +16,7 @@ import sys
 import traceback
 from typing import Sequence
 
-from . import __version__
+from ._version import __version__
 from .errors import EXIT_INPUT, EXIT_INTERNAL, StlcError
 
 #: top-level import name -> the distribution to reinstall (the required dependencies)

@@ -59,7 +59,7 @@ def options_from(kwargs: dict) -> CheckOptions:
 def _versions() -> dict[str, str]:
     from importlib.metadata import PackageNotFoundError, version
 
-    from . import __version__
+    from ._version import __version__
     out = {"stlc": __version__, "python": platform.python_version()}
     for pkg in ("numpy", "scipy", "sympy", "lark"):
         try:

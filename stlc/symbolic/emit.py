@@ -530,7 +530,7 @@ def _ir_or_none(e: sympy.Expr, names, notes: list[str], what: str) -> ir.Expr | 
 
 def _stlc_version() -> str:
     try:
-        from .. import __version__  # type: ignore[attr-defined]
+        from .._version import __version__
 
         return str(__version__)
     except ImportError:
