@@ -1,13 +1,19 @@
-"""The Python API: thin functions over the pipeline stages."""
+"""The Python API: thin functions over the pipeline stages.
+
+:func:`resolve_spec` lives in :mod:`stlc.task` (the stages below the pipeline resolve specs
+too) and is re-exported here.
+"""
 
 from __future__ import annotations
 
 import os
 from typing import Any
 
-from .spec import Signature, parse_spec as _parse_spec, read_spec_text
+from .spec import Signature, parse_spec as _parse_spec
 from .spec import ir
-from .spec.parse import parse_file
+from .task import resolve_spec
+
+__all__ = ["parse_spec", "resolve_spec", "check", "certify", "validate", "falsify"]
 
 
 def parse_spec(text_or_path: str | os.PathLike, signature: Signature | None = None) -> ir.Spec:
@@ -18,33 +24,6 @@ def parse_spec(text_or_path: str | os.PathLike, signature: Signature | None = No
         return _parse_spec(text_or_path, signature)
     spec, _ = resolve_spec(text_or_path)
     return spec
-
-
-def resolve_spec(text_or_path: str | os.PathLike, model: Any = None, *,
-                 free_names: bool = False) -> tuple[ir.Spec, Any]:
-    """Parse a spec and resolve its names against ``model`` (a name, path or Model: the command
-    line's ``--model``, relative to the current folder), or else against the model named by the
-    spec's own ``model`` line (a built-in or entry-point name, or a YAML path relative to the
-    spec file's folder; never Python).  Returns (spec, model or None).
-
-    Without any model, names are an error each (the default), or with ``free_names=True``
-    accepted unchecked (``stlc parse`` checks the syntax of a spec that names no model)."""
-    text, source = read_spec_text(text_or_path)
-    if model is None:
-        # the model line is read from the AST before resolution: the names depend on the model
-        for st in parse_file(text, source).statements:
-            if st.kind == "model_stmt":
-                from .model.registry import load_spec_model
-
-                model_obj = load_spec_model(st.name or "", source, span=st.name_span)
-                break
-        else:
-            return _parse_spec(text, Signature.free() if free_names else None, source=source), None
-    else:
-        from .model.registry import load_model
-
-        model_obj = load_model(model)
-    return _parse_spec(text, model_obj.signature(), source=source), model_obj
 
 
 def check(spec, model: Any = None, **options: Any):

@@ -122,10 +122,39 @@ def build_sets(spec: ir.Spec, model, kernels) -> tuple[Box, InitialSet]:
     return domain, InitialSet(Box(names, ilo, ihi), cons, strict, texts)
 
 
+def resolve_spec(text_or_path: str | os.PathLike, model: Any = None, *,
+                 free_names: bool = False) -> tuple[ir.Spec, Any]:
+    """Parse a spec and resolve its names against ``model`` (a name, path or Model: the command
+    line's ``--model``, relative to the current folder), or else against the model named by the
+    spec's own ``model`` line (a built-in or entry-point name, or a YAML path relative to the
+    spec file's folder; never Python).  Returns (spec, model or None).
+
+    Without any model, names are an error each (the default), or with ``free_names=True``
+    accepted unchecked (``stlc parse`` checks the syntax of a spec that names no model)."""
+    from .spec import Signature, parse_spec, read_spec_text
+    from .spec.parse import parse_file
+
+    text, source = read_spec_text(text_or_path)
+    if model is None:
+        # the model line is read from the AST before resolution: the names depend on the model
+        for st in parse_file(text, source).statements:
+            if st.kind == "model_stmt":
+                from .model.registry import load_spec_model
+
+                model_obj = load_spec_model(st.name or "", source, span=st.name_span)
+                break
+        else:
+            return parse_spec(text, Signature.free() if free_names else None, source=source), None
+    else:
+        from .model.registry import load_model
+
+        model_obj = load_model(model)
+    return parse_spec(text, model_obj.signature(), source=source), model_obj
+
+
 def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None) -> Task:
     """Parse ``spec`` (path, text or IR) against ``model`` (name, path, Model, or the spec's
     own ``model`` line), compile the kernels and build the sets."""
-    from .api import resolve_spec
     from .errors import UsageError
     from .symbolic import compile_kernels
 
