@@ -108,7 +108,7 @@ class _Context:
     """Everything that does not depend on δ: A, the enclosures U_m, ρ_m and the initial term."""
 
     def __init__(self, task, a: float, b: float, opts: LinearisedOptions):
-        from .delta1 import aligned_dt
+        from .windows import aligned_dt
 
         K = task.kernels
         self.names = task.state_names
@@ -270,7 +270,7 @@ def preflight(task, a: float, b: float, opts) -> float:
     Toeplitz product and about n²N² multiply-adds per iteration (~6 iterations per δ, ~22
     bisection steps).  Returns the estimated seconds (0 when no tube can be built)."""
     from ..parallel import estimate_and_check
-    from .delta1 import aligned_dt
+    from .windows import aligned_dt
 
     K = task.kernels
     if K.f_cl_expr is None or K.jac_f_cl_expr is None:
@@ -312,7 +312,7 @@ def certify_linearised(task, formula: ir.Formula, preds, a: float, b: float,
     """The largest δ for which the linearised tube proves ``formula`` from X₀ (see the module
     docstring).  ``formula`` is G/F/U over conjunctions of the positive predicates of
     ``preds = [(Pred, Literal)]`` (as :func:`stlc.certify.delta1._literal_formula` builds it)."""
-    from .delta1 import rho_at_zero
+    from .windows import rho_at_zero
 
     opts = opts or LinearisedOptions()
     t0 = time.perf_counter()
