@@ -446,6 +446,22 @@ def test_cycle_finder_against_reachability(seed):
         assert all(b in succ[a] for a, b in zip(path, path[1:]))
 
 
+def test_moved_names_keep_their_old_homes():
+    """The moves that removed cycles keep the old import paths working (they are re-exports of
+    one object, not copies): stlc.api.resolve_spec, stlc.certify.delta1.aligned_dt / rho_at_zero,
+    stlc.__version__."""
+    import stlc
+    from stlc import _version, api, task
+    from stlc.certify import delta1, windows
+
+    assert api.resolve_spec is task.resolve_spec
+    assert delta1.aligned_dt is windows.aligned_dt and delta1.rho_at_zero is windows.rho_at_zero
+    assert stlc.__version__ == _version.__version__
+    spec, model = api.resolve_spec(PKG.parent / "examples" / "single_integrator.stl")
+    assert model is not None and spec.model is not None
+    assert api.parse_spec(PKG.parent / "examples" / "single_integrator.stl") == spec
+
+
 def test_layer_table_names_only_existing_units():
     """A unit of the table that no longer exists is a stale entry (a renamed module)."""
     stale = [u for _, units in LAYERS for u in units
