@@ -1,6 +1,9 @@
 """Frozen result dataclasses and their JSON form (the stable public interface).
 
-Schema ``stlc.certificate/1``.  The key names below are public: fields may be added, never renamed.
+Schema ``stlc.certificate/2``.  The key names below are public: fields may be added, never renamed.
+(``/1`` documents are still read: ``/2`` added ``conjuncts[].methods`` with each method's typed
+evidence, and moved the large per-method arrays — the δ⁰ landscape, the nominal robustness map,
+the linearised tube — from ``details`` into that evidence; see the README's "The certificate".)
 
 ::
 
@@ -30,8 +33,10 @@ Each conjunct::
 
     {"formula": str, "fragment": "delta0" | "delta1" | "monitor-only", "theorem": str | null,
      "paper": float | null, "certified": float | null, "unbounded": bool, "reason": str | null,
-     "method": str | null,
+     "method": str | null,           # the method whose value was kept (a key of "methods")
      "bounds": {"paper": .., "gronwall": .., "lognorm": .., "contraction": .., ...} | null,
+     "methods": [{"method", "role": "sound" | "paper", "theorem", "status", "value", "unbounded",
+                  "reason", "skipped", "assumptions", "evidence": {"kind": ..., ...}, "time_s"}],
      "Delta": float | null, "L_f": float | null, "L_rho": float | null, "b": float | null,
      "alpha": str | null, "delta0_by_gamma": [[gamma, value], ...] | null, "argmin": {state: value} | null,
      "assumptions": [{"name": str, "status": "verified" | "assumed" | "violated", "detail": str}],
@@ -42,9 +47,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
-SCHEMA = "stlc.certificate/1"
+SCHEMA = "stlc.certificate/2"
+#: schemas this version reads (``/1`` lacks ``methods`` and keeps the arrays in ``details``)
+READABLE_SCHEMAS = ("stlc.certificate/1", "stlc.certificate/2")
 VERDICTS = ("certified", "not_certified", "unsound")
 STATUSES = ("verified", "assumed", "violated")
 
@@ -85,6 +92,40 @@ class Assumption:
         return {"name": self.name, "status": self.status, "detail": self.detail}
 
 
+EVIDENCE_KINDS: dict[str, type] = {}
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """What a bounds method found, as one frozen dataclass per method kind.
+
+    A subclass sets ``kind`` (a class attribute) and declares its fields; it registers itself
+    so that :meth:`from_json` rebuilds the right type.  ``to_json`` gives ``{"kind": ..., <fields>}``
+    with JSON-safe values (numpy values to Python, non-finite floats to null).  Fields hold plain
+    data (numbers, strings, lists, dicts), never callables or arrays of objects.
+    """
+
+    kind: ClassVar[str] = "evidence"
+
+    def __init_subclass__(cls, **kw: Any) -> None:
+        super().__init_subclass__(**kw)
+        if "kind" in cls.__dict__:
+            EVIDENCE_KINDS[cls.kind] = cls
+
+    def to_json(self) -> dict:
+        d: dict[str, Any] = {"kind": self.kind}
+        d.update({f.name: getattr(self, f.name) for f in fields(self)})
+        return _clean(d)
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "Evidence":
+        sub = EVIDENCE_KINDS.get(str(d.get("kind")))
+        if sub is None:
+            raise ValueError(f"unknown evidence kind {d.get('kind')!r}")
+        names = {f.name for f in fields(sub)}
+        return sub(**{k: v for k, v in d.items() if k in names})
+
+
 @dataclass(frozen=True)
 class ConjunctResult:
     formula: str
@@ -105,14 +146,23 @@ class ConjunctResult:
     argmin: Mapping[str, float] | None = None
     assumptions: tuple[Assumption, ...] = ()
     details: Mapping[str, Any] = field(default_factory=dict)
+    methods: tuple[Mapping[str, Any], ...] = ()
 
     @property
     def violated(self) -> tuple[Assumption, ...]:
         return tuple(a for a in self.assumptions if a.status == "violated")
 
+    def method_result(self, name: str) -> Mapping[str, Any] | None:
+        """The JSON of one method's result on this conjunct (None if it did not run)."""
+        for m in self.methods:
+            if m.get("method") == name:
+                return m
+        return None
+
     def to_json(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         d["assumptions"] = [a.to_json() for a in self.assumptions]
+        d["methods"] = [dict(m) for m in self.methods]
         return _clean(d)
 
     @classmethod
@@ -122,6 +172,7 @@ class ConjunctResult:
         if kw.get("delta0_by_gamma") is not None:
             kw["delta0_by_gamma"] = tuple(tuple(p) for p in kw["delta0_by_gamma"])
         kw.setdefault("details", {})
+        kw["methods"] = tuple(d.get("methods", ()) or ())
         return cls(**kw)
 
 
@@ -170,7 +221,7 @@ class Certificate:
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "Certificate":
-        if d.get("schema") != SCHEMA:
+        if d.get("schema") not in READABLE_SCHEMAS:
             raise ValueError(f"not a {SCHEMA} document (schema: {d.get('schema')!r})")
         kw = {f.name: d[f.name] for f in fields(cls) if f.name in d}
         kw["conjuncts"] = tuple(ConjunctResult.from_json(c) for c in d.get("conjuncts", []))
@@ -192,4 +243,5 @@ def clopper_pearson_upper(failures: int, trials: int, confidence: float = 0.95) 
     return float(beta.ppf(confidence, failures + 1, trials - failures))
 
 
-__all__ = ["SCHEMA", "Assumption", "ConjunctResult", "Certificate", "clopper_pearson_upper", "asdict"]
+__all__ = ["SCHEMA", "READABLE_SCHEMAS", "Assumption", "Evidence", "EVIDENCE_KINDS", "ConjunctResult",
+           "Certificate", "clopper_pearson_upper", "asdict"]

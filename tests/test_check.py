@@ -19,7 +19,7 @@ from stlc.errors import UsageError
 
 ROOT = Path(__file__).resolve().parent.parent
 GOLD = Path(__file__).parent / "golden" / "check"
-SCHEMA = json.loads((ROOT / "stlc" / "schema" / "certificate-1.json").read_text())
+SCHEMA = json.loads((ROOT / "stlc" / "schema" / "certificate-2.json").read_text())
 
 DECAY = """name: decay2
 description: "x' = -x in the plane <script>alert(1)</script>"
@@ -170,7 +170,7 @@ def test_python_api_three_lines(tmp_path, decay_model):
                            "initial x2 in [-0.5, 0.5]\nspec = G[0,2] p\n")
     cert = stlc.check(str(spec), model=str(decay_model), trials=50, falsify=False, cells=16, resolution=21)
     assert cert.verdict == "certified" and cert.delta > 0.5
-    assert cert.to_json()["schema"] == "stlc.certificate/1"
+    assert cert.to_json()["schema"] == "stlc.certificate/2"
     with pytest.raises(UsageError):
         stlc.check(str(spec), model=str(decay_model), trails=10)
 

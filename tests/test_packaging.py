@@ -173,6 +173,6 @@ def test_installed_cli_checks_packaged_example_with_report(installed):
     assert r.returncode == 0, r.stdout + r.stderr
     assert "CERTIFIED" in r.stdout
     page = html.read_text()
-    assert "<svg" in page and "stlc.certificate/1" in page  # templates and figures were found
+    assert "<svg" in page and "stlc.certificate/2" in page  # templates and figures were found
     import json
     assert json.loads(cj.read_text())["verdict"] == "certified"

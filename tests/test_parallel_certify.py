@@ -14,12 +14,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from stlc.certify import CertifyOptions, certify_task
+from stlc.certify import CertifyOptions, certify_conjunct, certify_task
 from stlc.certify import grid as G
 from stlc.certify.delta0 import (GAMMAS, Delta0Options, GridStats, _lyapunov_ellipsoid, _member_fns,
-                                 certify_delta0, grid_estimate, grid_source, literal_barriers,
+                                 grid_estimate, grid_source, literal_barriers,
                                  lyapunov_matrices, region_barriers)
-from stlc.certify.delta1 import (Delta1Options, _Cells, _literal_formula, aligned_dt, certify_delta1,
+from stlc.certify.delta1 import (Delta1Options, _Cells, _literal_formula, aligned_dt,
                                  choose_ellipsoid, compute_rates)
 from stlc.errors import UsageError
 from stlc.parallel import SerialExecutor
@@ -149,10 +149,14 @@ def test_grid_min_matches_a_plain_loop(di):
     assert i == best[1] and v == pytest.approx(best[0], rel=1e-12, abs=1e-12)
 
 
+def _delta0_only(**kw):
+    return CertifyOptions(delta0=Delta0Options(**kw), methods=("delta0_paper", "delta0_region"))
+
+
 def test_certify_delta0_identical_on_every_executor(di, executor):
     conj = conj_of(di, "delta0")
-    ref = certify_delta0(conj, di, Delta0Options(resolution=13))
-    got = certify_delta0(conj, di, Delta0Options(resolution=13, executor=executor))
+    ref = certify_conjunct(di, conj, _delta0_only(resolution=13))
+    got = certify_conjunct(di, conj, _delta0_only(resolution=13, executor=executor))
     assert ref.certified is not None
     assert without_times(got) == without_times(ref)
 
@@ -187,8 +191,8 @@ def test_certify_delta1_identical_on_every_executor(di, di_rates, executor, cach
     rates, note = di_rates
     conj = conj_of(di, "delta1")
     kw = dict(cells=6, chunk_floats=30_000, cache_floats=10**8 if cache else 0)
-    ref = certify_delta1(conj, di, Delta1Options(**kw), rates, note)
-    got = certify_delta1(conj, di, Delta1Options(executor=executor, **kw), rates, note)
+    ref = certify_conjunct(di, conj, CertifyOptions(delta1=Delta1Options(**kw)))
+    got = certify_conjunct(di, conj, CertifyOptions(delta1=Delta1Options(executor=executor, **kw)))
     assert ref.details["chunks"] > 1 and ref.Delta is not None and ref.certified is not None
     assert got.Delta == ref.Delta and got.certified == ref.certified and got.bounds == ref.bounds
     assert without_times(got) == without_times(ref)
@@ -235,7 +239,7 @@ def test_grid_budget_refuses_with_the_estimate(di, monkeypatch):
     conj = conj_of(di, "delta0")
     monkeypatch.setenv("STLC_MEMORY_BUDGET", "1MB")
     with pytest.raises(UsageError) as err:
-        certify_delta0(conj, di, Delta0Options(resolution=401))
+        certify_conjunct(di, conj, _delta0_only(resolution=401))
     msg = err.value.render()
     assert "δ⁰ grid 401 × 401 = 160,801 points" in msg and "exceeds the memory budget" in msg
     per_point = 8 * (3 * 2 + 8 + 3 * len(GAMMAS))       # the estimate of a 2-state chunk
@@ -243,7 +247,7 @@ def test_grid_budget_refuses_with_the_estimate(di, monkeypatch):
     assert "budget of 977 KiB" in msg
     monkeypatch.delenv("STLC_MEMORY_BUDGET")
     with pytest.raises(UsageError, match=r"δ⁰ grid .* exceeds the time budget of 0.001 s"):
-        certify_delta0(conj, di, Delta0Options(resolution=401, time_budget_s=1e-3))
+        certify_conjunct(di, conj, _delta0_only(resolution=401, time_budget_s=1e-3))
 
 
 def test_nominal_budget_refuses_with_the_estimate(di, di_rates, monkeypatch):
@@ -251,26 +255,25 @@ def test_nominal_budget_refuses_with_the_estimate(di, di_rates, monkeypatch):
     conj = conj_of(di, "delta1")
     monkeypatch.setenv("STLC_MEMORY_BUDGET", "100MB")
     with pytest.raises(UsageError) as err:            # 10⁸ cells: refused before any allocation
-        certify_delta1(conj, di, Delta1Options(cells=10_000), rates, note)
+        certify_conjunct(di, conj, CertifyOptions(delta1=Delta1Options(cells=10_000)))
     msg = err.value.render()
     assert "Δ_d over 100,000,000 cells" in msg and "exceeds the memory budget of 95.4 MiB" in msg
     with pytest.raises(UsageError, match="Δ_d nominal simulations, chunks of"):
-        certify_delta1(conj, di, Delta1Options(cells=200, chunk_floats=10**9), rates, note)
+        certify_conjunct(di, conj, CertifyOptions(delta1=Delta1Options(cells=200, chunk_floats=10**9)))
     monkeypatch.delenv("STLC_MEMORY_BUDGET")
     with pytest.raises(UsageError, match="Δ_d nominal simulations.*exceeds the time budget"):
-        certify_delta1(conj, di, Delta1Options(cells=200, time_budget_s=0.01), rates, note)
+        certify_conjunct(di, conj, CertifyOptions(delta1=Delta1Options(cells=200, time_budget_s=0.01)))
 
 
 def test_certify_task_refuses_before_any_stage_runs(di, monkeypatch):
     """The budgets of every conjunct are checked up front: a Δ_d that does not fit stops the
     run before the δ⁰ stage of the first conjunct starts."""
-    import stlc.certify as cert
+    import stlc.certify.compose as cert
 
     def boom(*a, **k):
         raise AssertionError("a stage ran before the budget check")
 
-    monkeypatch.setattr(cert, "certify_delta0", boom)
-    monkeypatch.setattr(cert, "certify_delta1", boom)
+    monkeypatch.setattr(cert, "run_methods", boom)
     monkeypatch.setenv("STLC_MEMORY_BUDGET", "100MB")
     with pytest.raises(UsageError, match="Δ_d over 100,000,000 cells"):
         certify_task(di, CertifyOptions(cells=10_000))

@@ -679,10 +679,11 @@ def test_verbose_flag_on_the_commands(tmp_path, capsys):
 
 
 def test_a_certificate_object_renders_like_its_json():
-    from stlc.results import Certificate
+    from stlc.results import SCHEMA, Certificate
 
     doc = load("not_certified")
-    obj = Certificate.from_json(doc)
+    obj = Certificate.from_json(doc)        # a /1 document read into the current schema
+    doc = {**doc, "schema": SCHEMA}
     assert terminal.format_summary(obj) == terminal.format_summary(doc)
     assert junit.render_junit(obj) == junit.render_junit(doc)
 

@@ -537,10 +537,10 @@ def test_D4_devices_and_fifos_are_written_directly(decay, capsys):
     assert stat.S_ISFIFO(os.stat(fifo).st_mode)
     import json
 
-    assert json.loads(got["data"])["schema"] == "stlc.certificate/1"
+    assert json.loads(got["data"])["schema"] == "stlc.certificate/2"
     capsys.readouterr()
     assert main(["check", str(spec), "--model", str(model), "--json", "-", *QUICK]) == 0
-    assert json.loads(capsys.readouterr().out)["schema"] == "stlc.certificate/1"
+    assert json.loads(capsys.readouterr().out)["schema"] == "stlc.certificate/2"
 
 
 def test_D5_outputs_are_checked_before_the_work_and_written_all_or_none(decay, monkeypatch, capsys):

@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..parallel import WorkerCache, is_serial
-from ..results import Assumption, ConjunctResult
+from ..results import Assumption
 from ..spec import ir
 from ..spec.fragments import Conjunct
 from ..task import task_from_recipe, task_recipe
@@ -471,19 +471,24 @@ def _lyapunov_ellipsoid(task, c: float, P: NDArray | None = None) -> Ellipsoid |
     return Ellipsoid(task.state_names, np.asarray(P, float), _centre(task), float(c))
 
 
-def certify_delta0(conj: Conjunct, task, opts: Delta0Options, *, L_f_sound: float | None = None) -> ConjunctResult:
-    """The ConjunctResult of one ``G[0,b] ω`` conjunct: paper estimate and certified bound."""
+def paper_delta0(ctx, conj: Conjunct) -> dict:
+    """The paper's δ⁰ of one ``G[0,b] ω`` conjunct (Theorem 1's min-max, estimated as the paper
+    does: a grid of C_ω over the domain, refined by SLSQP from the best grid points; with
+    ``alpha auto`` the best linear γ of the sweep).  An estimate, cached per conjunct."""
+    return ctx.cached(("delta0_paper", conj.formula), lambda: _paper_delta0(ctx, conj))
+
+
+def _paper_delta0(ctx, conj: Conjunct) -> dict:
     t0 = time.perf_counter()
+    task, opts = ctx.task, ctx.delta0
     K = task.kernels
     names = task.state_names
     n = len(names)
     dom = task.domain
     r = opts.resolution or default_resolution(n)
     lits = literal_barriers(conj, task)
-    assumptions: list[Assumption] = []
     details: dict[str, Any] = {"resolution": r, "grid_points": r ** n}
-
-    # ---------------------------------------------------------------- paper estimate on C_ω
+    auto = any(b.alpha_fn is None for b in lits)
     ax = G.axes(dom.lo, dom.hi, r)
     members = _member_fns(lits)
     st = grid_estimate(lits, members, K.f_cl, ax, gammas=opts.gammas, chunk=opts.chunk,
@@ -491,14 +496,12 @@ def certify_delta0(conj: Conjunct, task, opts: Delta0Options, *, L_f_sound: floa
                        time_budget_s=opts.time_budget_s)
     details["points_in_safe_set"] = st.points_in_set
     curve = _best_gamma_curve(st, len(lits), lits)
-    auto = any(b.alpha_fn is None for b in lits)
     if st.points_in_set == 0:
-        return ConjunctResult(conj.text, "delta0", "Theorem 1 (delta0)", None, None, False,
-                              "the safe set C_ω has no grid point: it is empty or thinner than the grid",
-                              None, alpha="auto" if auto else lits[0].alpha,
-                              assumptions=(Assumption("nonempty safe set", "violated",
-                                                      f"no point of the {r}^{n} grid satisfies every h >= 0"),),
-                              details=details)
+        return {"paper": None, "details": details, "alpha": "auto" if auto else lits[0].alpha,
+                "curve": None, "argmin": None, "landscape": [], "gamma": None,
+                "reason": "the safe set C_ω has no grid point: it is empty or thinner than the grid",
+                "assumptions": [Assumption("nonempty safe set", "violated",
+                                           f"no point of the {r}^{n} grid satisfies every h >= 0")]}
     gi_best = int(np.argmax([v for _, v in curve])) if auto else 0
     gamma_best = st.gammas[gi_best]
     # refine each barrier at the chosen γ from its best grid points
@@ -525,24 +528,30 @@ def certify_delta0(conj: Conjunct, task, opts: Delta0Options, *, L_f_sound: floa
     alpha_text = (f"auto (linear α(h) = γh, best γ = {gamma_best:.4g} over "
                   f"{len(opts.gammas)} gains in [{opts.gammas[0]:g}, {opts.gammas[-1]:g}])"
                   if auto else lits[0].alpha)
+    return {"paper": paper, "details": details, "alpha": alpha_text, "gamma": gamma_best if auto else None,
+            "curve": tuple((g, v) for g, v in curve),
+            "argmin": None if argmin is None else {nm: float(x) for nm, x in zip(names, argmin)},
+            "landscape": landscape(lits, task, argmin, gamma_best, opts.landscape),
+            "reason": None, "assumptions": []}
 
-    # ---------------------------------------------------------------- certified
-    cert, reason, cert_details, cert_assumptions = _certified(conj, task, lits, opts, r, L_f_sound)
-    assumptions.extend(cert_assumptions)
-    details.update(cert_details)
-    if paper < 0 and cert is None:
-        assumptions.append(Assumption(
-            "delta0 >= 0", "violated",
-            f"the paper's δ⁰ is negative ({paper:.4g}) on C_ω over the domain: Theorem 1 needs δ⁰ ≥ 0"))
-    details["landscape"] = landscape(lits, task, argmin, gamma_best, opts.landscape)
-    return ConjunctResult(
-        formula=conj.text, fragment="delta0", theorem="Theorem 1 (delta0)",
-        paper=paper, certified=cert, unbounded=False, reason=reason,
-        method=cert_details.get("region") if cert is not None else None,
-        b=conj.b, alpha=alpha_text,
-        delta0_by_gamma=tuple((g, v) for g, v in curve),
-        argmin=None if argmin is None else {nm: float(x) for nm, x in zip(names, argmin)},
-        assumptions=tuple(assumptions), details=details)
+
+def region_delta0(ctx, conj: Conjunct) -> dict:
+    """Theorem 1 made sound (module docstring): a rigorous lower bound of the min-max on a set
+    that provably keeps its trajectories (``inside``, ``faces``, ``lyapunov``, or the user's
+    ``assume invariant``).  Returns the value, why not, its details and assumptions."""
+    task, opts = ctx.task, ctx.delta0
+    lits = literal_barriers(conj, task)
+    r = opts.resolution or default_resolution(len(task.state_names))
+    cert, reason, details, assumptions = _certified(conj, task, lits, opts, r, None)
+    assumptions = list(assumptions)
+    if cert is None:
+        paper = paper_delta0(ctx, conj).get("paper")
+        if paper is not None and paper < 0:
+            assumptions.append(Assumption(
+                "delta0 >= 0", "violated",
+                f"the paper's δ⁰ is negative ({paper:.4g}) on C_ω over the domain: Theorem 1 needs δ⁰ ≥ 0"))
+    return {"value": cert, "reason": reason, "details": details, "assumptions": assumptions,
+            "region": details.get("region") if cert is not None else None}
 
 
 def _sound_min(b: Barrier, gamma: float, region: sound.Region, task, opts: Delta0Options) -> sound.Bound | None:

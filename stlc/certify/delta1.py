@@ -58,7 +58,7 @@ from numpy.typing import NDArray
 from ..numerics.robustness import robustness
 from ..numerics.simulate import simulate
 from ..parallel import WorkerCache, is_serial
-from ..results import Assumption, ConjunctResult
+from ..results import Assumption
 from ..spec import ir
 from ..spec.fragments import Conjunct
 from ..task import task_from_recipe, task_recipe
@@ -217,7 +217,8 @@ def compute_rates(task, opts: Delta1Options, ellipsoid: Ellipsoid | None) -> dic
     return out
 
 
-def choose_ellipsoid(task, samples: int = 4000) -> tuple[Ellipsoid | None, str]:
+def choose_ellipsoid(task, samples: int = 4000, *, rng: np.random.Generator | None = None
+                     ) -> tuple[Ellipsoid | None, str]:
     """A Lyapunov ellipsoid E ⊆ X containing X₀ for the contraction bound, chosen by a cheap,
     *sampled* estimate of the δ it could certify (only the choice uses samples; the rate on the
     chosen E is then proved by interval arithmetic).
@@ -236,7 +237,7 @@ def choose_ellipsoid(task, samples: int = 4000) -> tuple[Ellipsoid | None, str]:
 
     centre = _centre(task)
     H = max(_ir.horizon(task.spec.formula), 1e-6)
-    rng = np.random.default_rng(7)
+    rng = rng if rng is not None else np.random.default_rng(7)
     n = len(task.state_names)
     box = task.initial.box
     V = np.array(list(itertools.product(*zip(box.lo, box.hi)))) if n <= 10 else np.stack([box.lo, box.hi])
@@ -651,44 +652,113 @@ def _bisect(var, nom, formula, preds, opts) -> tuple[float | None, bool, str]:
     return lo, False, ""
 
 
-def certify_delta1(conj: Conjunct, task, opts: Delta1Options, rates: dict[str, Rates],
-                   ellipsoid_note: str = "") -> ConjunctResult:
-    t0 = time.perf_counter()
-    K = task.kernels
-    spec = task.spec
-    names = task.state_names
-    formula, preds = _literal_formula(conj)
-    details: dict[str, Any] = {}
-    assumptions: list[Assumption] = []
+@dataclass
+class NominalSet:
+    """The nominal cells of one conjunct (shared by the paper's δ¹ and the polyline tubes):
+    RK4 nominal trajectories from the centres of cells covering X₀'s box, their robustness,
+    defects and steps."""
+
+    formula: ir.Formula
+    preds: list
+    dt: float | None
+    cells: Any = None
+    rho_nom: NDArray | None = None
+    in_initial: NDArray | None = None
+    defect_max: float = 0.0
+    step_max: float = 0.0
+    leaving: int = 0
+    ncell: int = 0
+    error: str | None = None
+
+    @property
+    def details(self) -> dict:
+        if self.cells is None:
+            return {}
+        return {"dt": self.dt, "cells": self.ncell, "cells_per_dim": self.cells.m,
+                "cell_radius": self.cells.r_cell, "defect_max": self.defect_max, "max_step": self.step_max,
+                "chunks": len(self.cells)}
+
+
+def nominal_set(ctx, conj: Conjunct) -> NominalSet:
+    """The conjunct's :class:`NominalSet`, simulated once per certification (cached in ctx)."""
+
+    def build() -> NominalSet:
+        task, opts = ctx.task, ctx.delta1
+        formula, preds = _literal_formula(conj)
+        b = float(conj.b)
+        dt0 = opts.dt or 0.01
+        dt = aligned_dt(conj.a, b, dt0)
+        if dt is None:
+            return NominalSet(formula, preds, None, error=(
+                f"the interval [{conj.a:g}, {b:g}] has no common sample step near dt = {dt0:g}"))
+        cells = _Cells(task, conj, preds, dt, opts)
+        rho_parts, in_parts, defect_max, step_max, leaving = [], [], 0.0, 0.0, 0
+        for nom in cells:
+            rho_parts.append(robustness(formula, nom.times, nom.signals).value)
+            in_parts.append(nom.in_initial)
+            defect_max = max(defect_max, float(np.max(nom.defect)))
+            step_max = max(step_max, float(np.max(nom.step)))
+            leaving += int(np.sum(~np.all((nom.X >= task.domain.lo) & (nom.X <= task.domain.hi), axis=(1, 2))))
+        return NominalSet(formula, preds, dt, cells, np.concatenate(rho_parts), np.concatenate(in_parts),
+                          defect_max, step_max, leaving, int(cells.centres.shape[0]))
+
+    return ctx.cached(("nominal", conj.formula), build)
+
+
+def rates_of(ctx) -> tuple[dict[str, "Rates"], str]:
+    """The sound rates over X and the chosen ellipsoid (shared by every conjunct; cached)."""
+
+    def build():
+        task = ctx.task
+        ell, note = None, ""
+        if ctx.options.metric == "optimised":
+            from .metric import optimise_ellipsoid
+
+            ell, note, _ = optimise_ellipsoid(task, seed=ctx.seed_for("metric"))
+        if ell is None:
+            ell, why = choose_ellipsoid(task, rng=ctx.rng("ellipsoid"))
+            note = f"{note}; {why}" if note else why
+        t0 = time.perf_counter()
+        r = compute_rates(task, ctx.delta1, ell)
+        return r, note, time.perf_counter() - t0
+
+    r, note, _ = ctx.cached("rates", build)
+    return r, note
+
+
+def delta_estimate(ctx, conj: Conjunct) -> tuple[float, NDArray]:
+    """Δ_d = min over X₀ of the nominal robustness: the cells' minimum, refined at the box
+    vertices and around the worst cell (an estimate; cached per conjunct)."""
+
+    def build():
+        nomset = nominal_set(ctx, conj)
+        sel = nomset.in_initial if np.any(nomset.in_initial) else np.ones_like(nomset.in_initial)
+        j = int(np.argmin(np.where(sel, nomset.rho_nom, np.inf)))
+        return _refine_delta(ctx.task, nomset.formula, nomset.preds, nomset.dt, float(conj.b),
+                             nomset.cells.centres[j], float(nomset.rho_nom[j]), rng=ctx.rng("delta_refine"))
+
+    return ctx.cached(("delta_estimate", conj.formula), build)
+
+
+def paper_delta1(ctx, conj: Conjunct) -> dict:
+    """The paper's δ¹ = Δ_d/(L_ρ b e^{L_f b}) (Theorem 2 with Lemma 3) with the paper's
+    assumptions at face value: Δ_d from the nominal cells (refined at the box vertices and
+    around the worst cell), L_f as asserted (``assume lipschitz``) or sampled, L_ρ sampled.
+    Returns the values, the ``lipschitz`` assumption (violated when the asserted constant is
+    false), and the nominal robustness map."""
+    task = ctx.task
+    nomset = nominal_set(ctx, conj)
+    if nomset.error:
+        return {"error": nomset.error}
+    formula, preds, dt, cells = nomset.formula, nomset.preds, nomset.dt, nomset.cells
     b = float(conj.b)
-
-    dt0 = opts.dt or 0.01
-    dt = aligned_dt(conj.a, b, dt0)
-    if dt is None:
-        return ConjunctResult(conj.text, "delta1", "Theorem 2 (delta1)", reason=(
-            f"the interval [{conj.a:g}, {b:g}] has no common sample step near dt = {dt0:g}"), b=b)
-    cells = _Cells(task, conj, preds, dt, opts)
-    rho_parts, in_parts, defect_max, step_max, leaving = [], [], 0.0, 0.0, 0
-    for nom in cells:
-        rho_parts.append(robustness(formula, nom.times, nom.signals).value)
-        in_parts.append(nom.in_initial)
-        defect_max = max(defect_max, float(np.max(nom.defect)))
-        step_max = max(step_max, float(np.max(nom.step)))
-        leaving += int(np.sum(~np.all((nom.X >= task.domain.lo) & (nom.X <= task.domain.hi), axis=(1, 2))))
-    rho_nom = np.concatenate(rho_parts)
-    in_initial = np.concatenate(in_parts)
-    ncell = int(cells.centres.shape[0])
-    details.update({"dt": dt, "cells": ncell, "cells_per_dim": cells.m, "cell_radius": cells.r_cell,
-                    "defect_max": defect_max, "max_step": step_max, "chunks": len(cells)})
-
-    # -------------------------------------------------------------- the paper's value
-    sel = in_initial if np.any(in_initial) else np.ones_like(in_initial)
-    j = int(np.argmin(np.where(sel, rho_nom, np.inf)))
-    Delta = float(rho_nom[j])
-    Delta, x_worst = _refine_delta(task, formula, preds, dt, b, cells.centres[j], Delta)
+    names = task.state_names
+    Delta, x_worst = delta_estimate(ctx, conj)
     L_f_sampled, L_f_at = _sampled_max_jac_norm(task)
-    if spec.lipschitz is not None:
-        L_f_paper = float(spec.lipschitz)
+    assumptions: list[Assumption] = []
+    lip = task.spec.lipschitz
+    if lip is not None:
+        L_f_paper = float(lip)
         if L_f_sampled > L_f_paper:
             assumptions.append(Assumption(
                 "lipschitz", "violated",
@@ -707,12 +777,24 @@ def certify_delta1(conj: Conjunct, task, opts: Delta1Options, rates: dict[str, R
         # e^{L_f b} overflows for a huge asserted L_f: the paper's value is then 0 (to double precision)
         growth = math.exp(min(L_f_paper * b, 709.0)) if L_f_paper * b <= 709.0 else math.inf
         paper = Delta / (L_rho_paper * b * growth) if b > 0 else math.inf
-    details["Delta_estimate"] = Delta
-    details["Delta_argmin"] = {n: float(v) for n, v in zip(names, x_worst)}
-    details["L_f_sampled"] = L_f_sampled
-    details["robustness_map"] = _robustness_map(task, cells, rho_nom)
+    return {"paper": paper, "Delta": Delta, "Delta_argmin": {n: float(v) for n, v in zip(names, x_worst)},
+            "L_f": L_f_paper, "L_f_sampled": L_f_sampled, "L_rho": L_rho_paper, "b": b,
+            "assumptions": assumptions, "robustness_map": _robustness_map(task, cells, nomset.rho_nom),
+            "nominal": nomset.details}
 
-    # -------------------------------------------------------------- sound variants
+
+def polyline_bounds(ctx, conj: Conjunct) -> dict:
+    """The sound tube variants around the nominal polylines (module docstring): the paper form
+    and the time-resolved form of each of paper/gronwall/lognorm/contraction, the best verified
+    one, and the assumptions of that certificate."""
+    task, opts = ctx.task, ctx.delta1
+    K = task.kernels
+    nomset = nominal_set(ctx, conj)
+    if nomset.error:
+        return {"error": nomset.error}
+    formula, preds, cells = nomset.formula, nomset.preds, nomset.cells
+    b = float(conj.b)
+    rates, ellipsoid_note = rates_of(ctx)
     bounds: dict[str, float | None] = {"paper": None, "gronwall": None, "lognorm": None, "contraction": None,
                                        "gronwall_tr": None, "lognorm_tr": None, "contraction_tr": None}
     variants = _variants(task, preds, rates, opts)
@@ -756,54 +838,19 @@ def certify_delta1(conj: Conjunct, task, opts: Delta1Options, rates: dict[str, R
                 best = (d_tr, key, False)
         else:
             var_notes[key] = note
-    # -------------------------------------------------------------- linearisation at x*
-    if opts.linearised is not False:
-        from .linearised import LinearisedOptions, certify_linearised
-
-        lin_opts = opts.linearised if isinstance(opts.linearised, LinearisedOptions) else None
-        lin = certify_linearised(task, formula, preds, float(conj.a), b, lin_opts)
-        bounds["linearised"] = lin.delta
-        details["linearised"] = lin.detail
-        if lin.delta is None:
-            var_notes["linearised"] = lin.note
-        elif not best[2] and (best[0] is None or lin.delta > best[0]):
-            best = (lin.delta, "linearised", False)
-    details["rates"] = {k: _rate_json(r) for k, r in rates.items()}
-    details["variants"] = [v.detail for v in variants]
-    details["variant_notes"] = var_notes
-    details["Delta_certified"] = delta_cert
     certified, method, unbounded = best
-    reason = None
-    if unbounded:
-        certified = None
-    elif certified is None:
-        reason = "not certified: " + ("; ".join(f"{k}: {v}" for k, v in var_notes.items()) or
-                                      "no variant could be verified")
-    # assumptions of the certificate
-    if method == "linearised" and certified is not None:
-        assumptions.extend(_linearised_assumptions(details["linearised"]))
-    else:
-        assumptions.extend(_tube_assumptions(task, variants, method, certified, unbounded, leaving,
-                                             ncell, cells, defect_max, step_max, dt, ellipsoid_note))
-    Dc = min(details["Delta_certified"].values()) if details["Delta_certified"] else None
-    if method == "linearised" and certified is not None:
-        pess = details["linearised"].get("pessimistic_robustness_at_0")
-        assumptions.append(Assumption(
-            "Delta >= 0", "verified",
-            f"nominal robustness over X₀: estimate {Delta:.4g}; the linearised tube's pessimistic "
-            f"robustness at δ = 0 is {pess:.4g}" if pess is not None else
-            f"nominal robustness over X₀: estimate {Delta:.4g}"))
-    else:
-        assumptions.append(Assumption(
-            "Delta >= 0", "verified" if (Delta >= 0 and (Dc is None or Dc >= 0 or unbounded or certified)) else "violated",
-            f"nominal robustness over X₀: estimate {Delta:.4g}" + (f", certified lower bound {max(details['Delta_certified'].values()):.4g}"
-                                                                  if details["Delta_certified"] else "")))
-    details["time_s"] = time.perf_counter() - t0
-    return ConjunctResult(
-        formula=conj.text, fragment="delta1", theorem="Theorem 2 (delta1)", paper=paper,
-        certified=None if unbounded else certified, unbounded=bool(unbounded), reason=reason,
-        method=method, bounds=bounds, Delta=Delta, L_f=L_f_paper, L_rho=L_rho_paper, b=b,
-        assumptions=tuple(assumptions), details=details)
+    assumptions = _tube_assumptions(task, variants, method, certified, unbounded, nomset.leaving, nomset.ncell,
+                                    cells, nomset.defect_max, nomset.step_max, nomset.dt, ellipsoid_note)
+    Delta_est, _ = delta_estimate(ctx, conj)
+    Dc = min(delta_cert.values()) if delta_cert else None
+    assumptions.append(Assumption(
+        "Delta >= 0", "verified" if (Delta_est >= 0 and (Dc is None or Dc >= 0 or unbounded or certified)) else "violated",
+        f"nominal robustness over X₀: estimate {Delta_est:.4g}" + (f", certified lower bound {max(delta_cert.values()):.4g}"
+                                                                 if delta_cert else "")))
+    return {"value": None if unbounded else certified, "unbounded": bool(unbounded), "variant": method,
+            "bounds": bounds, "variant_notes": var_notes, "Delta_certified": delta_cert,
+            "rates": {k: _rate_json(r) for k, r in rates.items()}, "variants": [v.detail for v in variants],
+            "assumptions": assumptions, "nominal": nomset.details}
 
 
 def _tube_assumptions(task, variants, method, certified, unbounded, leaving, ncell, cells,
@@ -912,7 +959,7 @@ def _variants(task, preds, rates: dict[str, Rates], opts) -> list[_Variant]:
     return out
 
 
-def _refine_delta(task, formula, preds, dt, b, x0, best):
+def _refine_delta(task, formula, preds, dt, b, x0, best, *, rng: np.random.Generator | None = None):
     """Refine the grid minimum of the nominal robustness over X₀ in one batched simulation:
     the box vertices (up to 2⁸ of them) and 128 seeded points around the worst cell centre."""
     box = task.initial.box
@@ -923,7 +970,7 @@ def _refine_delta(task, formula, preds, dt, b, x0, best):
     if n <= 8:
         import itertools
         cands.append(np.array(list(itertools.product(*zip(box.lo, box.hi))), float))
-    rng = np.random.default_rng(12345)
+    rng = rng if rng is not None else np.random.default_rng(12345)
     cands.append(np.clip(x0 + (rng.random((128, n)) - 0.5) * box.width / 4, box.lo, box.hi))
     C = np.concatenate(cands)
     C = C[task.initial.contains(C)]

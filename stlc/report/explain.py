@@ -13,6 +13,7 @@ from __future__ import annotations
 import re
 from typing import Any, Mapping
 
+from . import evidence as _evidence
 from .notation import display_name, is_number, num, state_label
 
 # ---------------------------------------------------------------------------------------------
@@ -273,8 +274,7 @@ def verdict_label(doc: Mapping, *, plain: bool = False) -> str:
 
 
 def _linearised(c: Mapping) -> Mapping:
-    det = _map(c.get("details"))
-    return _map(det.get("linearised")) or _map(_map(_map(det.get("theorem2")).get("details")).get("linearised"))
+    return _evidence.linearised(c)
 
 
 def _tube_details(c: Mapping) -> Mapping:

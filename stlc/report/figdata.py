@@ -26,6 +26,7 @@ import math
 import re
 from typing import Any, Mapping, Sequence
 
+from . import evidence as _evidence
 from .notation import display_name, num, state_label
 
 # ---------------------------------------------------------------------------------------------
@@ -364,7 +365,7 @@ def landscape_data(doc: Mapping, conjunct: Mapping) -> dict:
     (:func:`diverging_norm`), so that the singularity where ∇h = 0 (values up to 10⁵) does not
     wash out the rest; values beyond the limits take the end colours.  Each slice has its own
     scale because the slices' ranges differ by orders of magnitude."""
-    slices_in = [s for s in _list(_map(conjunct.get("details")).get("landscape")) if isinstance(s, Mapping)]
+    slices_in = [s for s in _evidence.landscape(conjunct) if isinstance(s, Mapping)]
     if not slices_in:
         raise ValueError("no landscape slices")
     labels = state_labels(doc)
@@ -409,7 +410,7 @@ def robustness_map_data(doc: Mapping, conjunct: Mapping) -> dict:
     a span of 10⁻⁴ would turn sampling noise into apparent structure.  The data object records
     the true span and whether it was widened; values on both sides of 0 get a diverging map
     centred at 0."""
-    rmap = _map(_map(conjunct.get("details")).get("robustness_map"))
+    rmap = _evidence.robustness_map(conjunct)
     x, y, v = _grid(rmap)
     if len(set(_finite(x))) < 2 or len(set(_finite(y))) < 2:
         raise ValueError("the slice is a single point or line of the initial set: there is no map to draw")
@@ -468,10 +469,11 @@ def delta0_gamma_data(conjunct: Mapping) -> dict:
         raise ValueError("no δ⁰(γ) values")
     pts.sort(key=lambda q: q[0])
     gamma, value = [p[0] for p in pts], [p[1] for p in pts]
-    det = _map(conjunct.get("details"))
+    det = _evidence.delta0_paper(conjunct)
     bv = det.get("boundary_value")
     boundary = float(bv) if _isnum(bv) else None
-    used = det.get("alpha_gamma") if _isnum(det.get("alpha_gamma")) else None
+    gam = det.get("gamma", det.get("alpha_gamma"))
+    used = gam if _isnum(gam) else None
     fin = [(g, v) for g, v in pts if v is not None]
     top = max(fin, key=lambda q: q[1]) if fin else None
     paper = conjunct.get("paper")

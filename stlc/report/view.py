@@ -20,7 +20,8 @@ import re
 from typing import Any, Mapping, Sequence
 
 from ..errors import UsageError
-from ..results import SCHEMA, STATUSES, VERDICTS
+from ..results import READABLE_SCHEMAS, SCHEMA, STATUSES, VERDICTS
+from . import evidence as _evidence
 from . import explain, figdata
 from .notation import _SUB, _SUP, DASH, display_name, is_number, math_name, num
 
@@ -115,8 +116,9 @@ def check_certificate(doc: Any, *, source: str = "<certificate>") -> None:
 
     if not isinstance(doc, Mapping):
         raise bad("", f"expected a JSON object, got {type(doc).__name__}")
-    if doc.get("schema") != SCHEMA:
-        raise bad("schema", f"expected \"{SCHEMA}\", got {json.dumps(doc.get('schema'))}")
+    if doc.get("schema") not in READABLE_SCHEMAS:
+        raise bad("schema", f"expected \"{SCHEMA}\" (or an earlier {', '.join(READABLE_SCHEMAS[:-1])}), "
+                            f"got {json.dumps(doc.get('schema'))}")
     if doc.get("verdict") not in VERDICTS:
         raise bad("verdict", f"expected one of {', '.join(VERDICTS)}, got {json.dumps(doc.get('verdict'))}")
     for key in ("delta", "paper_delta"):
@@ -819,9 +821,7 @@ def _build(builder, *args) -> tuple[Any, str]:
 
 
 def _tube_of(c: Mapping) -> Mapping:
-    det = _map(c.get("details"))
-    return _map(_map(det.get("linearised")).get("tube")) or _map(
-        _map(_map(_map(det.get("theorem2")).get("details")).get("linearised")).get("tube"))
+    return _evidence.tube(c)
 
 
 def figure_requests(doc: Mapping) -> list[dict]:
@@ -877,7 +877,7 @@ def figure_requests(doc: Mapping) -> list[dict]:
         figs.append(_fig("delta0-gamma", "δ⁰(γ)", "", "delta0_gamma_plot", None,
                          "not available: no conjunct is in the δ⁰ fragment"))
     for i, c in d0:
-        if not _list(_map(c.get("details")).get("landscape")):
+        if not _evidence.landscape(c):
             data, why = None, "not available: the certificate records no landscape slices"
         else:
             data, why = _build(figdata.landscape_data, doc, c)
@@ -894,14 +894,14 @@ def figure_requests(doc: Mapping) -> list[dict]:
             data, why = _build(figdata.delta0_gamma_data, c)
         figs.append(_fig(f"delta0-gamma-{i}", f"δ⁰(γ) of conjunct {i}: {c.get('formula')}",
                          figdata.delta0_gamma_caption(data) if data else "", "delta0_gamma_plot", data, why))
-    maps = [(i, c) for i, c in enumerate(conj) if _map(_map(c.get("details")).get("robustness_map")).get("values")]
+    maps = [(i, c) for i, c in enumerate(conj) if _evidence.robustness_map(c).get("values")]
     if not maps:
         why = ("not available: no conjunct is in the δ¹ fragment"
                if not any(c.get("fragment") == "delta1" for c in conj)
                else "not available: the certificate records no robustness map")
         figs.append(_fig("robustness-map", "Nominal robustness map", "", "robustness_map_plot", None, why))
     for i, c in maps:
-        rm = _map(_map(c.get("details")).get("robustness_map"))
+        rm = _evidence.robustness_map(c)
         if len({v for v in _list(rm.get("x")) if is_number(v)}) < 2 or len({v for v in _list(rm.get("y"))
                                                                            if is_number(v)}) < 2:
             vals = [v for row in _list(rm.get("values")) for v in _list(row) if is_number(v)]
@@ -966,7 +966,7 @@ def build_view(cert: Any, *, source_name: str | None = None) -> dict:
     conj = [_conjunct_view(i, c) for i, c in enumerate(doc["conjuncts"])]
     return {
         "title": _title(doc),
-        "schema": SCHEMA,
+        "schema": str(doc.get("schema") or SCHEMA),
         "stlc_version": fmt_any(versions.get("stlc")) if versions.get("stlc") else "",
         "source_name": source_name or "",
         "spec_file": spec_file,

@@ -1,0 +1,369 @@
+"""The one composition step: every applicable method per conjunct, the best verified value,
+Theorem 3's minimum.
+
+For each top-level conjunct ψ_i (``stlc.spec.fragments``) every method of
+:data:`stlc.certify.methods.REGISTRY` that applies is run (:mod:`stlc.certify.protocol`).  The
+conjunct's certified value is the largest value of a *sound* method none of whose assumptions is
+violated (``unbounded``, every δ, beats any number); its ``paper`` value is the paper's own
+theorem for its fragment (δ⁰ for ``G[0,b] ω``, δ¹ otherwise), never a certificate.  A user's
+assertion found false (``assume lipschitz L`` with ‖Df_cl‖₂ > L somewhere) blocks the conjunct:
+a spec that asserts something false about its model is an input to fix.  Then Theorem 3:
+
+    δᵀ = min_i δ(ψ_i)   over the conjuncts that are not unbounded,
+
+certified only if every conjunct is.  The certificate's ``bounds`` and ``details`` of a conjunct
+are views derived from the methods' results, which the certificate keeps in full (``methods``,
+each with its typed evidence).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+from ..errors import UsageError
+from ..results import Assumption, ConjunctResult
+from ..spec.fragments import DELTA0, DELTA1, MONITOR_ONLY, classify
+from .context import CertifyOptions, Context
+from .protocol import CHOSEN, FAILED, NOT_APPLICABLE, PAPER, SKIPPED, SOUND, VERIFIED, MethodResult
+
+#: the sound methods in the order that breaks a tie between equal values (the paper's own
+#: theorem first, then the tubes)
+PREFERENCE = ("delta0_region", "polyline", "linearised")
+
+
+@dataclass(frozen=True)
+class CertifyResult:
+    conjuncts: tuple[ConjunctResult, ...]
+    delta: float | None
+    paper_delta: float | None
+    unbounded: bool
+    certified: bool
+    reason: str | None
+    certified_set: dict
+    timings: dict
+
+
+# --------------------------------------------------------------------------- budgets
+
+
+def preflight(ctx: Context, conjs) -> None:
+    """The memory and time budgets of every grid, set of nominal simulations and tube, before any
+    work; the time budget holds for their sum.  A refusal names the conjunct's span."""
+    from . import delta0 as _delta0
+    from . import delta1 as _delta1
+
+    total = 0.0
+    for c in conjs:
+        try:
+            if c.fragment == DELTA0 and c.omega:
+                total += _delta0.preflight(c, ctx.task, ctx.delta0)
+            if c.fragment != MONITOR_ONLY and c.omega:
+                total += _delta1.preflight(c, ctx.task, ctx.delta1)
+        except UsageError as err:
+            if c.span is None:
+                raise
+            raise UsageError(err.message, span=c.span, hint=err.hint) from None
+    budget = ctx.options.time_budget_s
+    if budget is not None and total > budget:
+        raise UsageError(f"the bounds of {len(conjs)} conjunct(s) are estimated to take {total:,.0f} s, more than "
+                         f"the time budget of {budget:g} s",
+                         hint="certify fewer or shorter conjuncts, use --workers, or raise --time-budget")
+
+
+# --------------------------------------------------------------------------- user assertions
+
+
+def user_assumptions(ctx: Context) -> list[Assumption]:
+    """The spec's own assertions about the model, checked once: ``assume lipschitz L`` against
+    the largest sampled ‖Df_cl‖₂ on X (violated when some point exceeds L)."""
+    lip = ctx.task.spec.lipschitz
+    if lip is None:
+        return []
+
+    def build():
+        from .delta1 import _fmt, _sampled_max_jac_norm
+
+        L_s, at = _sampled_max_jac_norm(ctx.task)
+        if L_s > float(lip):
+            return Assumption("lipschitz", "violated",
+                              f"`assume lipschitz {float(lip):g}` is false: ‖Df_cl(x)‖₂ = {L_s:.4g} at {_fmt(at)}, "
+                              f"so no Lipschitz constant below {L_s:.4g} exists on X (the paper's value "
+                              "takes the assumption at face value)")
+        return Assumption("lipschitz", "assumed",
+                          f"`assume lipschitz {float(lip):g}` (largest sampled ‖Df_cl‖₂ on X is {L_s:.4g})")
+
+    return [ctx.cached("user_lipschitz", build)]
+
+
+# --------------------------------------------------------------------------- methods
+
+
+def run_methods(ctx: Context, conj) -> list[MethodResult]:
+    from .methods import REGISTRY
+
+    only = ctx.options.methods
+    out: list[MethodResult] = []
+    for m in REGISTRY:
+        if only is not None and m.name not in only:
+            continue
+        why = m.applies(conj, ctx)
+        if why:
+            out.append(MethodResult(m.name, m.role, m.theorem, skipped=why, status=NOT_APPLICABLE))
+            continue
+        if not ctx.options.thorough and m.role == SOUND and any(r.holds and r.unbounded for r in out):
+            out.append(MethodResult(m.name, m.role, m.theorem, status=SKIPPED,
+                                    skipped="not computed: dominated (another method proves every δ)"))
+            continue
+        out.append(m.run(conj, ctx))
+    return out
+
+
+def _best(results: list[MethodResult]) -> MethodResult | None:
+    good = [r for r in results if r.holds]
+    if not good:
+        return None
+
+    def key(r: MethodResult):
+        pref = PREFERENCE.index(r.method) if r.method in PREFERENCE else len(PREFERENCE)
+        return (r.unbounded, r.value if r.value is not None else -math.inf, -pref)
+
+    return max(good, key=key)
+
+
+def _status(r: MethodResult, chosen: MethodResult | None) -> str:
+    if r.status:
+        return r.status
+    if chosen is not None and r is chosen:
+        return CHOSEN
+    if r.role == SOUND and r.holds:
+        return VERIFIED
+    return FAILED if r.role == SOUND else ("estimate" if r.value is not None else FAILED)
+
+
+def _dedupe(items: list[Assumption]) -> list[Assumption]:
+    seen, out = set(), []
+    for a in items:
+        k = (a.name, a.status, a.detail)
+        if k not in seen:
+            seen.add(k)
+            out.append(a)
+    return out
+
+
+def _primary(conj) -> str:
+    """The method whose reasons speak for a conjunct that nothing certifies."""
+    return "delta0_region" if conj.fragment == DELTA0 else "polyline" if conj.fragment == DELTA1 else "linearised"
+
+
+def _evidence(results: list[MethodResult], name: str) -> Any:
+    for r in results:
+        if r.method == name and r.evidence is not None:
+            return r.evidence
+    return None
+
+
+def conjunct_result(ctx: Context, conj, results: list[MethodResult], user: list[Assumption]) -> ConjunctResult:
+    """The conjunct's certificate from its methods' results (see the module docstring)."""
+    by = {r.method: r for r in results}
+    chosen = _best(results)
+    blocked = [a for a in user if a.status == "violated"]
+    d0p, d1p = _evidence(results, "delta0_paper"), _evidence(results, "delta1_paper")
+    poly, lin, reg = _evidence(results, "polyline"), _evidence(results, "linearised"), _evidence(results, "delta0_region")
+
+    paper_name = "delta0_paper" if conj.fragment == DELTA0 else "delta1_paper"
+    paper = by[paper_name].value if paper_name in by and by[paper_name].skipped is None else None
+
+    if chosen is not None:
+        assumptions = _dedupe(list(user) + list(chosen.assumptions))
+    else:
+        prim = by.get(_primary(conj))
+        base = list(prim.assumptions) if prim is not None else []
+        others = [a for r in results if r is not prim for a in r.violated]
+        assumptions = _dedupe(list(user) + base + others)
+
+    certified = None if chosen is None or chosen.unbounded else chosen.value
+    unbounded = chosen is not None and chosen.unbounded
+    reason = None
+    details_extra: dict[str, Any] = {}
+    if conj.fragment == MONITOR_ONLY and chosen is None:
+        reason = conj.reason
+    elif chosen is None:
+        notes = [f"{r.method}: {r.reason}" for r in results
+                 if r.role == SOUND and r.skipped is None and r.reason]
+        reason = "not certified: " + ("; ".join(notes) if notes else "no method could be verified")
+    if blocked and chosen is not None:
+        details_extra["value_before_violations"] = certified
+        reason = "not certified: violated assumption(s): " + "; ".join(f"{a.name}: {a.detail}" for a in blocked)
+        certified, unbounded, chosen_name = None, False, None
+    else:
+        chosen_name = None if chosen is None else chosen.method
+
+    if chosen is not None and not blocked:
+        theorem = chosen.theorem
+    else:
+        theorem = "Theorem 1 (delta0)" if conj.fragment == DELTA0 else (
+            "Theorem 2 (delta1)" if conj.fragment == DELTA1 else None)
+
+    method = None
+    if chosen_name == "polyline":
+        method = poly.variant
+    elif chosen_name == "delta0_region":
+        method = reg.region
+    elif chosen_name is not None:
+        method = chosen_name
+
+    bounds: dict[str, float | None] | None = None
+    if poly is not None or lin is not None:
+        bounds = dict(poly.bounds) if poly is not None and poly.bounds else {
+            k: None for k in ("paper", "gronwall", "lognorm", "contraction", "gronwall_tr", "lognorm_tr",
+                              "contraction_tr")}
+        bounds["linearised"] = None if lin is None else lin.value
+
+    methods = tuple(replace(r, status=_status(r, chosen)).to_json() for r in results)
+    return ConjunctResult(
+        formula=conj.text, fragment=conj.fragment, theorem=theorem, paper=paper, certified=certified,
+        unbounded=bool(unbounded), reason=reason, method=method, bounds=bounds,
+        Delta=None if d1p is None else d1p.Delta, L_f=None if d1p is None else d1p.L_f,
+        L_rho=None if d1p is None else d1p.L_rho,
+        b=float(conj.b) if conj.fragment != MONITOR_ONLY else None,
+        alpha=None if d0p is None else d0p.alpha,
+        delta0_by_gamma=None if d0p is None or d0p.delta0_by_gamma is None else tuple(
+            tuple(p) for p in d0p.delta0_by_gamma),
+        argmin=None if d0p is None else d0p.argmin,
+        assumptions=tuple(assumptions), details={**legacy_details(conj, results, chosen), **details_extra},
+        methods=methods)
+
+
+def legacy_details(conj, results: list[MethodResult], chosen: MethodResult | None) -> dict:
+    """``details``: the scalar facts of the methods, in the places stlc.certificate/1 kept them
+    (the large arrays are in the methods' evidence only)."""
+    by = {r.method: r for r in results}
+
+    def ev(name):
+        r = by.get(name)
+        return None if r is None or r.evidence is None else r.evidence
+
+    d0p, reg, d1p, poly, lin = (ev("delta0_paper"), ev("delta0_region"), ev("delta1_paper"), ev("polyline"),
+                                ev("linearised"))
+    tube: dict[str, Any] = {}
+    if poly is not None and poly.nominal:
+        tube.update(poly.nominal)
+    elif d1p is not None and d1p.nominal:
+        tube.update(d1p.nominal)
+    if d1p is not None:
+        tube.update({"Delta_estimate": d1p.Delta, "Delta_argmin": d1p.Delta_argmin, "L_f_sampled": d1p.L_f_sampled})
+    if lin is not None:
+        tube["linearised"] = {k: v for k, v in lin.to_json().items() if k not in ("kind", "value", "tube")}
+    if poly is not None:
+        notes = dict(poly.variant_notes or {})
+        lr = by.get("linearised")
+        if lr is not None and lr.skipped is None and lr.value is None and lr.reason:
+            notes["linearised"] = lr.reason
+        tube.update({"rates": poly.rates, "variants": poly.variants, "variant_notes": notes,
+                     "Delta_certified": poly.Delta_certified})
+    if conj.fragment != DELTA0:
+        return tube
+    out: dict[str, Any] = {}
+    if d0p is not None:
+        out.update({"resolution": d0p.resolution, "grid_points": d0p.grid_points,
+                    "points_in_safe_set": d0p.points_in_safe_set, "grid_minimum": d0p.grid_minimum,
+                    "refined_minimum": d0p.refined_minimum, "alpha_gamma": d0p.gamma,
+                    "zero_gradient_points": d0p.zero_gradient_points, "estimate_time_s": d0p.estimate_time_s})
+    if reg is not None:
+        out["regions_tried"] = reg.regions_tried
+        if reg.value is not None:
+            out.update({"region": reg.region, "certified_set": reg.certified_set, "barriers": reg.barriers,
+                        "ellipsoid": reg.ellipsoid})
+    t2 = [r for r in (by.get("polyline"), by.get("linearised")) if r is not None and r.skipped is None]
+    if t2:
+        best2 = _best(t2)
+        out["theorem2"] = {
+            "certified": None if best2 is None or best2.unbounded else best2.value,
+            "unbounded": bool(best2 is not None and best2.unbounded),
+            "method": None if best2 is None else (poly.variant if best2.method == "polyline" else best2.method),
+            "reason": None if best2 is not None else "; ".join(f"{r.method}: {r.reason}" for r in t2 if r.reason),
+            "assumptions": [a.to_json() for a in (best2.assumptions if best2 is not None else
+                                                  tuple(a for r in t2 for a in r.assumptions))],
+            "details": tube}
+    return out
+
+
+def certify_conjunct(task, conj, opts: CertifyOptions | None = None, *, progress=None) -> ConjunctResult:
+    """One conjunct's certificate (every applicable method, the best verified value), with the
+    budgets checked first."""
+    ctx = Context.make(task, opts, progress=progress)
+    preflight(ctx, [conj])
+    return conjunct_result(ctx, conj, run_methods(ctx, conj), user_assumptions(ctx))
+
+
+# --------------------------------------------------------------------------- Theorem 3
+
+
+def certify_task(task, opts: CertifyOptions | None = None, *, progress=None) -> CertifyResult:
+    """Certify every conjunct of the task's spec and compose them by Theorem 3."""
+    o = opts or CertifyOptions()
+    if o.metric not in ("lyapunov", "optimised"):
+        raise UsageError(f"unknown metric {o.metric!r}", hint="one of lyapunov, optimised")
+    ctx = Context.make(task, o, progress=progress)
+    conjs = classify(task.spec.formula)
+    preflight(ctx, conjs)
+    user = user_assumptions(ctx)
+    timings: dict[str, float] = {}
+    results: list[ConjunctResult] = []
+    for i, c in enumerate(conjs):
+        ctx.say(f"conjunct {i + 1}/{len(conjs)}: {c.text}")
+        t0 = time.perf_counter()
+        rs = run_methods(ctx, c)
+        results.append(conjunct_result(ctx, c, rs, user))
+        timings[f"conjunct[{i}]"] = time.perf_counter() - t0
+    rates = ctx._cache.get("rates")
+    timings["rates"] = rates[2] if rates else 0.0
+
+    reasons = []
+    values = []
+    for i, r in enumerate(results):
+        if r.unbounded:
+            continue
+        if r.certified is None:
+            what = "is monitor-only" if r.fragment == MONITOR_ONLY else ""
+            reasons.append(f"conjunct {i} `{r.formula}` {what}: {r.reason}" if what else
+                           f"conjunct {i} `{r.formula}`: {r.reason}")
+        else:
+            values.append(r.certified)
+    certified = not reasons
+    unbounded = certified and not values
+    delta = min(values) if (certified and values) else None
+    papers = [r.paper for r in results]
+    paper_delta = min(papers) if papers and all(p is not None for p in papers) else None
+    return CertifyResult(tuple(results), delta, paper_delta, unbounded, certified,
+                         None if certified else "; ".join(reasons), certified_set(task, results), timings)
+
+
+def certified_set(task, results) -> dict:
+    """C_ψ = X₀ ∩ ⋂ C_ω (∩ the invariance regions) of the conjuncts Theorem 1 certified."""
+    parts = ["X₀ (the initial set)"]
+    regions = []
+    for r in results:
+        reg = None
+        for m in r.methods:
+            if m.get("method") == "delta0_region" and m.get("status") == CHOSEN:
+                reg = m.get("evidence") or {}
+        if reg:
+            if reg.get("certified_set"):
+                parts.append(f"{reg['certified_set']} for `{r.formula}`")
+            if reg.get("ellipsoid"):
+                regions.append(reg["ellipsoid"])
+    return {
+        "description": " ∩ ".join(parts),
+        "domain": {k: list(v) for k, v in task.domain.as_dict().items()},
+        "initial_box": {k: list(v) for k, v in task.initial.box.as_dict().items()},
+        "initial_constraints": list(task.initial.texts),
+        "region": regions[0] if regions else None,
+    }
+
+
+__all__ = ["certify_task", "certify_conjunct", "CertifyResult", "CertifyOptions", "certified_set", "run_methods", "conjunct_result",
+           "preflight", "PREFERENCE"]

@@ -1,0 +1,79 @@
+"""A reach tube by linearisation at the controller's equilibrium with an interval remainder,
+proved by a first-exit argument (Theorem 2's conclusion, with no numerical integration).  See
+:mod:`stlc.certify.linearised`."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from ...results import Assumption, Evidence
+from ...spec.fragments import DELTA0, DELTA1
+from ..protocol import SOUND, MethodBase, MethodResult
+
+THEOREM = "Theorem 2 (linearised tube, sound)"
+
+
+@dataclass(frozen=True)
+class LinearisedEvidence(Evidence):
+    """The tube: the ``equilibrium`` x* it linearises at, ``A_inf_norm`` = ‖Df_cl(x*)‖∞, the
+    ``step`` and number of ``steps``, the pessimistic robustness at δ = 0, the certified ``delta``,
+    where the next bisection step failed (``fails_at``, ``fails_because``), the largest half-widths,
+    the iterations, and the proved ``tube`` (downsampled by hulls) for the report."""
+
+    kind: ClassVar[str] = "linearised"
+    value: float | None = None
+    equilibrium: Any = None
+    step: float | None = None
+    steps: int = 0
+    f_at_equilibrium: float | None = None
+    A_inf_norm: float | None = None
+    pessimistic_robustness_at_0: float | None = None
+    delta: float | None = None
+    fails_at: float | None = None
+    fails_because: str | None = None
+    tube_max_half_width: Any = None
+    tube_iterations: int = 0
+    interval_evaluations: int = 0
+    tube: Any = None
+    time_s: float = 0.0
+
+
+class Linearised(MethodBase):
+    def applies(self, conj, ctx) -> str | None:
+        K = ctx.task.kernels
+        if K.f_cl_expr is None or K.jac_f_cl_expr is None:
+            return "no symbolic closed loop and Jacobian (a Python model)"
+        if conj.fragment not in (DELTA0, DELTA1):
+            return "the tube bounds F, G and U over state formulas"
+        if not conj.omega:
+            return "ω has no predicate"
+        return None
+
+    def run(self, conj, ctx) -> MethodResult:
+        from ..delta1 import _linearised_assumptions, _literal_formula
+        from ..linearised import LinearisedOptions, certify_linearised
+
+        t0 = time.perf_counter()
+        opts = ctx.delta1
+        if opts.linearised is False:
+            return self.result(skipped="turned off in the options")
+        formula, preds = _literal_formula(conj)
+        lin_opts = opts.linearised if isinstance(opts.linearised, LinearisedOptions) else None
+        lin = certify_linearised(ctx.task, formula, preds, float(conj.a), float(conj.b), lin_opts)
+        d = dict(lin.detail)
+        names = {f for f in LinearisedEvidence.__dataclass_fields__}
+        ev = LinearisedEvidence(value=lin.delta, **{k: v for k, v in d.items() if k in names and k != "value"})
+        assumptions: list[Assumption] = []
+        if lin.delta is not None:
+            assumptions.extend(_linearised_assumptions(d))
+            pess = d.get("pessimistic_robustness_at_0")
+            assumptions.append(Assumption("Delta >= 0", "verified",
+                                          f"the linearised tube's pessimistic robustness at δ = 0 is {pess:.4g}"
+                                          if pess is not None else "the pessimistic robustness at δ = 0 is >= 0"))
+        return self.result(value=lin.delta, evidence=ev, reason=lin.note or None, assumptions=tuple(assumptions),
+                           time_s=time.perf_counter() - t0)
+
+
+METHOD = Linearised("linearised", SOUND, THEOREM, cost=2)
