@@ -25,6 +25,31 @@ _LAZY = {
 __all__ = ["__version__", *_LAZY]
 
 
+_Module = type(__import__("sys"))
+
+
+class _CallableModule(_Module):
+    """A subpackage whose name is also an API function (``stlc.certify``, ``stlc.monitor``): once
+    it is imported, the import system binds the module to that name on ``stlc``, so the module
+    forwards calls to the function, and ``stlc.certify(spec, ...)`` works in any order."""
+
+    def __call__(self, *args, **kwargs):
+        import importlib
+
+        mod, attr = _LAZY[self.__name__.rpartition(".")[2]]
+        return getattr(importlib.import_module(mod), attr)(*args, **kwargs)
+
+
+class _Root(_Module):
+    def __setattr__(self, name, value):
+        if name in ("certify", "monitor") and isinstance(value, _Module) and not callable(value):
+            value.__class__ = _CallableModule
+        super().__setattr__(name, value)
+
+
+__import__("sys").modules[__name__].__class__ = _Root
+
+
 def __getattr__(name: str):
     if name in _LAZY:
         import importlib
