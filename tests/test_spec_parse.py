@@ -52,6 +52,32 @@ a, b, c = P("a"), P("b"), P("c")
     ("a and b or not c", ir.Or((ir.And((a, b)), ir.Not(c)))),
     ("always[0,1] eventually[0, 2] a", ir.Always(0, 1, ir.Eventually(0, 2, a))),
     ("a implies b", ir.Or((ir.Not(a), b))),
+    # the operators of issue 18
+    ("G a", ir.Always(0, math.inf, a)),
+    ("always (a & b)", ir.Always(0, math.inf, ir.And((a, b)))),
+    ("F a | b", ir.Or((ir.Eventually(0, math.inf, a), b))),
+    ("a U b", ir.Until(0, math.inf, a, b)),
+    ("a until b until[0,1] c", ir.Until(0, math.inf, a, ir.Until(0, 1, b, c))),
+    ("O[0,1] a & H b", ir.And((ir.Once(0, 1, a), ir.Historically(0, math.inf, b)))),
+    ("once[1,2] historically[0,1] a", ir.Once(1, 2, ir.Historically(0, 1, a))),
+    ("a S[0,1] b S c", ir.Since(0, 1, a, ir.Since(0, math.inf, b, c))),
+    ("a since[0,1] b U[0,2] c", ir.Since(0, 1, a, ir.Until(0, 2, b, c))),
+    ("F[0,1] a S b", ir.Since(0, math.inf, ir.Eventually(0, 1, a), b)),
+    ("X a & prev b", ir.And((ir.Next(a), ir.Prev(b)))),
+    ("next !a", ir.Next(ir.Not(a))),
+    ("!X a", ir.Not(ir.Next(a))),
+    ("prev prev a", ir.Prev(ir.Prev(a))),
+    ("rise(a) | fall(a & b)", ir.Or((ir.Rise(a), ir.Fall(ir.And((a, b)))))),
+    ("G[0,1] rise(a)", ir.Always(0, 1, ir.Rise(a))),
+    ("a <-> b", ir.Iff(a, b)),
+    ("a iff b -> c", ir.Iff(a, ir.Or((ir.Not(b), c)))),
+    ("a -> b <-> c", ir.Iff(ir.Or((ir.Not(a), b)), c)),
+    ("a <-> b <-> c", ir.Iff(ir.Iff(a, b), c)),
+    ("a <-> (b <-> c)", ir.Iff(a, ir.Iff(b, c))),
+    ("a | b xor c", ir.Or((a, ir.Xor(b, c)))),
+    ("a xor b & c", ir.Xor(a, ir.And((b, c)))),
+    ("a xor b xor c", ir.Xor(ir.Xor(a, b), c)),
+    ("a & b xor c | a", ir.Or((ir.Xor(ir.And((a, b)), c), a))),
 ])
 def test_formula_precedence(text, expected):
     assert formula_of(text) == expected
@@ -89,6 +115,58 @@ def test_comparison_normalises_to_h_ge_0():
     f = formula_of("x > y", "")
     assert f == ir.Pred(ir.BinOp("-", X, Y), True, None)
     assert formula_of("0 < x", "") == ir.Pred(X, True, None)
+
+
+def test_equality_and_disequality_are_predicates():
+    """`l == r` is −|l − r| ≥ 0 and `l != r` is |l − r| > 0 (strict: false at l = r)."""
+    eq = formula_of("x == y", "")
+    assert eq == ir.Pred(ir.Neg(ir.Call("abs", (ir.BinOp("-", X, Y),))), False, None)
+    ne = formula_of("x != 1", "")
+    assert ne == ir.Pred(ir.Call("abs", (ir.BinOp("-", X, ir.Num(1)),)), True, None)
+    assert formula_of("x == 0", "") == ir.Pred(ir.Neg(ir.Call("abs", (X,))), False, None)
+    assert ir.comparison_kind(eq) == "==" and ir.comparison_kind(ne) == "!="
+    assert ir.comparison_kind(formula_of("x >= 0", "")) is None
+    # the printer writes them back as comparisons, and they parse to the same IR
+    for text in ("x == y", "x != 1", "x == 0", "x - 1 == y + 2", "!(x == -1)", "G[0, 1] norm(x, y) != 0"):
+        f = formula_of(text, "")
+        assert print_formula(f) == text
+        assert formula_of(print_formula(f), "") == f
+
+
+def test_equality_constants_are_checked_finite():
+    with pytest.raises(SpecError, match="not a finite real number"):
+        formula_of("x == 1/0", "")
+
+
+def test_ir_helpers_find_sample_based_and_unbounded_operators():
+    f = formula_of("G[0,2] (a | F[0,1] (b & X c)) & G a & rise(b)")
+    assert ir.sample_based(f) == ir.Next(c)
+    assert ir.unbounded(f) == ir.Always(0, math.inf, a)
+    g = formula_of("G[0,2] (a U[0,1] b) & O[0,1] prev c")
+    assert ir.sample_based(g) == ir.Prev(c) and ir.unbounded(g) is None
+    assert ir.sample_based(formula_of("F[0,1] a")) is None
+    assert ir.unbounded(formula_of("a S b")) == ir.Since(0, math.inf, a, b)
+    assert ir.unbounded(formula_of("H[0,3] a")) is None
+    # spans survive, so the certifier can point at the operator
+    node = ir.sample_based(formula_of("F[0,1] a & fall(b)"))
+    assert isinstance(node, ir.Fall) and node.span is not None and node.span.column == 19
+
+
+@pytest.mark.parametrize("text, future, past", [
+    ("G[0,2] F[1,3] a", 5.0, 0.0),
+    ("G[0,2] O[1,3] a", 2.0, 3.0),
+    ("O[0,2] G[0,3] a", 3.0, 2.0),
+    ("a S[0,1] F[0,4] b", 4.0, 1.0),
+    ("H[0,1] (a S[0,2] b)", 0.0, 3.0),
+    ("X a & prev b & rise(c)", 0.0, 0.0),
+    ("G a", math.inf, 0.0),
+    ("a U[0,1] F b", math.inf, 0.0),
+    ("O a", 0.0, math.inf),
+])
+def test_horizon_and_history(text, future, past):
+    """Past operators look back, not ahead: they add to the history, not to the horizon."""
+    f = formula_of(text)
+    assert ir.horizon(f) == future and ir.history(f) == past
 
 
 def test_inline_comparison_binds_tighter_than_temporal_and_logic():
@@ -153,7 +231,8 @@ def _extend_expr(children):
 
 exprs = st.recursive(_leaf_expr, _extend_expr, max_leaves=12)
 times = st.sampled_from([0.0, 0.5, 1.0, 2.0, 0.1, 3.25])
-intervals = st.tuples(times, times).map(sorted)
+bounded_intervals = st.tuples(times, times).map(sorted)
+intervals = st.one_of(bounded_intervals, st.just((0.0, math.inf)))
 named_preds = {n: ir.Pred(ir.BinOp("-", ir.Var("x"), ir.Num(float(i))), i % 2 == 1, n)
                for i, n in enumerate(["p", "q", "mu1"])}
 _leaf_formula = st.one_of(
@@ -172,6 +251,12 @@ def _extend_formula(children):
         st.tuples(intervals, children).map(lambda t: ir.Always(t[0][0], t[0][1], t[1])),
         st.tuples(intervals, children).map(lambda t: ir.Eventually(t[0][0], t[0][1], t[1])),
         st.tuples(intervals, children, children).map(lambda t: ir.Until(t[0][0], t[0][1], t[1], t[2])),
+        st.tuples(intervals, children).map(lambda t: ir.Once(t[0][0], t[0][1], t[1])),
+        st.tuples(intervals, children).map(lambda t: ir.Historically(t[0][0], t[0][1], t[1])),
+        st.tuples(intervals, children, children).map(lambda t: ir.Since(t[0][0], t[0][1], t[1], t[2])),
+        st.tuples(st.sampled_from([ir.Next, ir.Prev, ir.Rise, ir.Fall]), children).map(lambda t: t[0](t[1])),
+        st.tuples(st.sampled_from([ir.Iff, ir.Xor]), children, children).map(lambda t: t[0](t[1], t[2])),
+        st.tuples(st.sampled_from([ir.Iff, ir.Xor]), children, children).map(lambda t: t[0](t[1], t[2])),
     )
 
 
@@ -200,7 +285,7 @@ def test_roundtrip_expression(e):
 
 
 @settings(max_examples=50, deadline=None)
-@given(st.lists(st.tuples(st.sampled_from(["x", "y"]), intervals), max_size=2, unique_by=lambda t: t[0]),
+@given(st.lists(st.tuples(st.sampled_from(["x", "y"]), bounded_intervals), max_size=2, unique_by=lambda t: t[0]),
        st.one_of(st.none(), st.floats(0.01, 100)), st.booleans(),
        st.one_of(st.none(), st.floats(0, 10)), st.sampled_from([None, "auto", "lyapunov", "faces"]))
 def test_roundtrip_statements(boxes, lip, inv, req, region):
@@ -215,10 +300,11 @@ def test_roundtrip_statements(boxes, lip, inv, req, region):
 
 
 # ----------------------------------------------------------------------------- fuzzing
-_ALPHABET = string.ascii_letters[:12] + string.digits + " ()[],.+-*/^<>=!&|#\n\t_GFU" + "é$"
+_ALPHABET = string.ascii_letters[:12] + string.digits + " ()[],.+-*/^<>=!&|#\n\t_GFUOHSX" + "é$"
 SEEDS = [
     "model segway\npredicate mu1 = 0.25 - norm(x, v) >= 0\nspec = F[0,2] mu1 & G[0,2] (x < 1)\n",
     "let r = x^2 + y^2\npredicate p = r <= 1\nalpha p = 10*h\ninitial x in [-1, 1]\nspec = p U[0,1] !p\n",
+    "predicate p = x == 1\nspec = O[0,1] p S q <-> X rise(p) xor H !(y != 2)\n",
     "assume lipschitz 1.0\nrequire delta >= 0.01\nregion lyapunov\nspec = always[0,1] (x > 0 -> y > 0)\n",
 ]
 
@@ -266,7 +352,14 @@ DEPTH = 5000
     lambda n: "p" + " U[0,1] p" * n,
     lambda n: "(" * n + "x" + " + 1)" * n + " >= 0",
     lambda n: "-" * n + "x >= 0",
-], ids=["not", "parens", "always", "and", "until", "arith", "neg"])
+    lambda n: "O[0,1] X " * (n // 2) + "p",
+    lambda n: " <-> ".join(["p"] * n),
+    lambda n: " xor ".join(["p"] * n),
+    lambda n: "p" + " S p" * n,
+    lambda n: "rise(" * n + "p" + ")" * n,
+    lambda n: " & ".join(["x == 1"] * n),
+], ids=["not", "parens", "always", "and", "until", "arith", "neg", "once-next", "iff", "xor", "since",
+        "rise", "eq"])
 def test_deep_formula_parses_without_recursion_error(make):
     limit = sys.getrecursionlimit()
     text = "predicate p = x >= 0\nspec = " + make(DEPTH) + "\n"

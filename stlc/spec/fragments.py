@@ -16,15 +16,34 @@ certifiable ``G[0,2] p``.  Then the top-level conjuncts are labelled:
 
 A negated predicate ``¬(h ≥ 0)`` becomes the literal ``-h ≥ 0`` (:attr:`Literal.h`); for a strict
 predicate ``¬(h > 0)`` is ``-h ≥ 0`` too, and the robustness of both is ``-h``.
+
+**Operators beyond the paper.** A conjunct that contains one of them is ``monitor-only``, with a
+reason that names the first one (pre-order) — the paper has no theorem for it:
+
+* an operator without an interval (``G p``, ``F p``, ``p U q``, ``O p`` ...): a certificate needs
+  a finite horizon (:func:`stlc.spec.ir.unbounded`);
+* a past operator (``O``, ``H``, ``S``): evaluated from t₀ it looks back before t₀, where no
+  trajectory is simulated and the theorems assume nothing; inside ``G[0,b]`` its window at t is
+  partly the simulated history and partly before t₀.  Past operators are therefore monitor-only;
+  they are monitored on recorded traces, where the window is cut at the trace start;
+* ``X``, ``prev``, ``rise``, ``fall``: defined on samples, so a continuous-time certificate
+  cannot speak about them (:func:`stlc.spec.ir.sample_based`);
+* ``<->`` and ``xor``: a disjunction in disguise (φ ↔ ψ = (φ ∧ ψ) ∨ (¬φ ∧ ¬ψ));
+* ``l == r`` and ``l != r``: the predicates ``−|l − r| ≥ 0`` and ``|l − r| > 0``, at whose
+  boundary 0 is not a regular value, which Theorems 1 and 2 need.
+
+Negation normal form keeps them: ¬O[a,b]φ = H[a,b]¬φ, ¬H = O¬, ¬(φ ↔ ψ) = φ xor ψ and
+¬(φ xor ψ) = φ ↔ ψ exactly; any other new operator under ¬ stays negated.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from ..errors import Span
 from . import ir
-from .printer import print_formula
+from .printer import print_formula, print_pred
 
 DELTA0, DELTA1, MONITOR_ONLY = "delta0", "delta1", "monitor-only"
 _STATE_HINT = ("the certified fragment allows only state formulas (predicates, their negations, "
@@ -89,11 +108,20 @@ def nnf(f: ir.Formula) -> ir.Formula:
                 stack.append((n.arg, not neg, False))
             continue
         kids = ir.formula_children(n)
-        if isinstance(n, ir.Until) and neg:
-            # ¬(φ U ψ) has no dual in the fragment's operators; keep it as a negated Until
+        if neg and isinstance(n, _NO_DUAL):
+            # ¬(φ U ψ), ¬(φ S ψ), ¬X φ ... have no dual among the operators; keep them negated
             if done:
-                out[key] = ir.Not(ir.Until(n.a, n.b, out[(id(n.left), False)],
-                                           out[(id(n.right), False)], n.span), n.span)
+                out[key] = ir.Not(ir.rebuild_formula(n, [out[(id(c), False)] for c in kids]), n.span)
+            else:
+                stack.append((n, neg, True))
+                for c in reversed(kids):
+                    stack.append((c, False, False))
+            continue
+        if isinstance(n, (ir.Iff, ir.Xor)):
+            # ¬(φ ↔ ψ) = φ xor ψ exactly; the operands stay as they are
+            if done:
+                cls = (ir.Xor if isinstance(n, ir.Iff) else ir.Iff) if neg else type(n)
+                out[key] = cls(out[(id(n.left), False)], out[(id(n.right), False)], n.span)
             else:
                 stack.append((n, neg, True))
                 stack.append((n.right, False, False))
@@ -119,11 +147,65 @@ def nnf(f: ir.Formula) -> ir.Formula:
             out[key] = (ir.Eventually if neg else ir.Always)(n.a, n.b, sub[0], n.span)
         elif isinstance(n, ir.Eventually):
             out[key] = (ir.Always if neg else ir.Eventually)(n.a, n.b, sub[0], n.span)
-        elif isinstance(n, ir.Until):
-            out[key] = ir.Until(n.a, n.b, sub[0], sub[1], n.span)
+        elif isinstance(n, ir.Once):
+            out[key] = (ir.Historically if neg else ir.Once)(n.a, n.b, sub[0], n.span)
+        elif isinstance(n, ir.Historically):
+            out[key] = (ir.Once if neg else ir.Historically)(n.a, n.b, sub[0], n.span)
+        elif isinstance(n, _NO_DUAL):
+            out[key] = ir.rebuild_formula(n, sub)
         else:  # pragma: no cover
             raise TypeError(n)
     return out[(id(f), False)]
+
+
+_NO_DUAL = (ir.Until, ir.Since, ir.Next, ir.Prev, ir.Rise, ir.Fall)
+
+_WORD = {ir.Always: "always", ir.Eventually: "eventually", ir.Until: "until", ir.Once: "once",
+         ir.Historically: "historically", ir.Since: "since", ir.Next: "next", ir.Prev: "prev",
+         ir.Rise: "rise", ir.Fall: "fall", ir.Iff: "iff", ir.Xor: "xor"}
+
+
+_LETTER = {ir.Always: "G", ir.Eventually: "F", ir.Until: "U", ir.Once: "O", ir.Historically: "H",
+           ir.Since: "S"}
+
+
+def beyond_paper(f: ir.Formula) -> tuple[ir.Formula, str] | None:
+    """The first node (pre-order) of ``f`` that the paper has no theorem for, with why; None if
+    every node is one of the paper's (see the module docstring)."""
+    stack = [f]
+    while stack:
+        n = stack.pop()
+        text = _short(n)
+        if isinstance(n, ir.INTERVAL_TYPES) and math.isinf(n.b):
+            return n, (f"`{text}` ({_WORD[type(n)]}) has no interval: on a recorded trace it runs to "
+                       f"the {'start' if isinstance(n, ir.PAST_TYPES) else 'end'} of the trace, but a "
+                       "certificate needs a finite horizon; give it one, e.g. "
+                       f"`{_LETTER[type(n)]}[0, T]`")
+        if isinstance(n, ir.PAST_TYPES):
+            return n, (f"`{text}` is a past-time operator ({_WORD[type(n)]}): evaluated from t₀ it "
+                       "looks back before t₀, where no trajectory is simulated and the paper's "
+                       "theorems assume nothing; it is monitored on recorded traces only")
+        if isinstance(n, ir.SAMPLE_TYPES):
+            return n, (f"`{text}` ({_WORD[type(n)]}) is defined on samples, not on time, so a "
+                       "continuous-time certificate cannot speak about it")
+        if isinstance(n, ir.BOOLEAN_TYPES):
+            return n, (f"`{text}` ({_WORD[type(n)]}) is a disjunction in disguise "
+                       "((a & b) | (!a & !b) for iff), outside the certified fragment")
+        if isinstance(n, ir.Pred):
+            kind = ir.comparison_kind(n)
+            if kind is not None:
+                if n.name is not None:
+                    text = f"{n.name}` = `{print_pred(n)}"
+                what = "an equality" if kind == "==" else "a disequality"
+                return n, (f"`{text}` is {what} (`{kind}`): at the boundary of its set, 0 is not a "
+                           "regular value of its function ±|l − r|, which Theorems 1 and 2 need")
+        stack.extend(reversed(ir.formula_children(n)))
+    return None
+
+
+def _short(f: ir.Formula) -> str:
+    text = print_formula(f)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def conjuncts_of(f: ir.Formula) -> tuple[ir.Formula, ...]:
@@ -156,6 +238,10 @@ def _state_literals(f: ir.Formula) -> tuple[tuple[Literal, ...] | None, ir.Formu
 
 def _classify_one(c: ir.Formula) -> Conjunct:
     text = print_formula(c)
+    beyond = beyond_paper(c)
+    if beyond is not None:
+        bad, why = beyond
+        return Conjunct(c, MONITOR_ONLY, why, text, c.span, bad)
     if isinstance(c, (ir.Always, ir.Eventually)):
         op = "G" if isinstance(c, ir.Always) else "F"
         lits, bad, why = _state_literals(c.arg)

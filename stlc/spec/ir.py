@@ -16,9 +16,21 @@ Formulas::
                                ``name`` is the spec's predicate name, or None for an inline comparison.
     Not(arg)
     And(args), Or(args)        n-ary, flattened, constants absorbed; ``a -> b`` is Or(Not(a), b)
-    Always(a, b, arg)          G[a,b]
-    Eventually(a, b, arg)      F[a,b]
-    Until(a, b, left, right)   left U[a,b] right
+    Always(a, b, arg)          G[a,b]            (G without an interval: a = 0, b = ∞)
+    Eventually(a, b, arg)      F[a,b]            (F: a = 0, b = ∞)
+    Until(a, b, left, right)   left U[a,b] right (U: a = 0, b = ∞)
+    Once(a, b, arg)            O[a,b], past      (O: a = 0, b = ∞, from the trace start)
+    Historically(a, b, arg)    H[a,b], past
+    Since(a, b, left, right)   left S[a,b] right, past
+    Next(arg), Prev(arg)       X φ, prev φ: one sample ahead / back
+    Rise(arg), Fall(arg)       rise(φ) = φ ∧ prev ¬φ, fall(φ) = ¬φ ∧ prev φ
+    Iff(left, right)           left <-> right
+    Xor(left, right)           left xor right
+
+An interval without bounds is stored as ``[0, ∞]`` (``math.inf``): "to the end of the trace" for
+future operators, "from its start" for past ones; :func:`unbounded` finds such operators.
+``l == r`` and ``l != r`` are predicates: ``-abs(l - r) >= 0`` and ``abs(l - r) > 0``
+(:func:`comparison_kind` recognises them).
 
 Normalisation happens in the smart constructors :func:`mk_not`, :func:`mk_and`, :func:`mk_or`,
 :func:`mk_neg`, :func:`mk_implies`; every IR built through them is in normal form, so the
@@ -226,9 +238,101 @@ class Until:
     span: Span | None = _span()
 
 
-Formula = Union[TrueF, FalseF, Pred, Not, And, Or, Always, Eventually, Until]
-FORMULA_TYPES = (TrueF, FalseF, Pred, Not, And, Or, Always, Eventually, Until)
+@dataclass(frozen=True, slots=True)
+class Once:
+    """O[a,b] φ: φ held at some time in [t − b, t − a] (past)."""
+
+    a: float
+    b: float
+    arg: "Formula"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Historically:
+    """H[a,b] φ: φ held at every time in [t − b, t − a] (past)."""
+
+    a: float
+    b: float
+    arg: "Formula"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Since:
+    """left S[a,b] right: right held at some t' ∈ [t − b, t − a] and left on all of [t', t]."""
+
+    a: float
+    b: float
+    left: "Formula"
+    right: "Formula"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Next:
+    """X φ: φ at the next sample."""
+
+    arg: "Formula"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Prev:
+    """prev φ: φ at the previous sample."""
+
+    arg: "Formula"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Rise:
+    """rise(φ) = φ ∧ prev ¬φ: φ holds now and did not at the previous sample."""
+
+    arg: "Formula"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Fall:
+    """fall(φ) = ¬φ ∧ prev φ."""
+
+    arg: "Formula"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Iff:
+    """left ↔ right."""
+
+    left: "Formula"
+    right: "Formula"
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Xor:
+    """left ⊕ right = ¬(left ↔ right)."""
+
+    left: "Formula"
+    right: "Formula"
+    span: Span | None = _span()
+
+
+Formula = Union[TrueF, FalseF, Pred, Not, And, Or, Always, Eventually, Until, Once, Historically,
+                Since, Next, Prev, Rise, Fall, Iff, Xor]
+FORMULA_TYPES = (TrueF, FalseF, Pred, Not, And, Or, Always, Eventually, Until, Once, Historically,
+                 Since, Next, Prev, Rise, Fall, Iff, Xor)
+#: the future operators with an interval (bounded or not)
 TEMPORAL_TYPES = (Always, Eventually, Until)
+#: the past operators with an interval
+PAST_TYPES = (Once, Historically, Since)
+#: every operator with an interval ``a``, ``b``
+INTERVAL_TYPES = TEMPORAL_TYPES + PAST_TYPES
+#: the operators defined on samples rather than on time
+SAMPLE_TYPES = (Next, Prev, Rise, Fall)
+#: the binary Boolean operators beyond ∧ and ∨
+BOOLEAN_TYPES = (Iff, Xor)
 
 
 def mk_not(arg: Formula, span: Span | None = None) -> Formula:
@@ -274,14 +378,38 @@ def mk_implies(left: Formula, right: Formula, span: Span | None = None) -> Formu
     return mk_or([mk_not(left), right], span)
 
 
+_UNARY = (Not, Always, Eventually, Once, Historically, Next, Prev, Rise, Fall)
+_BINARY = (Until, Since, Iff, Xor)
+
+
 def formula_children(f: Formula) -> tuple[Formula, ...]:
-    if isinstance(f, (Not, Always, Eventually)):
+    if isinstance(f, _UNARY):
         return (f.arg,)
     if isinstance(f, (And, Or)):
         return f.args
-    if isinstance(f, Until):
+    if isinstance(f, _BINARY):
         return (f.left, f.right)
     return ()
+
+
+def rebuild_formula(f: Formula, kids) -> Formula:
+    """``f`` with its children replaced by ``kids`` (same order as :func:`formula_children`),
+    built through the smart constructors for ¬, ∧ and ∨."""
+    if isinstance(f, Not):
+        return mk_not(kids[0], f.span)
+    if isinstance(f, And):
+        return mk_and(kids, f.span)
+    if isinstance(f, Or):
+        return mk_or(kids, f.span)
+    if isinstance(f, (Always, Eventually, Once, Historically)):
+        return type(f)(f.a, f.b, kids[0], f.span)
+    if isinstance(f, (Until, Since)):
+        return type(f)(f.a, f.b, kids[0], kids[1], f.span)
+    if isinstance(f, (Next, Prev, Rise, Fall)):
+        return type(f)(kids[0], f.span)
+    if isinstance(f, (Iff, Xor)):
+        return type(f)(kids[0], kids[1], f.span)
+    return f
 
 
 def postorder(f: Formula) -> Iterator[Formula]:
@@ -317,15 +445,77 @@ def predicates(f: Formula) -> tuple[Pred, ...]:
 
 
 def horizon(f: Formula) -> float:
-    """How far into the future ``f`` looks from t = 0: hrz(G[a,b]φ) = b + hrz(φ), etc."""
+    """How far into the future ``f`` looks from t = 0, in seconds::
+
+        hrz(G[a,b] φ) = hrz(F[a,b] φ) = b + hrz(φ),   hrz(φ U[a,b] ψ) = b + max(hrz φ, hrz ψ),
+        hrz(O[a,b] φ) = hrz(H[a,b] φ) = hrz(φ),       hrz(φ S[a,b] ψ) = max(hrz φ, hrz ψ),
+        hrz(X φ) = hrz(prev φ) = hrz(rise φ) = hrz(fall φ) = hrz(φ),   otherwise the max of the children.
+
+    An unbounded future operator (``G φ``, ``F φ``, ``φ U ψ``, b = ∞) gives ∞.  Past operators
+    look back, not ahead, so they add nothing (how far they look back is :func:`history`).  ``X``
+    looks one *sample* ahead, which a horizon in seconds cannot express: it adds 0 s here, and
+    :func:`sample_based` finds it.
+    """
     memo: dict[int, float] = {}
     for node in postorder(f):
         kids = [memo[id(c)] for c in formula_children(node)]
-        if isinstance(node, (Always, Eventually, Until)):
+        if isinstance(node, TEMPORAL_TYPES):
             memo[id(node)] = node.b + (max(kids) if kids else 0.0)
         else:
             memo[id(node)] = max(kids) if kids else 0.0
     return memo[id(f)]
+
+
+def history(f: Formula) -> float:
+    """How far into the past ``f`` looks from any time t, in seconds: the mirror of
+    :func:`horizon` (hrz⁻(O[a,b] φ) = b + hrz⁻(φ), future operators add nothing); ∞ for an
+    unbounded past operator.  ``prev``, ``rise`` and ``fall`` look one sample back and add 0 s."""
+    memo: dict[int, float] = {}
+    for node in postorder(f):
+        kids = [memo[id(c)] for c in formula_children(node)]
+        if isinstance(node, PAST_TYPES):
+            memo[id(node)] = node.b + (max(kids) if kids else 0.0)
+        else:
+            memo[id(node)] = max(kids) if kids else 0.0
+    return memo[id(f)]
+
+
+def _preorder(f: Formula) -> Iterator[Formula]:
+    stack = [f]
+    while stack:
+        node = stack.pop()
+        yield node
+        stack.extend(reversed(formula_children(node)))
+
+
+def sample_based(f: Formula) -> Formula | None:
+    """The first (pre-order, left to right) ``X``, ``prev``, ``rise`` or ``fall`` node of ``f``,
+    or None.  These are defined on samples, not on time, so a continuous-time certificate cannot
+    speak about them."""
+    for node in _preorder(f):
+        if isinstance(node, SAMPLE_TYPES):
+            return node
+    return None
+
+
+def unbounded(f: Formula) -> Formula | None:
+    """The first (pre-order) operator of ``f`` without an interval (``G``, ``F``, ``U``, ``O``,
+    ``H``, ``S`` with b = ∞), or None."""
+    for node in _preorder(f):
+        if isinstance(node, INTERVAL_TYPES) and math.isinf(node.b):
+            return node
+    return None
+
+
+def comparison_kind(p: Pred) -> str | None:
+    """``"=="`` for a predicate of the form ``-abs(d) >= 0`` (what ``l == r`` lowers to),
+    ``"!="`` for ``abs(d) > 0`` (``l != r``), else None."""
+    e = p.expr
+    if not p.strict and isinstance(e, Neg) and isinstance(e.arg, Call) and e.arg.fn == "abs":
+        return "=="
+    if p.strict and isinstance(e, Call) and e.fn == "abs":
+        return "!="
+    return None
 
 
 # --------------------------------------------------------------------------- the whole spec

@@ -21,9 +21,14 @@ from .ast import File, Node, Stmt
 from .parse import number_value
 
 ARITH_KINDS = {"number", "name", "call", "neg", "pos", "add", "sub", "mul", "div", "pow"}
-CMP_KINDS = {"ge", "gt", "le", "lt"}
+CMP_KINDS = {"ge", "gt", "le", "lt", "eq", "ne"}
 FORMULA_KINDS = {"true", "false", "not_", "and_", "or_", "implies", "always", "eventually",
-                 "until"} | CMP_KINDS
+                 "until", "once", "historically", "since", "next_", "prev", "rise", "fall", "iff",
+                 "xor"} | CMP_KINDS
+_INTERVAL_OPS = {"always": (ir.Always, "G"), "eventually": (ir.Eventually, "F"),
+                 "once": (ir.Once, "O"), "historically": (ir.Historically, "H")}
+_INTERVAL_BINARY = {"until": (ir.Until, "U"), "since": (ir.Since, "S")}
+_SAMPLE_OPS = {"next_": ir.Next, "prev": ir.Prev, "rise": ir.Rise, "fall": ir.Fall}
 REGIONS = ("auto", "inside", "faces", "lyapunov")
 _FN_USAGE = {"atan2": "write atan2(y, x)", "norm": "write norm(a, b, ...) with at least one argument",
              "min": "write min(a, b, ...)", "max": "write max(a, b, ...)"}
@@ -102,7 +107,7 @@ class _Lowerer:
                 continue
             if n.kind not in ARITH_KINDS:
                 raise self.err(f"expected an arithmetic {what} here, found a formula", n.span,
-                               "comparisons and logical operators (>=, &, |, !, G, F, U) give truth "
+                               "comparisons and logical operators (>=, ==, &, |, !, G, F, U, ...) give truth "
                                "values; they cannot be used inside arithmetic")
             if not done and n.children:
                 stack.append((n, True))
@@ -219,13 +224,29 @@ class _Lowerer:
         return value
 
     def comparison(self, node: Node, what: str) -> tuple[ir.Expr, bool]:
-        """``lhs OP rhs`` → (h, strict) with ``h >= 0`` (``> 0``) equivalent to the comparison."""
+        """``lhs OP rhs`` → (h, strict) with ``h >= 0`` (``> 0``) equivalent to the comparison.
+
+        ``l == r`` is ``-abs(l - r) >= 0`` (robustness −|l − r|) and ``l != r`` is
+        ``abs(l - r) > 0`` (robustness |l − r|, strict: at l = r it does not hold).
+        """
         node = _strip_paren(node)
         if node.kind not in CMP_KINDS:
             raise self.err(f"{what} must be a comparison such as `x >= 0`", node.span,
-                           "write `lhs >= rhs`, `lhs > rhs`, `lhs <= rhs` or `lhs < rhs`")
+                           "write `lhs >= rhs`, `lhs > rhs`, `lhs <= rhs`, `lhs < rhs`, "
+                           "`lhs == rhs` or `lhs != rhs`")
         lhs = self.expr(node.children[0])
         rhs = self.expr(node.children[1])
+        if node.kind in ("eq", "ne"):
+            d = lhs if _is_zero(rhs) else ir.BinOp("-", lhs, rhs, node.span)
+            if d is not lhs:
+                self._check_expr(d, [d.left, d.right], node)
+            h: ir.Expr = ir.Call("abs", (d,), node.span)
+            self._check_expr(h, [d], node)
+            if node.kind == "eq":
+                a = h
+                h = ir.Neg(a, node.span)
+                self._check_expr(h, [a], node)
+            return h, node.kind == "ne"
         if node.kind in ("ge", "gt"):
             h = lhs if _is_zero(rhs) else ir.BinOp("-", lhs, rhs, node.span)
         else:
@@ -327,16 +348,21 @@ class _Lowerer:
             return ir.mk_or(kids, n.span)
         if k == "implies":
             return ir.mk_implies(kids[0], kids[1], n.span)
-        rng = [ch for ch in n.children if ch.kind == "range"][0]
-        if k == "always":
-            a, b = self.interval(rng, "G")
-            return ir.Always(a, b, kids[0], n.span)
-        if k == "eventually":
-            a, b = self.interval(rng, "F")
-            return ir.Eventually(a, b, kids[0], n.span)
-        if k == "until":
-            a, b = self.interval(rng, "U")
-            return ir.Until(a, b, kids[0], kids[1], n.span)
+        if k == "iff":
+            return ir.Iff(kids[0], kids[1], n.span)
+        if k == "xor":
+            return ir.Xor(kids[0], kids[1], n.span)
+        if k in _SAMPLE_OPS:
+            return _SAMPLE_OPS[k](kids[0], n.span)
+        rngs = [ch for ch in n.children if ch.kind == "range"]
+        if k in _INTERVAL_OPS:
+            cls, op = _INTERVAL_OPS[k]
+            a, b = self.interval(rngs[0], op) if rngs else (0.0, math.inf)
+            return cls(a, b, kids[0], n.span)
+        if k in _INTERVAL_BINARY:
+            cls, op = _INTERVAL_BINARY[k]
+            a, b = self.interval(rngs[0], op) if rngs else (0.0, math.inf)
+            return cls(a, b, kids[0], kids[1], n.span)
         raise self.err(f"unsupported formula '{k}'", n.span)
 
     # ------------------------------------------------------------------ statements

@@ -2,8 +2,9 @@
 
 The grammar ships as package data (``grammar/stl.lark``).  The parser is LALR(1) with lark's
 contextual lexer, so statement keywords (``model``, ``spec``, ``delta`` ...) stay usable as names
-inside expressions; only the formula words (``G F U always eventually until and or not implies
-true false``) are reserved.
+inside expressions; only the formula words (:data:`RESERVED_WORDS`: ``G F U O H S X always
+eventually until once historically since next prev rise fall and or xor not implies iff true
+false``) are reserved.
 
 Lark's parse trees are converted to :mod:`stlc.spec.ast` with an explicit stack, so a formula
 nested thousands deep never reaches the recursion limit.  Syntax errors become
@@ -24,16 +25,25 @@ from .. import _resources
 from ..errors import Span, SpecError
 from .ast import File, Node, Stmt
 
+#: the formula words of the grammar, which cannot be used as names
+RESERVED_WORDS = ("G", "F", "U", "O", "H", "S", "X", "always", "eventually", "until", "once",
+                  "historically", "since", "next", "prev", "rise", "fall", "and", "or", "xor", "not",
+                  "implies", "iff", "true", "false")
+
 STATEMENT_WORDS = ("model", "let", "predicate", "alpha", "domain", "initial", "assume", "require",
                    "region", "spec")
 
 #: label → bad examples; a syntax error whose parser state matches an example gets the label as hint.
 SYNTAX_EXAMPLES: dict[str, list[str]] = {
-    "to compare two values use >=, >, <= or < (there is no == or =)": [
-        "predicate p = x = 1", "spec = G[0,1] (x = 1)", "predicate p = x == 1",
+    "to compare two values use >=, >, <=, <, == or != (a single = is not a comparison)": [
+        "predicate p = x = 1", "spec = G[0,1] (x = 1)",
     ],
-    "a temporal operator needs its interval in square brackets, e.g. G[0, 2] p": [
-        "spec = G p", "spec = F p", "spec = a U b", "spec = G (p)", "spec = always p",
+    "a temporal operator takes its interval in square brackets, e.g. G[0, 2] p, or none "
+    "(G p: to the end of the trace)": [
+        "spec = G p[0, 1]", "spec = G 0, 1] p",
+    ],
+    "rise and fall take their operand in parentheses: rise(p), fall(x > 0)": [
+        "spec = rise p", "spec = fall p", "spec = rise",
     ],
     "an interval is written [a, b] with two numbers": [
         "spec = G[0] p", "spec = G[0,] p", "spec = F[,2] p", "spec = G[0 2] p", "domain x in [1]",

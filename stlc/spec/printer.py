@@ -16,8 +16,10 @@ from . import ir
 # expression precedence: higher binds tighter
 _P_ADD, _P_MUL, _P_NEG, _P_POW, _P_ATOM = 1, 2, 3, 4, 5
 _EXPR_PREC = {"+": _P_ADD, "-": _P_ADD, "*": _P_MUL, "/": _P_MUL, "^": _P_POW}
-# formula precedence
-_F_OR, _F_AND, _F_UNTIL, _F_UNARY, _F_ATOM = 2, 3, 4, 5, 6
+# formula precedence (the grammar's levels; `->` never appears in the IR)
+_F_IFF, _F_OR, _F_XOR, _F_AND, _F_UNTIL, _F_UNARY, _F_ATOM = 1, 2, 3, 4, 5, 6, 7
+_UNARY_WORD = {ir.Always: "G", ir.Eventually: "F", ir.Once: "O", ir.Historically: "H"}
+_BINARY_WORD = {ir.Until: "U", ir.Since: "S"}
 
 
 def format_number(v: float) -> str:
@@ -87,23 +89,42 @@ def print_expr(e: ir.Expr) -> str:
 
 
 def print_pred(p: ir.Pred) -> str:
+    """``h >= 0`` / ``h > 0``; the lowered forms of ``l == r`` and ``l != r`` print as such."""
+    kind = ir.comparison_kind(p)
+    if kind is not None:
+        d = p.expr.arg.args[0] if kind == "==" else p.expr.args[0]
+        if isinstance(d, ir.BinOp) and d.op == "-" and not (isinstance(d.right, ir.Num) and d.right.value == 0):
+            return f"{print_expr(d.left)} {kind} {print_expr(d.right)}"
+        if not (isinstance(d, ir.BinOp) and d.op == "-"):
+            return f"{print_expr(d)} {kind} 0"
     return f"{print_expr(p.expr)} {'>' if p.strict else '>='} 0"
 
 
 def _formula_prec(f: ir.Formula) -> int:
+    if isinstance(f, ir.Iff):
+        return _F_IFF
     if isinstance(f, ir.Or):
         return _F_OR
+    if isinstance(f, ir.Xor):
+        return _F_XOR
     if isinstance(f, ir.And):
         return _F_AND
-    if isinstance(f, ir.Until):
+    if isinstance(f, (ir.Until, ir.Since)):
         return _F_UNTIL
-    if isinstance(f, (ir.Not, ir.Always, ir.Eventually)):
+    if isinstance(f, (ir.Not, ir.Always, ir.Eventually, ir.Once, ir.Historically, ir.Next, ir.Prev)):
         return _F_UNARY
     return _F_ATOM
 
 
 def _interval(a: float, b: float) -> str:
     return f"[{format_number(a)}, {format_number(b)}]"
+
+
+def _op_interval(a: float, b: float) -> str:
+    """``[a, b]``, or nothing for the unbounded [0, ∞] (``G p``, ``O p``)."""
+    if a == 0 and math.isinf(b):
+        return ""
+    return _interval(a, b)
 
 
 def print_formula(f: ir.Formula) -> str:
@@ -124,7 +145,9 @@ def print_formula(f: ir.Formula) -> str:
             out[id(n)] = "false"
         elif isinstance(n, ir.Pred):
             out[id(n)] = n.name if n.name is not None else print_pred(n)
-        elif isinstance(n, (ir.Not, ir.Always, ir.Eventually)):
+        elif isinstance(n, (ir.Rise, ir.Fall)):
+            out[id(n)] = f"{'rise' if isinstance(n, ir.Rise) else 'fall'}({texts[0]})"
+        elif isinstance(n, (ir.Not, ir.Always, ir.Eventually, ir.Once, ir.Historically, ir.Next, ir.Prev)):
             t = texts[0]
             if _formula_prec(n.arg) < _F_UNARY:
                 t = f"({t})"
@@ -133,16 +156,28 @@ def print_formula(f: ir.Formula) -> str:
                 if isinstance(n.arg, ir.Pred) and n.arg.name is None:
                     t = f"({t})"
                 out[id(n)] = f"!{t}"
+            elif isinstance(n, ir.Next):
+                out[id(n)] = f"X {t}"
+            elif isinstance(n, ir.Prev):
+                out[id(n)] = f"prev {t}"
             else:
-                op = "G" if isinstance(n, ir.Always) else "F"
-                out[id(n)] = f"{op}{_interval(n.a, n.b)} {t}"
-        elif isinstance(n, ir.Until):
+                out[id(n)] = f"{_UNARY_WORD[type(n)]}{_op_interval(n.a, n.b)} {t}"
+        elif isinstance(n, (ir.Until, ir.Since)):
             lt, rt = texts
             if _formula_prec(n.left) <= _F_UNTIL:
                 lt = f"({lt})"
             if _formula_prec(n.right) < _F_UNTIL:
                 rt = f"({rt})"
-            out[id(n)] = f"{lt} U{_interval(n.a, n.b)} {rt}"
+            iv = _op_interval(n.a, n.b)
+            out[id(n)] = f"{lt} {_BINARY_WORD[type(n)]}{iv} {rt}"
+        elif isinstance(n, (ir.Iff, ir.Xor)):
+            p = _formula_prec(n)
+            lt, rt = texts
+            if _formula_prec(n.left) < p:
+                lt = f"({lt})"
+            if _formula_prec(n.right) <= p:
+                rt = f"({rt})"
+            out[id(n)] = f"{lt} {'<->' if isinstance(n, ir.Iff) else 'xor'} {rt}"
         elif isinstance(n, (ir.And, ir.Or)):
             p = _formula_prec(n)
             sep = " & " if isinstance(n, ir.And) else " | "
