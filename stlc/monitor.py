@@ -70,7 +70,7 @@ class MonitorResult:
         out: dict[str, Any] = {
             "robustness": json_number(self.robustness),
             "satisfied": self.satisfied,
-            "horizon": self.horizon,
+            "horizon": json_number(self.horizon),
             "binding_time": self.binding_time,
             "binding_predicate": self.binding_predicate,
             "warnings": list(self.warnings),
@@ -189,7 +189,8 @@ def _cut_windows(formula: ir.Formula, duration: float) -> list[tuple[float, ir.F
             continue
         seen.add(key)
         child_reach = reach
-        if isinstance(node, ir.TEMPORAL_TYPES):
+        if isinstance(node, ir.TEMPORAL_TYPES) and not math.isinf(node.b):
+            # an unbounded G, F, U means "to the end of the trace": never cut
             end = reach + node.b
             if end > duration * (1 + 1e-12) + 1e-12:
                 out.append((end - duration, node))
@@ -220,6 +221,8 @@ def _horizon_warning(formula: ir.Formula, trace: Trace, horizon: float) -> str |
     if not cut:
         return None
     missing, node = cut[0]
+    if math.isinf(horizon):
+        horizon = duration + missing
     others = f" (and {len(cut) - 1} more operator{'s' if len(cut) > 2 else ''})" if len(cut) > 1 else ""
     return (f"the spec looks {horizon:g} s ahead but the trace '{trace.path}' covers {duration:g} s: "
             f"the window of {_describe(node)} runs {missing:g} s past the end{others}; "

@@ -126,11 +126,15 @@ def intervals(max_b: float = 3.0, *, grid: float | None = 0.25) -> st.SearchStra
 def formulas(atoms: Sequence[ir.Formula] | st.SearchStrategy[ir.Formula] | None = None, *,
              max_leaves: int = 6, negation: bool = True, temporal: bool = True,
              constants: bool = True, max_b: float = 3.0,
-             interval: st.SearchStrategy[tuple[float, float]] | None = None) -> st.SearchStrategy[ir.Formula]:
+             interval: st.SearchStrategy[tuple[float, float]] | None = None,
+             past: bool = True, samples: bool = True, unbounded: bool = True) -> st.SearchStrategy[ir.Formula]:
     """Full STL over ``atoms`` (a list of predicates or a strategy; default: three atomic ones).
 
-    ``negation=False`` gives the negation-free fragment (no ``!``, no ``->``); ``temporal=False``
-    gives propositional formulas.  ``true``/``false`` leaves appear when ``constants``.
+    ``negation=False`` gives the negation-free fragment (no ``!``, ``->``, ``<->``, ``xor``,
+    ``rise``, ``fall``); ``temporal=False`` gives propositional formulas (with ``<->``/``xor``);
+    ``past`` adds O, H, S; ``samples`` adds X and prev (and rise/fall with negation);
+    ``unbounded`` draws the interval [0, ∞] sometimes.  ``true``/``false`` leaves appear when
+    ``constants``.
     """
     if atoms is None:
         atoms = atomic_preds(3)
@@ -138,6 +142,8 @@ def formulas(atoms: Sequence[ir.Formula] | st.SearchStrategy[ir.Formula] | None 
     if constants:
         leaf = st.one_of(leaf, st.sampled_from((ir.TrueF(), ir.FalseF())))
     iv = interval if interval is not None else intervals(max_b)
+    if unbounded:
+        iv = st.one_of(iv, st.just((0.0, math.inf)))
 
     def extend(children: st.SearchStrategy[ir.Formula]) -> st.SearchStrategy[ir.Formula]:
         options = [
@@ -147,11 +153,24 @@ def formulas(atoms: Sequence[ir.Formula] | st.SearchStrategy[ir.Formula] | None 
         if negation:
             options.append(children.map(ir.mk_not))
             options.append(st.tuples(children, children).map(lambda lr: ir.mk_implies(*lr)))
+            options.append(st.tuples(st.sampled_from((ir.Iff, ir.Xor)), children, children).map(
+                lambda x: x[0](x[1], x[2])))
+        unary = []
+        binary = []
         if temporal:
-            options.append(st.tuples(iv, children).map(lambda x: ir.Always(x[0][0], x[0][1], x[1])))
-            options.append(st.tuples(iv, children).map(lambda x: ir.Eventually(x[0][0], x[0][1], x[1])))
-            options.append(st.tuples(iv, children, children).map(
-                lambda x: ir.Until(x[0][0], x[0][1], x[1], x[2])))
+            unary += [ir.Always, ir.Eventually]
+            binary += [ir.Until]
+            if past:
+                unary += [ir.Once, ir.Historically]
+                binary += [ir.Since]
+        if unary:
+            options.append(st.tuples(st.sampled_from(unary), iv, children).map(
+                lambda x: x[0](x[1][0], x[1][1], x[2])))
+            options.append(st.tuples(st.sampled_from(binary), iv, children, children).map(
+                lambda x: x[0](x[1][0], x[1][1], x[2], x[3])))
+        if temporal and samples:
+            ops = [ir.Next, ir.Prev] + ([ir.Rise, ir.Fall] if negation else [])
+            options.append(st.tuples(st.sampled_from(ops), children).map(lambda x: x[0](x[1])))
         return st.one_of(*options)
 
     return st.recursive(leaf, extend, max_leaves=max_leaves)

@@ -354,3 +354,108 @@ def test_callable_signal_source_and_single_sample():
     assert r.value[0] == -INF  # F[1,2] sees no sample of a one-sample trace
     r = robustness(ir.Always(0, 5, P0), np.array([0.0]), lambda pred: np.array([2.0]))
     assert r.value[0] == 2.0
+
+
+# --------------------------------------------------------------------------- issue 18: the new operators
+
+
+@PROPS
+@given(cases(), st.sampled_from([(0.0, 1.0), (0.5, 0.5), (0.25, 2.0), (0.0, 0.0), (1.3, 2.9), (0.0, INF)]))
+def test_once_is_not_historically_not(case, ab):
+    """O φ ≡ ¬H¬φ, exactly (the empty-window identities included)."""
+    f, times, sig = case
+    a, b = ab
+    o = fast(ir.Once(a, b, f), times, sig).signal
+    nhn = fast(ir.Not(ir.Historically(a, b, ir.Not(f))), times, sig).signal
+    np.testing.assert_array_equal(o, nhn)
+
+
+@PROPS
+@given(cases())
+def test_rise_is_phi_and_prev_not_phi(case):
+    """rise(φ) ≡ φ ∧ prev ¬φ and fall(φ) ≡ ¬φ ∧ prev φ, sample by sample."""
+    f, times, sig = case
+    rise = fast(ir.Rise(f), times, sig).signal
+    np.testing.assert_array_equal(rise, fast(ir.And((f, ir.Prev(ir.Not(f)))), times, sig).signal)
+    fall = fast(ir.Fall(f), times, sig).signal
+    np.testing.assert_array_equal(fall, fast(ir.And((ir.Not(f), ir.Prev(f))), times, sig).signal)
+
+
+@PROPS
+@given(cases(), st.sampled_from([(0.0, 1.0), (0.5, 0.5), (0.25, 2.0), (0.0, INF)]))
+def test_once_is_true_since_and_iff_is_its_definition(case, ab):
+    f, times, sig = case
+    a, b = ab
+    np.testing.assert_array_equal(fast(ir.Once(a, b, f), times, sig).signal,
+                                  fast(ir.Since(a, b, ir.TrueF(), f), times, sig).signal)
+    g = ir.Eventually(0, 1, f)
+    iff = fast(ir.Iff(f, g), times, sig).signal
+    definition = ir.mk_or([ir.mk_and([f, g]), ir.mk_and([ir.Not(f), ir.Not(g)])])
+    np.testing.assert_array_equal(iff, fast(definition, times, sig).signal)
+    np.testing.assert_array_equal(fast(ir.Xor(f, g), times, sig).signal, -iff)
+
+
+@PROPS
+@given(cases())
+def test_next_and_prev_shift_by_one_sample(case):
+    f, times, sig = case
+    x = fast(f, times, sig).signal
+    nx = fast(ir.Next(f), times, sig).signal
+    pv = fast(ir.Prev(f), times, sig).signal
+    np.testing.assert_array_equal(nx[:, :-1], x[:, 1:])
+    np.testing.assert_array_equal(pv[:, 1:], x[:, :-1])
+    assert np.all(nx[:, -1] == INF) and np.all(pv[:, 0] == INF)   # weak at the trace ends
+
+
+def test_golden_past_operators_at_the_boundaries():
+    np.testing.assert_array_equal(_sig(ir.Once(1, 2, P0)), [-INF, 3, 3, 2])       # empty at the start
+    np.testing.assert_array_equal(_sig(ir.Historically(0, 1, P0)), [3, -1, -1, 2])
+    np.testing.assert_array_equal(_sig(ir.Historically(0, INF, P0)), [3, -1, -1, -1])
+    np.testing.assert_array_equal(_sig(ir.Once(0, INF, P0)), [3, 3, 3, 5])
+    # ψ at j, φ on the closed [j, k]:
+    # k=3: j=2 gives min(4, min φ[2..3]=2) = 2; j=3 gives min(-1, 5) = -1
+    np.testing.assert_array_equal(_sig(ir.Since(0, 1, P0, P1)), [-2, -2, 2, 2])
+
+
+def test_golden_unbounded_future_runs_to_the_end():
+    np.testing.assert_array_equal(_sig(ir.Always(0, INF, P0)), [-1, -1, 2, 5])
+    np.testing.assert_array_equal(_sig(ir.Eventually(0, INF, P1)), [4, 4, 4, -1])
+    np.testing.assert_array_equal(_sig(ir.Until(0, INF, P0, P1)), [-1, -1, 2, -1])
+
+
+def test_golden_non_uniform_past_windows():
+    times = np.array([0.0, 0.1, 1.5, 1.6, 4.0])
+    p = np.array([1.0, 2.0, -3.0, 4.0, 0.5])
+    # window of t=1.6 over [0.6, 1.1] holds no sample; of t=1.5 over [0.5, 1.0] neither
+    np.testing.assert_array_equal(_sig(ir.Once(0.5, 1, P0), times, p), [-INF, -INF, -INF, -INF, -INF])
+    np.testing.assert_array_equal(_sig(ir.Once(1, 2, P0), times, p), [-INF, -INF, 2, 2, -INF])
+    np.testing.assert_array_equal(_sig(ir.Historically(0, 1.5, P0), times, p), [1, 1, -3, -3, 0.5])
+
+
+def test_binding_through_the_new_operators():
+    times = np.arange(5.0)
+    p = np.array([100.0, -1, -2, 5, -1])
+    q = np.array([20.0, -2, 10, 4, -1])
+    cases_ = [
+        (ir.Once(1, 2, P0), 1, 0),                 # at t = 0 the window is empty
+        (ir.Historically(0, 4, P0), 0, 0),
+        (ir.Next(P0), 0, 1),
+        (ir.Prev(ir.Next(P0)), 0, None),           # prev at k = 0 is the weak +inf
+        (ir.Rise(P0), 0, 0),
+        (ir.Fall(P0), 0, 0),
+        (ir.Iff(P0, P1), 0, 0),
+        (ir.Xor(P0, P1), 0, 0),
+        (ir.Always(0, 4, ir.Since(0, 1, P0, P1)), 0, 1),     # p1 = -2 at t = 1, through k = 2
+    ]
+    for f, k_at, want in cases_:
+        r = robustness(ir.Always(0, 0, f) if k_at == 0 else ir.Eventually(k_at, k_at, f), times,
+                       {P0: p, P1: q}, binding=True)
+        if want is None:
+            assert r.binding_index[0] == -1 and r.value[0] == INF
+            continue
+        pred = r.binding_predicate[0]
+        k = int(r.binding_index[0])
+        h = (p if pred is P0 else q)[k]
+        assert r.value[0] in (h, -h), (f, r.value[0], pred, k)
+        if k_at == 0:
+            assert k == want, (f, k)

@@ -9,21 +9,49 @@ For a sample ``k`` and an interval ``[a, b]`` the *window* is the set of samples
     W_k[a,b] = { j : t_k + a ≤ t_j ≤ t_k + b }                      (closed, cut at the trace end)
 
 so a window that runs past ``t_{T-1}`` uses only the samples present, and a window between two
-samples of a sparse trace may hold no sample at all.  Robustness at sample ``k``:
+samples of a sparse trace may hold no sample at all.  A past operator uses the mirrored window
+
+    P_k[a,b] = { j : t_k − b ≤ t_j ≤ t_k − a }                      (closed, cut at the trace start)
+
+Robustness at sample ``k``:
 
     ρ(true, k)          = +∞                       ρ(false, k)        = −∞
     ρ(h ≥ 0, k)         = h(t_k)                   (also for the strict h > 0)
+    ρ(l == r, k)        = −|l − r|(t_k)            ρ(l != r, k)       = |l − r|(t_k)   (strict)
     ρ(¬φ, k)            = −ρ(φ, k)
     ρ(φ1 ∧ ... ∧ φn, k) = min_i ρ(φi, k)           ρ(φ1 ∨ ... ∨ φn, k) = max_i ρ(φi, k)
+    ρ(φ ↔ ψ, k)         = max( min(ρφ, ρψ), −max(ρφ, ρψ) )       = ρ((φ ∧ ψ) ∨ (¬φ ∧ ¬ψ))
+    ρ(φ xor ψ, k)       = −ρ(φ ↔ ψ, k)             = min( max(ρφ, ρψ), −min(ρφ, ρψ) )
     ρ(G[a,b] φ, k)      = min_{j ∈ W_k[a,b]} ρ(φ, j)
     ρ(F[a,b] φ, k)      = max_{j ∈ W_k[a,b]} ρ(φ, j)
     ρ(φ U[a,b] ψ, k)    = max_{j ∈ W_k[a,b]} min( ρ(ψ, j), min_{i ∈ [k, j]} ρ(φ, i) )
+    ρ(H[a,b] φ, k)      = min_{j ∈ P_k[a,b]} ρ(φ, j)
+    ρ(O[a,b] φ, k)      = max_{j ∈ P_k[a,b]} ρ(φ, j)
+    ρ(φ S[a,b] ψ, k)    = max_{j ∈ P_k[a,b]} min( ρ(ψ, j), min_{i ∈ [j, k]} ρ(φ, i) )
+    ρ(X φ, k)           = ρ(φ, k + 1),   +∞ at the last sample          (weak next)
+    ρ(prev φ, k)        = ρ(φ, k − 1),   +∞ at the first sample         (weak previous)
+    ρ(rise(φ), k)       = ρ(φ ∧ prev ¬φ, k)  = min( ρ(φ, k), −ρ(φ, k − 1) ),   ρ(φ, 0) at k = 0
+    ρ(fall(φ), k)       = ρ(¬φ ∧ prev φ, k)  = min( −ρ(φ, k), ρ(φ, k − 1) ),   −ρ(φ, 0) at k = 0
 
-The until is the *closed* one: φ must hold on ``[t, t']`` including ``t'`` itself (some tools
-use ``[t, t')``).  ``a → b`` reaches this module as ``¬a ∨ b``.
+An operator written without an interval has ``[a, b] = [0, ∞]``: ``G φ``, ``F φ`` and ``φ U ψ``
+run to the end of the trace, ``O φ``, ``H φ`` and ``φ S ψ`` from its start.
+
+The until and the since are the *closed* ones: φ must hold on ``[t, t']`` (``[t', t]``)
+including ``t'`` itself; RTAMT uses ``[t, t')`` (``(t', t]``), so our closed ``φ U ψ`` equals
+RTAMT's ``φ U (φ ∧ ψ)``, and the same for ``S``.  ``a → b`` reaches this module as ``¬a ∨ b``.
+
+**Iff and xor.**  ``ρ(φ ↔ ψ)`` is the robustness of its definition (φ ∧ ψ) ∨ (¬φ ∧ ¬ψ): its
+sign is the Boolean truth (positive iff both hold or both fail, with |ρ| = min(|ρφ|, |ρψ|)).
+RTAMT scores iff as −|ρφ − ρψ| and xor as |ρφ − ρψ|; that value is never positive for iff (a
+satisfied ``p <-> q`` with ρp = 1, ρq = 2 gets −1), so it does not say whether iff holds.
+
+**Next and previous** are defined on samples: one sample ahead or back, whatever the time step.
+They are *weak* at the trace ends (+∞ where no next or previous sample exists), as in RTAMT, so
+``rise(φ)`` at the first sample is ρ(φ, 0): a signal that holds at t₀ rose at t₀.
 
 **Empty windows.** ``min`` over no sample is ``+∞`` and ``max`` over no sample is ``−∞``: so
-``G`` over an empty window is ``+∞`` and ``F`` and ``U`` are ``−∞``.  These are the identities of
+``G`` and ``H`` over an empty window are ``+∞`` and ``F``, ``U``, ``O`` and ``S`` are ``−∞`` (a past
+window is empty near the trace start, e.g. ``O[1,2] φ`` before t₀ + 1).  These are the identities of
 min and max, which keeps ``G φ ≡ ¬F¬φ`` exact, matches the Boolean reading (a universal over
 nothing holds, an existential over nothing fails), and makes the value at the end of a trace the
 limit of shrinking windows.  Callers who need "undecided" instead compare the horizon
@@ -83,6 +111,16 @@ before level ``c+1`` overwrites it, so memory stays O(B·T) and the cost is O(B�
 This is the one operator that is not O(T): the composition has no inverse and no
 ``ufunc.accumulate``, and a linear-time form would need a sequential scan.
 
+*Past operators* are the future ones on the time-reversed arrays: with ``r = T − 1 − k`` a past
+window ``[lo_k, hi_k]`` becomes the future-like window ``[T − 1 − hi_k, T − 1 − lo_k]``, and
+
+    ρ(φ S ψ, k) = max_{j ∈ [lo_k, hi_k]} min(ψ_j, min φ[j..k])
+
+becomes the until of the reversed signals (:func:`since_signal`), so ``O``/``H`` cost what
+``F``/``G`` cost and ``S`` what ``U`` costs; windows cut at the trace start become windows cut at
+the end, which the one-class rule above covers.  ``X``, ``prev``, ``rise``, ``fall``, ``↔`` and
+``xor`` are O(B·T) shifts and min/max.
+
 All operations are min, max and negation, so every value is exactly one of the predicate
 values (or ±∞): results are exact, and equal the reference interpreter bit for bit.
 
@@ -110,6 +148,10 @@ __all__ = [
     "sliding_min",
     "sliding_max",
     "until_signal",
+    "since_signal",
+    "past_sliding_min",
+    "past_sliding_max",
+    "iff_signal",
     "TIME_RTOL",
 ]
 
@@ -159,17 +201,28 @@ def time_tolerance(times: NDArray) -> float:
     return TIME_RTOL * float(np.min(np.diff(t)))
 
 
-def window_bounds(times: NDArray, a: float, b: float, tol: float | None = None) -> tuple[NDArray, NDArray]:
+def window_bounds(times: NDArray, a: float, b: float, tol: float | None = None, *,
+                  past: bool = False, at: NDArray | None = None) -> tuple[NDArray, NDArray]:
     """Index windows ``[lo_k, hi_k]`` = {j : t_k + a − ε ≤ t_j ≤ t_k + b + ε}, inclusive.
+
+    With ``past=True`` the mirrored window {j : t_k − b − ε ≤ t_j ≤ t_k − a + ε} of the past
+    operators.  ``b = ∞`` is allowed (to the end, or from the start, of the trace).  ``at``
+    gives other query times than ``times`` themselves (sorted); the windows are then indices
+    into ``times`` for each query time.
 
     Both are non-decreasing in k; ``lo_k > hi_k`` means the window is empty.  ``times`` must be
     strictly increasing and ``0 ≤ a ≤ b``.
     """
     t = np.asarray(times, dtype=np.float64)
+    q = t if at is None else np.asarray(at, dtype=np.float64)
     if tol is None:
         tol = time_tolerance(t)
-    lo = np.searchsorted(t, t + a - tol, side="left").astype(np.int64)
-    hi = np.searchsorted(t, t + b + tol, side="right").astype(np.int64) - 1
+    if past:
+        lo = np.searchsorted(t, q - b - tol, side="left").astype(np.int64)
+        hi = np.searchsorted(t, q - a + tol, side="right").astype(np.int64) - 1
+    else:
+        lo = np.searchsorted(t, q + a - tol, side="left").astype(np.int64)
+        hi = np.searchsorted(t, q + b + tol, side="right").astype(np.int64) - 1
     return lo, hi
 
 
@@ -288,6 +341,65 @@ def until_signal(phi: NDArray, psi: NDArray, lo: NDArray, hi: NDArray) -> NDArra
         U[:, sel] = np.minimum(comp_alpha, comp_beta)
     out[:, ne] = np.minimum(A, U)
     return out
+
+
+def _reverse_windows(lo: NDArray, hi: NDArray, T: int) -> tuple[NDArray, NDArray]:
+    """Past windows at k → future-like windows at r = T − 1 − k on the reversed arrays."""
+    return (T - 1 - hi)[::-1], (T - 1 - lo)[::-1]
+
+
+def past_sliding_min(x: NDArray, lo: NDArray, hi: NDArray) -> NDArray:
+    """out[:, k] = min x[:, lo_k .. hi_k] (+∞ for an empty window) for *past* windows
+    (``hi_k ≤ k``, both non-decreasing): :func:`sliding_min` on the reversed arrays, so windows
+    cut at the trace start cost one length class."""
+    x = np.asarray(x, dtype=np.float64)
+    T = x.shape[-1]
+    rlo, rhi = _reverse_windows(np.asarray(lo), np.asarray(hi), T)
+    return sliding_min(x[..., ::-1], rlo, rhi)[..., ::-1]
+
+
+def past_sliding_max(x: NDArray, lo: NDArray, hi: NDArray) -> NDArray:
+    """out[:, k] = max x[:, lo_k .. hi_k] (−∞ for an empty window) for past windows."""
+    x = np.asarray(x, dtype=np.float64)
+    T = x.shape[-1]
+    rlo, rhi = _reverse_windows(np.asarray(lo), np.asarray(hi), T)
+    return sliding_max(x[..., ::-1], rlo, rhi)[..., ::-1]
+
+
+def since_signal(phi: NDArray, psi: NDArray, lo: NDArray, hi: NDArray) -> NDArray:
+    """ρ_k = max_{j ∈ [lo_k, hi_k]} min(ψ_j, min_{i ∈ [j, k]} φ_i), −∞ for an empty window.
+
+    ``phi``, ``psi`` are (B, T); past windows with ``hi_k ≤ k``.  The until of the reversed
+    signals (module docstring), O(B·T·log W).
+    """
+    phi = np.asarray(phi, dtype=np.float64)
+    psi = np.asarray(psi, dtype=np.float64)
+    T = phi.shape[1]
+    rlo, rhi = _reverse_windows(np.asarray(lo), np.asarray(hi), T)
+    return until_signal(phi[:, ::-1], psi[:, ::-1], rlo, rhi)[:, ::-1]
+
+
+def iff_signal(x: NDArray, y: NDArray) -> NDArray:
+    """ρ(φ ↔ ψ) = max(min(x, y), −max(x, y)) elementwise (xor is its negation)."""
+    return np.maximum(np.minimum(x, y), np.negative(np.maximum(x, y)))
+
+
+def _shift(x: NDArray, by: int, fill: float) -> NDArray:
+    """out[:, k] = x[:, k + by] where that sample exists, ``fill`` elsewhere (by = ±1)."""
+    out = np.full(x.shape, fill)
+    if x.shape[1] > 1:
+        if by > 0:
+            out[:, :-1] = x[:, 1:]
+        else:
+            out[:, 1:] = x[:, :-1]
+    return out
+
+
+def _edge(x: NDArray, rise: bool) -> NDArray:
+    """rise: min(x_k, −x_{k−1}); fall: min(−x_k, x_{k−1}); prev weak (+∞ at k = 0)."""
+    if rise:
+        return np.minimum(x, _shift(np.negative(x), -1, np.inf))
+    return np.minimum(np.negative(x), _shift(x, -1, np.inf))
 
 
 # --------------------------------------------------------------------------- the formula walk
@@ -417,14 +529,14 @@ def robustness(formula: ir.Formula, times: NDArray, signals: SignalSource, *,
                 B = arr.shape[0]
             pred_sig[id(node)] = arr
 
-    windows: dict[tuple[float, float], tuple[NDArray, NDArray]] = {}
+    windows: dict[tuple[float, float, bool], tuple[NDArray, NDArray]] = {}
 
-    def win(a: float, b: float) -> tuple[NDArray, NDArray]:
-        key = (float(a), float(b))
+    def win(a: float, b: float, past: bool = False) -> tuple[NDArray, NDArray]:
+        key = (float(a), float(b), past)
         if key not in windows:
             if not (0 <= a <= b):
                 raise UsageError(f"bad interval [{a}, {b}]: need 0 <= a <= b")
-            windows[key] = window_bounds(t, a, b, tol)
+            windows[key] = window_bounds(t, a, b, tol, past=past)
         return windows[key]
 
     vals: dict[int, NDArray] = {}
@@ -449,10 +561,29 @@ def robustness(formula: ir.Formula, times: NDArray, signals: SignalSource, *,
             v = sliding_min(vals[id(node.arg)], *win(node.a, node.b))
         elif isinstance(node, ir.Eventually):
             v = sliding_max(vals[id(node.arg)], *win(node.a, node.b))
-        else:  # Until
+        elif isinstance(node, ir.Until):
             lo, hi = win(node.a, node.b)
             v = until_signal(np.broadcast_to(vals[id(node.left)], (B, T)),
                              np.broadcast_to(vals[id(node.right)], (B, T)), lo, hi)
+        elif isinstance(node, ir.Historically):
+            v = past_sliding_min(vals[id(node.arg)], *win(node.a, node.b, True))
+        elif isinstance(node, ir.Once):
+            v = past_sliding_max(vals[id(node.arg)], *win(node.a, node.b, True))
+        elif isinstance(node, ir.Since):
+            lo, hi = win(node.a, node.b, True)
+            v = since_signal(np.broadcast_to(vals[id(node.left)], (B, T)),
+                             np.broadcast_to(vals[id(node.right)], (B, T)), lo, hi)
+        elif isinstance(node, (ir.Next, ir.Prev)):
+            v = _shift(np.broadcast_to(vals[id(node.arg)], (B, T)), 1 if isinstance(node, ir.Next) else -1,
+                       np.inf)
+        elif isinstance(node, (ir.Rise, ir.Fall)):
+            v = _edge(np.broadcast_to(vals[id(node.arg)], (B, T)), isinstance(node, ir.Rise))
+        elif isinstance(node, (ir.Iff, ir.Xor)):
+            v = iff_signal(vals[id(node.left)], vals[id(node.right)])
+            if isinstance(node, ir.Xor):
+                v = np.negative(v)
+        else:  # pragma: no cover - _distinct_postorder admits only FORMULA_TYPES
+            raise UsageError(f"not a formula: {type(node).__name__}")
         vals[id(node)] = np.broadcast_to(v, (B, T))
         if not binding:
             for ch in ir.formula_children(node):
@@ -478,12 +609,15 @@ def robustness(formula: ir.Formula, times: NDArray, signals: SignalSource, *,
     return Robustness(t_out, sig, value, idx, tuple(preds))
 
 
+_POINTWISE = (ir.Not, ir.And, ir.Or, ir.Iff, ir.Xor)
+
+
 def robustness_at_start(formula: ir.Formula, times: NDArray, signals: SignalSource, *,
                         batch: int | None = None) -> NDArray[np.float64]:
     """ρ(formula, t₀) per trace, equal to ``robustness(...).value`` but cheaper.
 
-    Only the *root region* — the root and what it reaches through ¬, ∧ and ∨ — is evaluated at
-    the first sample alone.  A temporal operator in that region needs its operands' whole
+    Only the *root region* — the root and what it reaches through ¬, ∧, ∨, ↔ and xor — is
+    evaluated at the first sample alone.  A temporal operator in that region needs its operands' whole
     signals (computed by :func:`robustness`) but only its own value at t₀::
 
         ρ(G[a,b] φ, t₀) = min_{j ∈ W₀} ρ(φ, j),    ρ(F[a,b] φ, t₀) = max_{j ∈ W₀} ρ(φ, j),
@@ -495,7 +629,7 @@ def robustness_at_start(formula: ir.Formula, times: NDArray, signals: SignalSour
     """
     t = _check_times(times)
     tol = time_tolerance(t)
-    order, _ = _distinct_postorder(formula, lambda node: isinstance(node, (ir.Not, ir.And, ir.Or)))
+    order, _ = _distinct_postorder(formula, lambda node: isinstance(node, _POINTWISE))
 
     def full(f: ir.Formula) -> NDArray:
         return robustness(f, t, signals, batch=batch).signal
@@ -519,6 +653,12 @@ def robustness_at_start(formula: ir.Formula, times: NDArray, signals: SignalSour
                 op = np.minimum if isinstance(node, ir.And) else np.maximum
                 parts = np.broadcast_arrays(*[vals[id(ch)] for ch in node.args])
                 v = op.reduce(np.stack(parts), axis=0)
+        elif isinstance(node, (ir.Iff, ir.Xor)):
+            v = iff_signal(vals[id(node.left)], vals[id(node.right)])
+            if isinstance(node, ir.Xor):
+                v = np.negative(v)
+        elif not isinstance(node, (ir.Always, ir.Eventually, ir.Until)):
+            v = full(node)[:, 0]   # past and sample operators: their whole signal is cheap enough
         elif isinstance(node, (ir.Always, ir.Eventually)):
             k0, k1 = window(node.a, node.b)
             x = full(node.arg)[:, k0:k1 + 1]
@@ -542,7 +682,7 @@ def robustness_at_start(formula: ir.Formula, times: NDArray, signals: SignalSour
 
 
 def _trace_back(formula: ir.Formula, k: int, bb: int, vals: dict[int, NDArray],
-                win: Callable[[float, float], tuple[NDArray, NDArray]]) -> tuple[ir.Pred | None, int]:
+                win: Callable[..., tuple[NDArray, NDArray]]) -> tuple[ir.Pred | None, int]:
     """Follow the min/max that produced ρ(formula, k) down to a predicate sample (iterative).
 
     Ties go to the first argument / the earliest sample, so the answer is deterministic.
@@ -579,5 +719,39 @@ def _trace_back(formula: ir.Formula, k: int, bb: int, vals: dict[int, NDArray],
                 node, k = node.right, jj
             else:
                 node, k = node.left, k + int(np.argmin(phi[: jj - k + 1]))
+        elif isinstance(node, (ir.Once, ir.Historically)):
+            lo, hi = win(node.a, node.b, True)
+            if lo[k] > hi[k]:
+                return None, -1
+            seg = vals[id(node.arg)][bb, lo[k]: hi[k] + 1]
+            j = int(np.argmin(seg) if isinstance(node, ir.Historically) else np.argmax(seg))
+            node, k = node.arg, int(lo[k]) + j
+        elif isinstance(node, ir.Since):
+            lo, hi = win(node.a, node.b, True)
+            if lo[k] > hi[k]:
+                return None, -1
+            s0, e0 = int(lo[k]), int(hi[k])
+            phi = vals[id(node.left)][bb, s0: k + 1]
+            run = np.minimum.accumulate(phi[::-1])[::-1][: e0 - s0 + 1]   # min φ[j..k], j ∈ [s0, e0]
+            psi = vals[id(node.right)][bb, s0: e0 + 1]
+            j = int(np.argmax(np.minimum(psi, run)))
+            if psi[j] <= run[j]:
+                node, k = node.right, s0 + j
+            else:
+                node, k = node.left, s0 + j + int(np.argmin(phi[j:]))
+        elif isinstance(node, (ir.Next, ir.Prev)):
+            k = k + 1 if isinstance(node, ir.Next) else k - 1
+            if not 0 <= k < vals[id(node.arg)].shape[1]:
+                return None, -1   # the weak +∞ beyond the trace
+            node = node.arg
+        elif isinstance(node, (ir.Rise, ir.Fall)):
+            x = vals[id(node.arg)][bb]
+            now = x[k] if isinstance(node, ir.Rise) else -x[k]
+            before = np.inf if k == 0 else (-x[k - 1] if isinstance(node, ir.Rise) else x[k - 1])
+            node, k = node.arg, (k if now <= before else k - 1)
+        elif isinstance(node, (ir.Iff, ir.Xor)):
+            x, y = vals[id(node.left)][bb, k], vals[id(node.right)][bb, k]
+            both = min(x, y) >= -max(x, y)   # the value is min(x, y), else −max(x, y)
+            node = (node.left if x <= y else node.right) if both else (node.left if x >= y else node.right)
         else:  # TrueF / FalseF: no sample binds
             return None, -1
