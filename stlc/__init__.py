@@ -1,7 +1,7 @@
 """stlc: certified disturbance bounds for Signal Temporal Logic tasks.
 
 Public API (imported lazily so that ``import stlc`` and ``stlc --help`` stay light):
-``parse_spec``, ``Signature``, ``load_model``, ``monitor``, ``check``, ``certify``, ``validate``,
+``parse_spec``, ``Signature``, ``load_model``, ``monitor``, ``OnlineMonitor``, ``check``, ``certify``, ``validate``,
 ``falsify``, ``Certificate``.
 """
 
@@ -15,6 +15,7 @@ _LAZY = {
     "StlcError": ("stlc.errors", "StlcError"),
     "load_model": ("stlc.model.registry", "load_model"),
     "monitor": ("stlc.monitor", "monitor"),
+    "OnlineMonitor": ("stlc.online", "OnlineMonitor"),
     "check": ("stlc.api", "check"),
     "certify": ("stlc.api", "certify"),
     "validate": ("stlc.api", "validate"),

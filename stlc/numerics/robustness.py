@@ -82,7 +82,9 @@ max ``S`` inside every block (``ufunc.accumulate`` on a reshaped array), then
 ``M_L[i] = max(S[i], P[i+L−1])``.  Each class present costs O(B·T), so G/F cost O(B·T·C) where
 ``C`` is the number of distinct classes among the windows.  Windows that reach the last sample
 may be extended into the identity padding at no cost to the result, and take the class of the
-interior windows; so on a uniform grid ``C = 1`` and G/F are O(B·T) whatever ``W``.  On a
+interior windows; so on a uniform grid ``C = 1`` and G/F are O(B·T) whatever ``W``.  When every
+window reaches the last sample (an unbounded ``G φ``, or a trace shorter than the window) one
+suffix accumulation answers them all.  On a
 non-uniform trace ``C ≤ 1 + log₂(n_max / n_min)`` (the spread of window lengths), at most
 ``1 + log₂ W``.
 
@@ -152,6 +154,8 @@ __all__ = [
     "past_sliding_min",
     "past_sliding_max",
     "iff_signal",
+    "robustness_bounds",
+    "bounds_step",
     "TIME_RTOL",
 ]
 
@@ -264,7 +268,12 @@ def _sliding(x: NDArray, lo: NDArray, hi: NDArray, op: np.ufunc, ident: float) -
         cls = _length_class(e - s + 1)
         at_end = e == T - 1
         inner = np.flatnonzero(~at_end)
-        if inner.size and at_end.any():
+        if not inner.size:
+            # every window reaches the last sample: one suffix accumulation answers them all
+            suffix = op.accumulate(x[:, ::-1], axis=1)[:, ::-1]
+            out[:, ne] = suffix[:, s]
+            return out[0] if squeeze else out
+        if at_end.any():
             # a window that reaches the last sample can grow into the identity padding:
             # give it the class of the last interior window, so uniform traces need one class
             ref = cls[inner[-1]]
@@ -679,6 +688,155 @@ def robustness_at_start(formula: ir.Formula, times: NDArray, signals: SignalSour
     if batch is not None and out.shape[0] == 1 and int(batch) > 1:
         out = np.repeat(out, int(batch))
     return out
+
+
+# --------------------------------------------------------------------------- interval robustness
+
+
+def _incomplete(t: NDArray, b: float, tol: float) -> NDArray:
+    """Future windows ``[t_k + a, t_k + b]`` that a later sample (after ``t[-1]``) could enter."""
+    return t + b + tol > t[-1]
+
+
+def bounds_step(node: ir.Formula, kids: list[tuple[NDArray, NDArray]], t: NDArray, tol: float, *,
+                open_end: bool, win: Callable[..., tuple[NDArray, NDArray]] | None = None
+                ) -> tuple[NDArray, NDArray]:
+    """One node of :func:`robustness_bounds`: its lower and upper signals (B, T) from its
+    children's, on the times ``t``.  Every operator is the interval extension of its min/max
+    formula (monotone parts applied to the lower and to the upper signals, ¬ swapping them)::
+
+        [¬φ]      = [−hi φ, −lo φ]
+        [φ ∧ ψ]   = [min(lo φ, lo ψ), min(hi φ, hi ψ)]          (∨, G, F, O, H, U, S likewise)
+        [φ ↔ ψ]   = [max(min(lo φ, lo ψ), min(−hi φ, −hi ψ)), max(min(hi φ, hi ψ), min(−lo φ, −lo ψ))]
+
+    With ``open_end`` the trace goes on after ``t[-1]`` with unknown values: a future window
+    that a later sample could enter gets lo = −∞ for G (hi = +∞ for F), the upper until
+    ``max(U_k, min hi φ[k..])`` (a later ψ may hold), and ``X φ`` at the last sample [−∞, +∞].
+    Without it the windows are cut at the trace end as in :func:`robustness`.
+    """
+    if win is None:
+        def win(a, b, past=False):
+            return window_bounds(t, a, b, tol, past=past)
+    if isinstance(node, ir.TrueF):
+        shape = (1, t.size)
+        v = np.full(shape, np.inf)
+        return v, v
+    if isinstance(node, ir.FalseF):
+        v = np.full((1, t.size), -np.inf)
+        return v, v
+    if isinstance(node, ir.Not):
+        lo, hi = kids[0]
+        return np.negative(hi), np.negative(lo)
+    if isinstance(node, (ir.And, ir.Or)):
+        op = np.minimum if isinstance(node, ir.And) else np.maximum
+        lo, hi = kids[0]
+        for clo, chi in kids[1:]:
+            lo, hi = op(lo, clo), op(hi, chi)
+        return lo, hi
+    if isinstance(node, (ir.Iff, ir.Xor)):
+        (xl, xh), (yl, yh) = kids
+        lo = np.maximum(np.minimum(xl, yl), np.minimum(-xh, -yh))
+        hi = np.maximum(np.minimum(xh, yh), np.minimum(-xl, -yl))
+        return (lo, hi) if isinstance(node, ir.Iff) else (np.negative(hi), np.negative(lo))
+    if isinstance(node, (ir.Always, ir.Eventually)):
+        (xl, xh), = kids
+        lo_k, hi_k = win(node.a, node.b)
+        f = sliding_min if isinstance(node, ir.Always) else sliding_max
+        lo, hi = f(xl, lo_k, hi_k), f(xh, lo_k, hi_k)
+        if open_end:
+            inc = _incomplete(t, node.b, tol)
+            if isinstance(node, ir.Always):
+                lo = np.where(inc, -np.inf, lo)
+            else:
+                hi = np.where(inc, np.inf, hi)
+        return lo, hi
+    if isinstance(node, ir.Until):
+        (pl, ph), (ql, qh) = kids
+        B = max(pl.shape[0], ph.shape[0], ql.shape[0], qh.shape[0])
+        lo_k, hi_k = win(node.a, node.b)
+        bt = (B, t.size)
+        lo = until_signal(np.broadcast_to(pl, bt), np.broadcast_to(ql, bt), lo_k, hi_k)
+        hi = until_signal(np.broadcast_to(ph, bt), np.broadcast_to(qh, bt), lo_k, hi_k)
+        if open_end:
+            inc = _incomplete(t, node.b, tol)
+            suffix = np.minimum.accumulate(np.broadcast_to(ph, bt)[:, ::-1], axis=1)[:, ::-1]
+            hi = np.where(inc, np.maximum(hi, suffix), hi)
+        return lo, hi
+    if isinstance(node, (ir.Once, ir.Historically)):
+        (xl, xh), = kids
+        lo_k, hi_k = win(node.a, node.b, True)
+        f = past_sliding_min if isinstance(node, ir.Historically) else past_sliding_max
+        return f(xl, lo_k, hi_k), f(xh, lo_k, hi_k)
+    if isinstance(node, ir.Since):
+        (pl, ph), (ql, qh) = kids
+        B = max(pl.shape[0], ph.shape[0], ql.shape[0], qh.shape[0])
+        bt = (B, t.size)
+        lo_k, hi_k = win(node.a, node.b, True)
+        return (since_signal(np.broadcast_to(pl, bt), np.broadcast_to(ql, bt), lo_k, hi_k),
+                since_signal(np.broadcast_to(ph, bt), np.broadcast_to(qh, bt), lo_k, hi_k))
+    if isinstance(node, ir.Next):
+        (xl, xh), = kids
+        lo, hi = _shift(np.atleast_2d(xl), 1, np.inf), _shift(np.atleast_2d(xh), 1, np.inf)
+        if open_end:
+            lo[:, -1] = -np.inf
+        return lo, hi
+    if isinstance(node, ir.Prev):
+        (xl, xh), = kids
+        return _shift(np.atleast_2d(xl), -1, np.inf), _shift(np.atleast_2d(xh), -1, np.inf)
+    if isinstance(node, (ir.Rise, ir.Fall)):
+        (xl, xh), = kids
+        xl, xh = np.atleast_2d(xl), np.atleast_2d(xh)
+        if isinstance(node, ir.Rise):      # min(x_k, −x_{k−1})
+            return (np.minimum(xl, _shift(-xh, -1, np.inf)), np.minimum(xh, _shift(-xl, -1, np.inf)))
+        return (np.minimum(-xh, _shift(xl, -1, np.inf)), np.minimum(-xl, _shift(xh, -1, np.inf)))
+    raise UsageError(f"not a formula: {type(node).__name__}")
+
+
+def robustness_bounds(formula: ir.Formula, times: NDArray, lower: SignalSource, upper: SignalSource, *,
+                      open_end: bool = False) -> tuple[NDArray, NDArray]:
+    """Interval robustness: signals ``(lo, hi)`` of shape (B, T) with lo ≤ ρ(formula) ≤ hi
+    whenever every predicate's value lies between its ``lower`` and ``upper`` signal.
+
+    The same windows and min/max as :func:`robustness` (:func:`bounds_step` per node), so with
+    ``lower = upper`` both equal :func:`robustness`'s signal.  With ``open_end=True`` the trace
+    may go on after ``times[-1]`` with unknown values (RoSI, the online monitor's bounds); else
+    windows are cut at the trace end.  Meant also for a certificate's pessimistic robustness: the
+    bounds of a state tube's predicate values give bounds of the formula.
+    """
+    t = _check_times(times)
+    tol = time_tolerance(t)
+    glo, ghi = _getter(lower), _getter(upper)
+    order, _ = _distinct_postorder(formula)
+    windows: dict[tuple[float, float, bool], tuple[NDArray, NDArray]] = {}
+
+    def win(a: float, b: float, past: bool = False) -> tuple[NDArray, NDArray]:
+        key = (float(a), float(b), past)
+        if key not in windows:
+            if not (0 <= a <= b):
+                raise UsageError(f"bad interval [{a}, {b}]: need 0 <= a <= b")
+            windows[key] = window_bounds(t, a, b, tol, past=past)
+        return windows[key]
+
+    vals: dict[int, tuple[NDArray, NDArray]] = {}
+    B = 1
+    for node in order:
+        if isinstance(node, ir.Pred):
+            lo = np.atleast_2d(np.asarray(glo(node), dtype=np.float64))
+            hi = np.atleast_2d(np.asarray(ghi(node), dtype=np.float64))
+            if lo.shape[1] != t.size or hi.shape[1] != t.size:
+                raise UsageError(f"the bounds of the predicate {_pred_label(node)} have shapes "
+                                 f"{lo.shape}, {hi.shape}; expected (batch, {t.size})")
+            if np.isnan(lo).any() or np.isnan(hi).any():
+                raise UsageError(f"the bounds of the predicate {_pred_label(node)} contain NaN")
+            if np.any(lo > hi):
+                raise UsageError(f"the lower bound of the predicate {_pred_label(node)} exceeds its upper bound")
+            B = max(B, lo.shape[0], hi.shape[0])
+            vals[id(node)] = (lo, hi)
+            continue
+        kids = [vals[id(c)] for c in ir.formula_children(node)]
+        vals[id(node)] = bounds_step(node, kids, t, tol, open_end=open_end, win=win)
+    lo, hi = vals[id(formula)]
+    return (np.array(np.broadcast_to(lo, (B, t.size))), np.array(np.broadcast_to(hi, (B, t.size))))
 
 
 def _trace_back(formula: ir.Formula, k: int, bb: int, vals: dict[int, NDArray],
