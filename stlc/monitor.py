@@ -18,7 +18,14 @@ and the missing seconds.  The value is still the one defined by the semantics (w
 
 **Binding time.** The time of the predicate sample whose value *is* ``ρ(φ, t_0)``, found by
 following the min/max choices down the formula (None when the value is ±∞ from a constant or
-an empty window).
+an empty window, and under a continuous time model).
+
+**Time models** (``interpolation``): ``samples`` (the default) evaluates on the samples;
+``hold`` holds each predicate value until the next sample and ``linear`` interpolates it, and
+the robustness is then the exact continuous-time value (:mod:`stlc.numerics.dense`), reported at
+the sample times.  At ρ = 0 exactly the Boolean semantics decides: for ``hold`` on the held
+Boolean signals, for ``linear`` on the samples together with the zero crossings of every
+interpolated predicate (where its value is exactly 0).
 """
 
 from __future__ import annotations
@@ -240,14 +247,23 @@ def _pred_label(pred: ir.Pred) -> str:
 # --------------------------------------------------------------------------- the monitor
 
 
-def monitor(spec: SpecLike, trace_or_arrays: TraceLike) -> MonitorResult:
+INTERPOLATIONS = ("samples", "hold", "linear")
+
+
+def monitor(spec: SpecLike, trace_or_arrays: TraceLike, *, interpolation: str = "samples") -> MonitorResult:
     """Robustness of one trace against a spec.
 
     ``spec``: a path to a ``.stl`` file, spec text, or a parsed :class:`~stlc.spec.ir.Spec`.
     ``trace_or_arrays``: a path (CSV or ``.npz``), a :class:`~stlc.trace.Trace`, or a mapping
-    with ``"time"`` and one 1-D array per column.  Input problems raise
-    :class:`~stlc.errors.StlcError` subclasses (TraceError, SpecError).
+    with ``"time"`` and one 1-D array per column.  ``interpolation``: the time model,
+    ``samples`` (default), ``hold`` or ``linear`` (module docstring).  Input problems raise
+    :class:`~stlc.errors.StlcError` subclasses (TraceError, SpecError, UsageError).
     """
+    if interpolation not in INTERPOLATIONS:
+        from .errors import UsageError
+
+        raise UsageError(f"unknown interpolation '{interpolation}'",
+                         hint="use one of: " + ", ".join(INTERPOLATIONS))
     from .numerics.evaluate import evaluate_pred
     from .numerics.robustness import robustness
 
@@ -276,6 +292,14 @@ def monitor(spec: SpecLike, trace_or_arrays: TraceLike) -> MonitorResult:
     def signal_of(pred: ir.Pred) -> NDArray:
         return values[id(pred)]
 
+    horizon = float(ir.horizon(formula))
+    warnings: list[str] = []
+    w = _horizon_warning(formula, trace, horizon)
+    if w:
+        warnings.append(w)
+    if interpolation != "samples":
+        return _dense_result(formula, trace, values, interpolation, horizon, tuple(warnings))
+
     r = robustness(formula, times, signal_of, binding=True)
     rho = float(r.value[0])
     if rho > 0:
@@ -289,11 +313,6 @@ def monitor(spec: SpecLike, trace_or_arrays: TraceLike) -> MonitorResult:
 
         satisfied = bool(robustness(formula, times, boolean).value[0] > 0)
 
-    horizon = float(ir.horizon(formula))
-    warnings: list[str] = []
-    w = _horizon_warning(formula, trace, horizon)
-    if w:
-        warnings.append(w)
     pred = r.binding_predicate[0] if r.binding_predicate else None
     idx = int(r.binding_index[0]) if r.binding_index is not None else -1
     binding_time = float(times[idx]) if pred is not None and idx >= 0 else None
@@ -310,3 +329,39 @@ def monitor(spec: SpecLike, trace_or_arrays: TraceLike) -> MonitorResult:
         warnings=tuple(warnings),
         trace=trace.path,
     )
+
+
+def _dense_result(formula: ir.Formula, trace: Trace, values: dict[int, NDArray], mode: str,
+                  horizon: float, warnings: tuple[str, ...]) -> MonitorResult:
+    """The monitor under a continuous time model (``hold`` or ``linear``)."""
+    from .numerics.dense import dense_robustness, value_at
+    from .numerics.robustness import robustness
+
+    times = trace.times
+    sig = dense_robustness(formula, times, lambda p: values[id(p)], mode)
+    signal = np.array(value_at(sig, times, mode == "linear", 0.0))
+    rho = float(signal[0])
+    if rho != 0:
+        satisfied = rho > 0
+    elif mode == "hold":
+        def held(pred: ir.Pred) -> NDArray:
+            h = values[id(pred)]
+            return np.where(h > 0 if pred.strict else h >= 0, 1.0, -1.0)
+
+        satisfied = bool(dense_robustness(formula, times, held, "hold")[1][0] > 0)
+    else:
+        # the samples and every zero crossing of an interpolated predicate, where it is 0
+        cross = [times[:-1][m] + (times[1:] - times[:-1])[m] * h[:-1][m] / (h[:-1][m] - h[1:][m])
+                 for h in values.values() for m in [(h[:-1] * h[1:]) < 0]]
+        grid = np.unique(np.concatenate([times, *cross]))
+        fine = {k: np.interp(grid, times, h) for k, h in values.items()}
+
+        def sign(pred: ir.Pred) -> NDArray:
+            h = fine[id(pred)]
+            return np.where(h > 0 if pred.strict else h >= 0, 1.0, -1.0)
+
+        satisfied = bool(robustness(formula, grid, sign).value[0] > 0)
+    signal.setflags(write=False)
+    return MonitorResult(robustness=rho, satisfied=satisfied, horizon=horizon, binding_time=None,
+                         binding_predicate=None, times=times, signal=signal, warnings=warnings,
+                         trace=trace.path)

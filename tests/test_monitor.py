@@ -217,3 +217,71 @@ def test_api_errors():
         monitor("predicate p = sqrt(x) >= 0\nspec = G[0,1] p\n", {"time": [0.0, 1.0], "x": [-1.0, 1.0]})
     with pytest.raises(TraceError, match="cannot read a trace"):
         monitor("predicate p = x >= 0\nspec = p\n", 42)  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- time models and streaming
+
+
+def test_interpolation_option(capsys, tmp_path):
+    tr = write(tmp_path, "t.csv", "time,x\n0,0\n1,2\n")
+    spec = write(tmp_path, "s.stl", "predicate p = x >= 0\npredicate q = 1 - x >= 0\nspec = F[0, 1] (p & q)\n")
+    code, out, _ = cli(capsys, spec, tr, "--interpolation", "linear", "--json", "-")
+    assert code == 0 and json.loads(out)["robustness"] == pytest.approx(0.5)
+    assert json.loads(out)["binding_time"] is None
+    code, out, _ = cli(capsys, spec, tr, "--interpolation", "hold")
+    assert "robustness +0" in out and "continuous time (hold)" in out
+    code, _, err = cli(capsys, spec, tr, "--interpolation", "cubic")
+    assert code == 2 and "invalid choice" in err
+
+
+def test_follow_stdin_prints_verdicts_as_they_become_final(capsys, tmp_path, monkeypatch):
+    import io
+
+    spec = write(tmp_path, "s.stl", "predicate p = x >= 0\nspec = F[0, 1] p\n")
+    monkeypatch.setattr("sys.stdin", io.StringIO("time,x\n0,-1\n0.5,-0.5\n1,2\n1.5,-3\n2,-1\n"))
+    code, out, _ = cli(capsys, spec, "--follow", "-")
+    lines = out.strip().splitlines()
+    assert code == 0
+    assert [ln.split()[2] for ln in lines[:-1]] == ["0", "0.5", "1", "1.5", "2"]
+    assert [float(ln.split()[4]) for ln in lines[:-1]] == [2, 2, 2, -1, -1]
+    assert lines[-1].startswith("<stdin>") and "satisfied" in lines[-1]
+    # the same values as the offline monitor
+    r = monitor("predicate p = x >= 0\nspec = F[0, 1] p\n",
+                {"time": [0, 0.5, 1, 1.5, 2], "x": [-1, -0.5, 2, -3, -1]})
+    assert list(r.signal) == [2, 2, 2, -1, -1]
+
+
+def test_follow_file_and_its_errors(capsys, tmp_path):
+    spec = write(tmp_path, "s.stl", "predicate p = x >= 0\nspec = G[0, 1] p\n")
+    tr = write(tmp_path, "t.csv", "time,x\n0,1\n0.5,-2\n1,3\n")
+    code, out, _ = cli(capsys, spec, "--follow", tr)
+    assert code == 1 and out.strip().splitlines()[-1].endswith("violated")
+    bad = write(tmp_path, "b.csv", "time,x\n0,1\n0.5,abc\n")
+    code, _, err = cli(capsys, spec, "--follow", bad)
+    assert code == 2 and f"{bad}:3" in err and "non-numeric" in err
+    back = write(tmp_path, "c.csv", "time,x\n0,1\n0,2\n")
+    code, _, err = cli(capsys, spec, "--follow", back)
+    assert code == 2 and f"{back}:3" in err and "strictly increase" in err
+    code, _, err = cli(capsys, spec, "--follow", tmp_path / "none.csv")
+    assert code == 2 and "does not exist" in err
+    code, _, err = cli(capsys, spec, tr, "--follow", tr)
+    assert code == 2 and "--follow streams one trace" in err
+    code, _, err = cli(capsys, spec)
+    assert code == 2 and "at least one TRACE" in err
+
+
+def test_unbounded_operators_run_to_the_end_without_a_warning():
+    arrays = {"time": [0.0, 1.0, 2.0], "x": [1.0, 2.0, -1.0]}
+    r = monitor("predicate p = x >= 0\nspec = G p\n", arrays)
+    assert r.robustness == -1.0 and r.warnings == ()
+    assert r.to_json()["horizon"] == "inf"
+    r = monitor("predicate p = x >= 0\nspec = F[0, 5] G p\n", arrays)
+    assert "3 s past the end" in r.warnings[0]
+
+
+def test_past_operators_and_equality_through_the_monitor():
+    arrays = {"time": [0.0, 1.0, 2.0, 3.0], "mode": [0.0, 1.0, 1.0, 2.0]}
+    r = monitor("predicate on = mode == 1\nspec = F[0, 3] (rise(on) & O[0, 1] (mode != 2))\n", arrays)
+    assert r.satisfied and r.robustness == 0.0 and r.binding_predicate is not None
+    r = monitor("spec = G[0, 3] (mode == 2 -> prev (mode == 1))\n", arrays)
+    assert r.satisfied
