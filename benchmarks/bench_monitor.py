@@ -18,6 +18,13 @@ Baselines, timed on the same inputs in the same run:
   ours is closed ``[t, t']``; ``φ U ψ`` (closed) equals ``φ U (φ ∧ ψ)`` (half-open), so RTAMT is
   given that formula.  Values are asserted equal wherever both are finite.
 
+4. the online monitor (:class:`stlc.OnlineMonitor`), one ``update`` per sample over a stream of
+   2·10⁴ samples (first horizon included; with and without the bounds of ρ(φ, t₀) at every
+   update, which RTAMT does not compute), against RTAMT's discrete-time online monitor
+   (``pastify``-ed, one ``update`` per sample) on the first 1,500 samples of the same stream: a
+   ratio of costs per sample.  RTAMT's pastified output at update k is ρ at sample k − 700 (the
+   horizon, 7 s); those values are asserted equal to ours.
+
 Predicate signals are smooth random waveforms from a seeded generator.  Times are the median
 of a few repeats.  Not part of the test suite.
 """
@@ -172,9 +179,63 @@ def run(quick: bool = False) -> dict:
         t_ours, r = median_of(lambda: robustness(FORMULA, times, sig), reps)
         row(f"1 × {T1:.0e}", T1, t_ours, "RTAMT*" if rt else "-", scaled(T1), False)
     row(f"{B} × {T}", B * T, t_batch, "RTAMT*" if rt else "-", scaled(B * T), False)
+    online_row(rng, quick, row, checks)
     return {"rows": rows, "checks": checks, "rtamt": rt is not None,
             "rtamt_s_per_sample": rt_per_sample, "rtamt_traces": sub, "trace_samples": T,
             "formula": RTAMT_TEXT.replace("(p1 and p0)", "p0  [closed U]")}
+
+
+def rtamt_online():
+    try:
+        import rtamt  # type: ignore[import-not-found]
+    except Exception:  # noqa: BLE001
+        return None
+    spec = rtamt.StlDiscreteTimeSpecification()
+    spec.declare_var("p0", "float")
+    spec.declare_var("p1", "float")
+    spec.set_sampling_period(int(round(DT * 1000)), "ms", 0.1)
+    spec.spec = RTAMT_TEXT
+    spec.parse()
+    spec.pastify()
+    return spec
+
+
+def online_row(rng, quick: bool, row, checks) -> None:
+    """Cost per sample of stlc.OnlineMonitor against RTAMT's online monitor (case 4)."""
+    from stlc.online import OnlineMonitor
+
+    text = ("predicate p0 = p0 >= 0\npredicate p1 = p1 >= 0\n"
+            "spec = G[0,5] (F[0,1] p0 | p1 U[0,2] p0) & F[0,3] G[0,1] p1\n")
+    n_ours = 3000 if quick else 20000
+    n_rt = 900 if quick else 1500
+    sig = waveforms(rng, 1, n_ours)
+    a, b = sig[P0].tolist(), sig[P1].tolist()
+
+    def ours(bounds: bool):
+        m = OnlineMonitor(text, bounds=bounds)
+        out = []
+        for k in range(n_ours):
+            out.extend(v for _, v in m.update(k * DT, p0=a[k], p1=b[k]).decided)
+        return out
+
+    t_ours, decided = median_of(lambda: ours(False), 1 if quick else 3)
+    t_bounds, decided_b = median_of(lambda: ours(True), 1)
+    if decided_b != decided:
+        raise AssertionError("the online monitor's values depend on bounds=")
+    per_ours = t_ours / n_ours
+    spec = rtamt_online()
+    if spec is None:
+        row(f"online, 1 × {n_ours:.0e} stream", n_ours, t_ours, "-", None)
+        return
+    t0 = time.perf_counter()
+    theirs = [spec.update(k, [("p0", a[k]), ("p1", b[k])]) for k in range(n_rt)]
+    t_rt = time.perf_counter() - t0
+    delay = int(round(7.0 / DT))
+    n_eq = compare(np.array(decided[: n_rt - delay]), np.array(theirs[delay:]), "RTAMT online")
+    checks.append(f"RTAMT online, {n_rt} updates: {n_eq} delayed values equal")
+    per_rt = t_rt / n_rt
+    row(f"online, per sample ({n_ours:.0e} stream)", 1, per_ours, "RTAMT online", per_rt)
+    row(f"online + bounds at each update, per sample", 1, t_bounds / n_ours, "RTAMT online", per_rt)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -173,6 +173,14 @@ class _Pointwise(_Node):
         f = self.f
         kids = self.kids
         upto = min(c.n for c in kids)
+        if upto > self.n and len(kids) == 2 and isinstance(f, (ir.And, ir.Or)):
+            (x, y) = kids
+            op = min if isinstance(f, ir.And) else max
+            xv, xb, yv, yb = x.vals, x.base, y.vals, y.base
+            for k in range(self.n, upto):
+                self.vals.append(op(xv[k - xb], yv[k - yb]))
+            self.n = upto
+            return
         for k in range(self.n, upto):
             xs = [c.get(k) for c in kids]
             if isinstance(f, ir.Not):
@@ -313,23 +321,57 @@ class _MinMax(_Node):
 
     def advance(self, clock):
         c = self.kids[0]
+        w = self.w
+        if self.running:
+            self._advance_running(clock, c)
+            return
+        q = self.dq.q
+        is_min = self.is_min
+        ident = INF if is_min else -INF
+        vals = self.vals
+        t = clock.t
+        wait = not (w.past or clock.ended)
+        b_eps = w.b + clock.eps
         while self.n < clock.n:
             k = self.n
-            if not self.w.known(k, clock):
-                return
-            self.w.move(k, clock)
-            lo, hi = self.w.lo, self.w.hi
+            if wait and t[-1] <= t[k - clock.base] + b_eps:
+                return          # the window of t_k may still receive samples
+            w.move(k, clock)
+            lo, hi = w.lo, w.hi
             if hi >= c.n:
                 return
+            cvals, cbase = c.vals, c.base
+            j = self.nxt
+            while j <= hi:          # the monotone deque, inlined
+                v = cvals[j - cbase]
+                if is_min:
+                    while q and q[-1][1] >= v:
+                        q.pop()
+                else:
+                    while q and q[-1][1] <= v:
+                        q.pop()
+                q.append((j, v))
+                j += 1
+            self.nxt = j
+            while q and q[0][0] < lo:
+                q.popleft()
+            vals.append(q[0][1] if (lo <= hi and q) else ident)
+            self.n += 1
+
+    def _advance_running(self, clock, c):
+        op = min if self.is_min else max
+        while self.n < clock.n:
+            k = self.n
+            self.w.move(k, clock)
+            hi = self.w.hi
+            if hi >= c.n:
+                return
+            acc = self.dq.value()
             while self.nxt <= hi:
-                self.dq.push(self.nxt, c.get(self.nxt))
-                if self.running:     # keep one value: the running min / max
-                    self.dq.q = deque([(self.nxt, self.dq.value())])
+                acc = op(acc, c.get(self.nxt))
                 self.nxt += 1
-            if not self.running:
-                self.dq.drop_before(lo)
-            self.emit(self.dq.value() if lo <= hi or self.running and hi >= 0 else
-                      (INF if self.is_min else -INF))
+            self.dq.q = deque([(self.nxt - 1, acc)]) if self.nxt else deque()
+            self.emit(acc if hi >= 0 else (INF if self.is_min else -INF))
 
     def need(self):
         return [self.nxt]
@@ -549,7 +591,9 @@ class OnlineMonitor:
 
     ``spec``: spec text, a path to a ``.stl`` file, or a parsed :class:`~stlc.spec.ir.Spec`.
     Names resolve as in :func:`stlc.monitor`, against the columns, which the first
-    :meth:`update` fixes (or ``columns=`` up front).
+    :meth:`update` fixes (or ``columns=`` up front).  ``bounds=False`` skips the bounds of
+    ρ(φ, t₀) while it is not final (each costs O(samples so far) during the first horizon);
+    the verdict is then [−∞, +∞] until final, and :meth:`pending` still gives every bound.
 
     >>> m = OnlineMonitor("predicate p = x >= 0\\nspec = G[0, 1] p\\n")
     >>> m.update(0.0, x=1.0).upper, m.update(0.5, x=0.5).upper, m.update(1.0, x=2.0).final
@@ -558,7 +602,8 @@ class OnlineMonitor:
     0.5
     """
 
-    def __init__(self, spec: SpecLike, *, columns: Iterable[str] | None = None, source: str = "<stream>"):
+    def __init__(self, spec: SpecLike, *, columns: Iterable[str] | None = None, source: str = "<stream>",
+                 bounds: bool = True):
         from .spec import Signature, parse_spec, read_spec_text
 
         if isinstance(spec, ir.Spec):
@@ -570,6 +615,7 @@ class OnlineMonitor:
         self.spec = resolved
         self.formula = resolved.formula
         self.source = source
+        self._want_bounds = bounds
         bad = _unbounded_future(self.formula)
         if bad is not None:
             from .spec.printer import print_formula
@@ -696,8 +742,10 @@ class OnlineMonitor:
         self._trim()
         if self._start is not None:
             lo, hi = self._start
-        else:
+        elif self._want_bounds:
             lo, hi = self._bounds_at_start()
+        else:
+            lo, hi = -INF, INF
         return Verdict(t, lo, hi, self._decide(lo, hi), decided)
 
     def _decide(self, lo: float, hi: float) -> bool | None:

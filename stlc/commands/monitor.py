@@ -125,7 +125,8 @@ def _follow(spec_path, source: str) -> int:
                 header = [c.strip() for c in row]
                 if "time" not in header:
                     raise TraceError("the header has no 'time' column", where=f"{name}:{line_no}")
-                monitor = OnlineMonitor(text, columns=[c for c in header if c != "time"], source=name)
+                monitor = OnlineMonitor(text, columns=[c for c in header if c != "time"], source=name,
+                                        bounds=False)
                 continue
             if len(row) != len(header):
                 raise TraceError(f"ragged row: {len(row)} cells, but the header has {len(header)} columns",
