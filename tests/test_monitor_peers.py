@@ -232,3 +232,82 @@ def test_rtamt_oracle_on_random_formulas(data):
     theirs = [v for _, v in spec.evaluate({"time": list(range(T)), "p0": vals[0].tolist(),
                                            "p1": vals[1].tolist()})]
     np.testing.assert_array_equal(ours, np.array(theirs, dtype=float), err_msg=spec.spec)
+
+
+# --------------------------------------------------------------------------- STLRom, continuous time
+# STLRom test/suite/test_temporal.py: hand-worked values on a piecewise-linear trace W and a
+# piecewise-constant trace S, at times between samples too.  STLRom's `x[t] > c` is our
+# predicate x - c > 0 (robustness x − c); its until and since are closed, like ours.
+
+STLROM_FILE = "STLRom test/suite/test_temporal.py"
+W = [(0, 0), (1, 2), (2, -1), (3, 1), (4, 1)]
+S = [(0, 1), (1, 3), (2, 0), (3, 2), (4, 2)]
+W_LATE = [(t + 1, v) for t, v in W]
+
+STLROM_CASES = [
+    # (STLRom formula in stlc's words, t, STLRom's expected value)
+    ("F[0,1] x > 0.25", 0, 1.75), ("F[0,1] x > 0.25", 1, 1.75), ("F[0,1] x > 0.25", 1.5, 0.25),
+    ("F[0,1] x > 0.25", 2, 0.75), ("F[0.5,1] x > 0.25", 0, 1.75), ("F[0.5,1] x > 0.25", 1, 0.25),
+    ("G[0,1] x > 0.25", 0, -0.25), ("G[0,1] x > 0.25", 1, -1.25), ("G[0,1] x > 0.25", 3, 0.75),
+    ("G[0.5,1.5] x > 0.25", 0, 0.25),
+    ("O[0,1] x > 0.25", 1, 1.75), ("O[0,1] x > 0.25", 2.5, 0.25), ("O[0,1] x > 0.25", 3, 0.75),
+    ("O[0.5,1] x > 0.25", 2, 1.75),
+    ("H[0,1] x > 0.25", 1, -0.25), ("H[0,1] x > 0.25", 2, -1.25), ("H[0,1] x > 0.25", 4, 0.75),
+    ("H[0.5,1] x > 0.25", 3, -1.25),
+    ("x > -1 U[0,1] x > 1.5", 0, 0.5), ("x > -0.25 U[0,1] x > 0.5", 2.5, 0.25),
+    ("x > 0.25 U[0.5,1] x > 1.5", 0, -0.25), ("x > -1 U[0.5,1] x > 1.5", 0, 0.5),
+    ("x > -1 S[0,1] x > 1.5", 1, 0.5), ("x > -1.25 S[0,1] x > 1.5", 2, 0.25),
+    ("x > 0.75 S[0,1] x > 0.5", 4, 0.25),
+    ("F[0,1] G[0,0.5] x > 0.25", 0, 1.15),              # test_nested_ev_alw
+    ("G[0,1] O[0,1] x > 0.25", 1, 1.75),                # test_nested_past_in_future
+]
+STLROM_JUMPS = [
+    ("F[0,0.5] x > 0.5", 0.75, 2.5), ("F[0,0.5] x > 0.5", 0.25, 0.5),
+    ("G[0,0.5] x > 0.5", 1.75, -0.5), ("G[0,0.5] x > 0.5", 1.25, 2.5),
+    ("O[0,0.5] x > 0.5", 2.25, 2.5), ("O[0,0.5] x > 0.5", 2.75, -0.5),
+    ("H[0,0.5] x > 0.5", 2.25, -0.5), ("H[0,0.5] x > 0.5", 3.25, -0.5), ("H[0,0.5] x > 0.5", 3.75, 1.5),
+    ("x > 0.5 U[0,1] x > 2.5", 0.5, 0.5), ("x > 0.5 S[0,1] x > 2.5", 1.5, 0.5),
+]
+STLROM_LATE = [
+    ("F[0,1] x > 0.25", 1, 1.75), ("G[0,1] x > 0.25", 2, -1.25), ("O[0,1] x > 0.25", 2, 1.75),
+    ("H[0,1] x > 0.25", 3, -1.25), ("x > -1 U[0,1] x > 1.5", 1, 0.5), ("x > -1 S[0,1] x > 1.5", 2, 0.5),
+]
+
+
+def _dense_at(formula_text: str, samples, t: float, mode: str) -> float:
+    from stlc.numerics.dense import dense_robustness, value_at
+    from stlc.spec import Signature, parse_spec
+
+    spec = parse_spec(f"spec = {formula_text}\n", Signature({"x": "column"}))
+    times = np.array([s[0] for s in samples], dtype=float)
+    x = np.array([s[1] for s in samples], dtype=float)
+    from stlc.numerics.evaluate import evaluate_pred
+
+    sig = dense_robustness(spec.formula, times, lambda p: evaluate_pred(p, {"x": x}), mode)
+    return float(value_at(sig, np.array([t], dtype=float), mode == "linear")[0])
+
+
+@pytest.mark.parametrize("text, t, expected", STLROM_CASES, ids=[f"{c[0]} @ {c[1]}" for c in STLROM_CASES])
+def test_stlrom_linear_interpolation(text, t, expected):
+    assert _dense_at(text, W, t, "linear") == pytest.approx(expected, abs=1e-9)
+
+
+@pytest.mark.parametrize("text, t, expected", STLROM_JUMPS, ids=[f"{c[0]} @ {c[1]}" for c in STLROM_JUMPS])
+def test_stlrom_piecewise_constant_signals(text, t, expected):
+    assert _dense_at(text, S, t, "hold") == pytest.approx(expected, abs=1e-9)
+
+
+@pytest.mark.parametrize("text, t, expected", STLROM_LATE, ids=[f"{c[0]} @ {c[1]}" for c in STLROM_LATE])
+def test_stlrom_data_starting_later(text, t, expected):
+    assert _dense_at(text, W_LATE, t, "linear") == pytest.approx(expected, abs=1e-9)
+
+
+def test_stlrom_samples_differ_from_linear_between_samples():
+    """The documented difference of the time models: at t = 1 the window [1.5, 2] of
+    F[0.5,1] x > 0.25 holds only the sample t = 2 (x = −1) on the samples, while the
+    interpolated x is 0.5 at t = 1.5 (STLRom's value)."""
+    times = np.array([s[0] for s in W], dtype=float)
+    x = np.array([s[1] for s in W], dtype=float)
+    sampled = monitor("spec = F[0.5,1] x > 0.25\n", {"time": times, "x": x}).signal
+    assert sampled[1] == -1.25
+    assert _dense_at("F[0.5,1] x > 0.25", W, 1, "linear") == pytest.approx(0.25)
