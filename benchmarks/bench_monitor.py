@@ -235,7 +235,7 @@ def online_row(rng, quick: bool, row, checks) -> None:
     checks.append(f"RTAMT online, {n_rt} updates: {n_eq} delayed values equal")
     per_rt = t_rt / n_rt
     row(f"online, per sample ({n_ours:.0e} stream)", 1, per_ours, "RTAMT online", per_rt)
-    row(f"online + bounds at each update, per sample", 1, t_bounds / n_ours, "RTAMT online", per_rt)
+    row("online + bounds at each update, per sample", 1, t_bounds / n_ours, "RTAMT online", per_rt)
 
 
 def main(argv: list[str] | None = None) -> int:

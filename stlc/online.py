@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import SpecError, TraceError, UsageError
-from .numerics.robustness import TIME_RTOL, bounds_step, window_bounds
+from .numerics.robustness import TIME_RTOL, bounds_step
 from .spec import ir
 
 __all__ = ["OnlineMonitor", "Verdict"]
@@ -679,12 +679,11 @@ class OnlineMonitor:
                     v = float(fast(env))
                 except (ArithmeticError, ValueError):
                     v = None
-            if v is None:
+            if v is None:      # numpy, exactly as the offline monitor evaluates it
                 from .numerics.evaluate import evaluate_expr
 
-                v = float(evaluate_expr(node.f.expr, {k: np.array([x]) for k, x in env.items()})[()]
-                          if not ir.free_names(node.f.expr) else
-                          evaluate_expr(node.f.expr, {k: np.array([x]) for k, x in env.items()})[0])
+                arr = evaluate_expr(node.f.expr, {k: np.array([x]) for k, x in env.items()})
+                v = float(np.asarray(arr).ravel()[0])
             if not math.isfinite(v):
                 from .monitor import _pred_label
 

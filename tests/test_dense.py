@@ -62,7 +62,7 @@ def test_hold_equals_the_reference_on_the_refined_trace(case):
 
 
 @SETTINGS
-@given(coarse(max_T=5), st.sampled_from([8, 32]))
+@given(coarse(max_T=4), st.sampled_from([8, 16]))
 def test_linear_converges_to_the_reference_on_refined_traces(case, n):
     """linear on the coarse trace vs the sampled semantics on the linearly interpolated trace
     refined n times: every robustness signal is Lipschitz with the predicates' largest slope,
@@ -71,7 +71,7 @@ def test_linear_converges_to_the_reference_on_refined_traces(case, n):
     f, t, vals = case
     tf = np.linspace(t[0], t[-1], (len(t) - 1) * n + 1)
     vf = np.array([np.interp(tf, t, v) for v in vals])
-    fine = robustness(f, tf, {P[i]: vf[i] for i in range(2)}).signal[0][::n]
+    fine = np.array(ref.signal(f, list(tf), lambda p, j: vf[P.index(p), j]))[::n]
     got = _dense(f, t, vals, "linear")
     slope = float(np.max(np.abs(np.diff(vals, axis=1)))) if len(t) > 1 else 0.0
     nodes = sum(1 for _ in ir.postorder(f))

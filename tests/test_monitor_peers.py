@@ -123,6 +123,7 @@ def test_rtamt_iff_and_xor_differ_by_design():
     """RTAMT test_iff / test_xor expect −|a − b| and |a − b|; stlc scores the definition of ↔."""
     rtamt_iff = [-80, -1, -12, -1, 0]
     rtamt_xor = [80, 1, 12, 1, 0]
+    assert [abs(l - r) for l, r in zip(RTAMT_LEFT, RTAMT_RIGHT)] == rtamt_xor
     assert [-abs(l - r) for l, r in zip(RTAMT_LEFT, RTAMT_RIGHT)] == rtamt_iff   # their formula
     ours = rtamt_case("a_ <-> b_")
     assert ours == [20, 1, -2, 4, 1]
@@ -212,7 +213,6 @@ def _rtamt_text(f) -> str:
 @given(st.data())
 def test_rtamt_oracle_on_random_formulas(data):
     rtamt = pytest.importorskip("rtamt")
-    from stlc.spec import ir
     from strategies import atomic_preds, formulas, intervals
 
     preds = atomic_preds(2)

@@ -3,7 +3,6 @@ memory; and `stlc monitor --follow`."""
 
 from __future__ import annotations
 
-import io
 import math
 
 import numpy as np
@@ -18,7 +17,7 @@ from stlc.numerics.robustness import robustness
 from stlc.online import OnlineMonitor
 from stlc.spec import ir
 
-from strategies import atomic_preds, formulas, intervals, pred_signals, sample_times
+from strategies import atomic_preds, formulas, pred_signals, sample_times
 
 INF = math.inf
 P = atomic_preds(3)
@@ -167,3 +166,31 @@ def test_predicates_with_functions_match_the_offline_evaluation():
         got += [r for _, r in m.update(t[k], x=x[k], y=y[k]).decided]
     got += [r for _, r in m.finish().decided]
     np.testing.assert_array_equal(got, full)
+
+
+def test_rtamt_online_monitor_as_an_oracle():
+    """With RTAMT installed: its pastified online monitor, one update per sample, gives at update
+    k the value at sample k − (horizon in samples); ours gives the same values as they become
+    final (RTAMT's until is half-open, hence φ U (φ ∧ ψ) on its side)."""
+    rtamt = pytest.importorskip("rtamt")
+    spec = rtamt.StlDiscreteTimeSpecification()
+    spec.declare_var("p0", "float")
+    spec.declare_var("p1", "float")
+    spec.set_sampling_period(100, "ms", 0.1)
+    spec.spec = "always[0,2]((eventually[0,0.5](p0)) or (p1 until[0,1] (p1 and p0))) and once[0,0.5](p1)"
+    spec.parse()
+    spec.pastify()
+    m = OnlineMonitor("predicate p0 = p0 >= 0\npredicate p1 = p1 >= 0\n"
+                      "spec = G[0,2] (F[0,0.5] p0 | p1 U[0,1] p0) & O[0,0.5] p1\n")
+    rng = np.random.default_rng(11)
+    n = 200
+    a, b = rng.normal(size=n), rng.normal(size=n)
+    ours, theirs = [], []
+    for k in range(n):
+        ours += [v for _, v in m.update(k * 0.1, p0=a[k], p1=b[k]).decided]
+        theirs.append(spec.update(k, [("p0", float(a[k])), ("p1", float(b[k]))]))
+    delay = 30       # the horizon, 3 s, in samples
+    # ours is final one sample later: without a fixed sampling period, a sample could still
+    # arrive exactly at t_k + 3 until the one after it has
+    assert len(ours) == n - delay - 1
+    np.testing.assert_array_equal(ours, theirs[delay: delay + len(ours)])

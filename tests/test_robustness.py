@@ -13,6 +13,7 @@ from stlc.errors import UsageError
 from stlc.numerics.robustness import (
     robustness,
     robustness_at_start,
+    robustness_bounds,
     sliding_max,
     sliding_min,
     time_tolerance,
@@ -459,3 +460,46 @@ def test_binding_through_the_new_operators():
         assert r.value[0] in (h, -h), (f, r.value[0], pred, k)
         if k_at == 0:
             assert k == want, (f, k)
+
+
+# --------------------------------------------------------------------------- interval robustness
+
+
+@PROPS
+@given(cases(atoms=P, batch=1), st.data())
+def test_bounds_contain_the_robustness_of_every_signal_between_them(case, data):
+    """robustness_bounds is sound: for predicate values anywhere between lower and upper, the
+    reference robustness lies between the bounds; with lower = upper they are the robustness."""
+    f, times, sig = case
+    sig = np.nan_to_num(sig, posinf=7.0, neginf=-7.0)
+    T = len(times)
+    wide = data.draw(pred_signals(len(P), T, infinities=False))
+    lo = {P[i]: np.minimum(sig[i, 0], sig[i, 0] - np.abs(wide[i, 0])) for i in range(len(P))}
+    hi = {P[i]: np.maximum(sig[i, 0], sig[i, 0] + np.abs(wide[i, 0])) for i in range(len(P))}
+    blo, bhi = robustness_bounds(f, times, lo, hi)
+    exact = {P[i]: sig[i, 0] for i in range(len(P))}
+    elo, ehi = robustness_bounds(f, times, exact, exact)
+    np.testing.assert_array_equal(elo, ehi)
+    np.testing.assert_array_equal(elo, fast(f, times, sig[:len(P)]).signal)
+    inner = data.draw(st.floats(0, 1))
+    mixed = {p: lo[p] + inner * (hi[p] - lo[p]) for p in P}
+    want = np.array(ref.signal(f, list(times), lambda p, j: mixed[p][j]))
+    assert np.all(blo[0] <= want) and np.all(want <= bhi[0])
+
+
+@PROPS
+@given(cases(atoms=P, batch=1), st.integers(1, 6), st.data())
+def test_open_end_bounds_contain_every_continuation(case, extra, data):
+    """With open_end the bounds on a prefix hold the robustness of any continuation."""
+    f, times, sig = case
+    sig = np.nan_to_num(sig, posinf=7.0, neginf=-7.0)
+    T = len(times)
+    step = st.sampled_from([0.1, 0.25, 0.5, 1.0])
+    more = np.cumsum([data.draw(step) for _ in range(extra)]) + times[-1]
+    longer = np.concatenate([times, more])
+    cont = data.draw(pred_signals(len(P), extra, infinities=False))
+    full = np.concatenate([sig[:len(P)], cont], axis=2)
+    pre = {P[i]: sig[i, 0] for i in range(len(P))}
+    blo, bhi = robustness_bounds(f, times, pre, pre, open_end=True)
+    want = np.array(ref.signal(f, list(longer), lambda p, j: full[P.index(p), 0, j]))[:T]
+    assert np.all(blo[0] <= want) and np.all(want <= bhi[0]), (blo, want, bhi)
