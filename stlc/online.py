@@ -610,8 +610,22 @@ class OnlineMonitor:
             resolved = spec
         else:
             text, src = read_spec_text(spec)
-            sig = Signature.free() if columns is None else Signature({c: "column" for c in columns})
-            resolved = parse_spec(text, sig, source=src)
+            if columns is None:
+                resolved = parse_spec(text, Signature.free(), source=src)
+            else:
+                cols = list(columns)
+                try:
+                    resolved = parse_spec(text, Signature({c: "column" for c in cols}), source=src)
+                except SpecError as first:
+                    # a `domain`/`initial` line about a state the stream does not carry is
+                    # irrelevant to monitoring, as for stlc.monitor; a missing column is not
+                    try:
+                        resolved = parse_spec(text, Signature.free(), source=src)
+                    except SpecError:
+                        raise first from None
+                    for pred in ir.predicates(resolved.formula):
+                        if any(n not in cols for n in ir.free_names(pred.expr)):
+                            raise first from None
         self.spec = resolved
         self.formula = resolved.formula
         self.source = source
@@ -738,6 +752,8 @@ class OnlineMonitor:
         if before == 0 and root.n > 0:
             v = root.get(0)
             self._start = (v, v)
+            if v == 0:          # decide by the Boolean semantics before any sample is dropped
+                self._bool0 = self._boolean_at_start()
         self._trim()
         if self._start is not None:
             lo, hi = self._start

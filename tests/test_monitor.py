@@ -285,3 +285,15 @@ def test_past_operators_and_equality_through_the_monitor():
     assert r.satisfied and r.robustness == 0.0 and r.binding_predicate is not None
     r = monitor("spec = G[0, 3] (mode == 2 -> prev (mode == 1))\n", arrays)
     assert r.satisfied
+
+
+def test_follow_the_segway_trace_gives_the_offline_values(capsys):
+    """The Segway spec (with its domain and initial lines) streamed through --follow: every
+    printed value equals the offline monitor's signal, and the verdict its verdict."""
+    code, out, _ = cli(capsys, SPEC, "--follow", PUSH)
+    lines = out.strip().splitlines()
+    offline = monitor(SPEC, PUSH)
+    values = [float(ln.split()[4]) for ln in lines[:-1]]
+    assert len(values) == len(offline.signal)
+    np.testing.assert_allclose(values, offline.signal, rtol=1e-5, atol=1e-6)   # printed with 6 digits
+    assert code == 1 and lines[-1].endswith("violated") and not offline.satisfied

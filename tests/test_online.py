@@ -194,3 +194,14 @@ def test_rtamt_online_monitor_as_an_oracle():
     # arrive exactly at t_k + 3 until the one after it has
     assert len(ours) == n - delay - 1
     np.testing.assert_array_equal(ours, theirs[delay: delay + len(ours)])
+
+
+def test_zero_robustness_is_decided_by_the_boolean_semantics_after_a_long_first_horizon():
+    """ρ(φ, t₀) = 0 exactly: the verdict is the Boolean one (strict or not), computed on the
+    samples before the monitor drops any (here after 400 samples, past the trimming period)."""
+    for strict, want in ((False, True), (True, False)):
+        m = OnlineMonitor(f"predicate p = x {'>' if strict else '>='} 0\nspec = G[0, 4] p\n")
+        for k in range(600):
+            v = m.update(k * 0.01, x=0.0 if k == 10 else 1.0)
+        assert v.final and v.robustness == 0.0 and v.satisfied is want
+        assert m.finish().satisfied is want
