@@ -1,8 +1,8 @@
 """stlc: certified disturbance bounds for Signal Temporal Logic tasks.
 
 Public API (imported lazily so that ``import stlc`` and ``stlc --help`` stay light):
-``parse_spec``, ``Signature``, ``load_model``, ``monitor``, ``OnlineMonitor``, ``check``, ``certify``, ``validate``,
-``falsify``, ``Certificate``.
+``parse_spec``, ``Signature``, ``load_model``, ``monitor``, ``OnlineMonitor``, ``check``,
+``certify``, ``validate``, ``falsify``, ``Certificate``.
 """
 
 from __future__ import annotations

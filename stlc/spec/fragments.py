@@ -165,6 +165,16 @@ _WORD = {ir.Always: "always", ir.Eventually: "eventually", ir.Until: "until", ir
          ir.Rise: "rise", ir.Fall: "fall", ir.Iff: "iff", ir.Xor: "xor"}
 
 
+_BEYOND = ir.PAST_TYPES + ir.SAMPLE_TYPES + ir.BOOLEAN_TYPES
+
+
+def _offends(n: ir.Formula) -> bool:
+    if isinstance(n, _BEYOND):
+        return True
+    if isinstance(n, ir.TEMPORAL_TYPES):
+        return math.isinf(n.b)
+    return isinstance(n, ir.Pred) and ir.comparison_kind(n) is not None
+
 _LETTER = {ir.Always: "G", ir.Eventually: "F", ir.Until: "U", ir.Once: "O", ir.Historically: "H",
            ir.Since: "S"}
 
@@ -175,7 +185,10 @@ def beyond_paper(f: ir.Formula) -> tuple[ir.Formula, str] | None:
     stack = [f]
     while stack:
         n = stack.pop()
-        text = _short(n)
+        if not _offends(n):
+            stack.extend(reversed(ir.formula_children(n)))
+            continue
+        text = _short(n)     # printed only for the offender: printing every node is quadratic
         if isinstance(n, ir.INTERVAL_TYPES) and math.isinf(n.b):
             return n, (f"`{text}` ({_WORD[type(n)]}) has no interval: on a recorded trace it runs to "
                        f"the {'start' if isinstance(n, ir.PAST_TYPES) else 'end'} of the trace, but a "
