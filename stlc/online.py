@@ -468,8 +468,8 @@ class _UntilSince(_Node):
                 self.state = min(phi.get(k), max(psi.get(k), self.state))
                 self.emit(self.state)
                 continue
-            top = max(hi, k)
-            if top >= phi.n or (hi >= lo and hi >= psi.n):
+            # φ and ψ enter the aggregation up to hi even when the window is empty
+            if max(hi, k) >= phi.n or hi >= psi.n:
                 return
             while self.nxt <= hi:
                 j = self.nxt

@@ -47,8 +47,12 @@ def streams(draw, max_T=14):
     # predicate values (a stream holds numbers)
     f = draw(formulas(P, max_leaves=5, unbounded=False, interval=GRID).filter(
         lambda g: not any(isinstance(n, ir.INTERVAL_TYPES) and math.isinf(n.b) for n in ir.postorder(g))))
+    # the wrappers put operators that lag (a future F) under U and S, whose windows may be empty
+    # on a sparse trace while their operands are not final yet
     f = draw(st.one_of(st.just(f), st.just(ir.mk_and([f, ir.Historically(0, INF, P[0])])),
-                       st.just(ir.mk_or([f, ir.Since(0, INF, P[1], P[2])]))))
+                       st.just(ir.mk_or([f, ir.Since(0, INF, P[1], P[2])])),
+                       st.just(ir.Until(0.25, 0.5, f, ir.Eventually(0, 2, P[1]))),
+                       st.just(ir.Since(0.25, 0.5, ir.Eventually(0, 1, P[2]), f))))
     times = draw(sample_times(1, max_T))
     sig = draw(pred_signals(len(P), len(times), infinities=False))
     return f, times, sig
@@ -205,3 +209,19 @@ def test_zero_robustness_is_decided_by_the_boolean_semantics_after_a_long_first_
             v = m.update(k * 0.01, x=0.0 if k == 10 else 1.0)
         assert v.final and v.robustness == 0.0 and v.satisfied is want
         assert m.finish().satisfied is want
+
+
+@pytest.mark.parametrize("op", ["U", "S"])
+def test_empty_until_and_since_windows_wait_for_their_operands(op):
+    """Regression: on samples 1 s apart the window [t + 0.25, t + 0.5] of U (and the mirrored
+    one of S) is empty, while ψ = F[0, 3] q is final only 3 s later; the operator must wait."""
+    text = f"predicate p = x >= 0\npredicate q = y >= 0\nspec = p {op}[0.25, 0.5] F[0, 3] q\n"
+    t = np.arange(10.0)
+    x = np.array([1, 2, -1, 3, 1, 2, -2, 1, 1, 1.0])
+    y = np.array([-1, -2, 1, -3, 1, 2, -2, 1, -1, 1.0])
+    m = OnlineMonitor(text)
+    got = []
+    for k in range(10):
+        got += [r for _, r in m.update(t[k], x=x[k], y=y[k]).decided]
+    got += [r for _, r in m.finish().decided]
+    assert got == list(monitor(text, {"time": t, "x": x, "y": y}).signal)
