@@ -245,13 +245,13 @@ def main(argv: list[str] | None = None) -> int:
     res = run(args.quick)
     print(f"formula: {res['formula']}")
     print(f"sampling step {DT} s; rtamt: {'available' if res['rtamt'] else 'not installed'}\n")
-    head = f"{'case':<30} {'samples':>8} {'stlc [s]':>10} {'baseline':>10} {'base [s]':>10} {'ratio':>9}"
+    head = f"{'case':<44} {'samples':>8} {'stlc [s]':>10} {'baseline':>12} {'base [s]':>10} {'ratio':>9}"
     print(head)
     print("-" * len(head))
     for r in res["rows"]:
         ratio = f"{r['ratio']:8.1f}x" if r["ratio"] is not None else "-"
-        th = f"{r['baseline_s']:10.3f}" if r["baseline_s"] is not None else f"{'-':>10}"
-        print(f"{r['case']:<30} {r['samples']:>8.0e} {r['stlc_s']:10.4f} {r['baseline']:>10} {th} {ratio:>9}")
+        th = f"{r['baseline_s']:10.4g}" if r["baseline_s"] is not None else f"{'-':>10}"
+        print(f"{r['case']:<44} {r['samples']:>8.0e} {r['stlc_s']:10.4g} {r['baseline']:>12} {th} {ratio:>9}")
     print()
     if res["rtamt"]:
         print(f"RTAMT*: measured on {res['rtamt_traces']} traces x {res['trace_samples']} samples "
