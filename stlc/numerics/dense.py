@@ -33,10 +33,18 @@ grid points it is constant (hold) or linear (linear).  Each operator computes it
   grid.  For linear, each segment of the new grid also gets the crossing points of the three
   candidates (the value at the left end, at the right end, and the max inside, constant on the
   segment), so that the result is linear between its grid points;
-* until and since by the identities (for any signals; proof in the README)
+* until and since by the identities (for any signals)
 
       φ U[a,b] ψ = G[0,a] φ ∧ F[a,a] Z ∧ F[a,b] ψ,     Z = φ U ψ   (untimed: to the end of D)
       φ S[a,b] ψ = H[0,a] φ ∧ O[a,a] Z' ∧ O[a,b] ψ,    Z' = φ S ψ  (from the start of D)
+
+  Proof for U (S is the mirror).  Splitting inf_{[s,s']} φ at s + a gives
+  ρ(φ U[a,b] ψ, s) = min(inf_{[s,s+a]} φ, W(s + a)) with W(u) = sup_{s'∈[u,u+c]} min(ψ(s'),
+  inf_{[u,s']} φ), c = b − a.  W ≤ Z(u) and W ≤ sup_{[u,u+c]} ψ are clear.  Conversely let
+  s'' ∈ [u, u+c] attain (or approach) sup ψ = F and s' attain Z(u) = min(ψ(s'), inf_{[u,s']} φ):
+  if s' ≤ u + c then W ≥ Z(u); else inf_{[u,s'']} φ ≥ inf_{[u,s']} φ ≥ Z(u), so W ≥
+  min(ψ(s''), inf_{[u,s'']} φ) ≥ min(F, Z(u)).  Hence W = min(Z, F[0,c] ψ) at u, and F[a,a]
+  shifts it to s.
 
   with the untimed until on the union grid (plus the φ/ψ crossings) given by the recursion
   ``Z(τ_j) = min(φ_j, max(ψ_j, Z(τ_{j+1})))`` at the grid points, and inside a segment
