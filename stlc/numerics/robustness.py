@@ -126,6 +126,14 @@ the end, which the one-class rule above covers.  ``X``, ``prev``, ``rise``, ``fa
 All operations are min, max and negation, so every value is exactly one of the predicate
 values (or ±∞): results are exact, and equal the reference interpreter bit for bit.
 
+*Interval robustness* (:func:`robustness_bounds`, one node at a time :func:`bounds_step`): a
+lower and an upper signal per subformula from a lower and an upper signal per predicate, with
+the same windows and kernels: every operator is monotone in each operand except ¬ (which swaps
+the bounds) and ↔ / xor (written as min/max of the operands and their negations), so
+``lo ≤ ρ ≤ hi`` holds whenever each predicate lies between its bounds.  With ``open_end`` the
+trace may continue after its last sample with unknown values (the online monitor's RoSI
+bounds); without it, windows are cut at the end as above.
+
 The formula is walked with an explicit stack (5000-deep formulas are fine); shared subformulas
 (the same object) are evaluated once.  The function is pure: no state survives a call.
 """
