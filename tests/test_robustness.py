@@ -487,11 +487,18 @@ def test_bounds_contain_the_robustness_of_every_signal_between_them(case, data):
     assert np.all(blo[0] <= want) and np.all(want <= bhi[0])
 
 
+#: interval bounds on a grid of 0.25: no window boundary within 10⁻⁶ steps of a sample, where
+#: the time tolerance, which a continuation's smaller steps shrink, would decide membership
+GRID = st.tuples(st.integers(0, 12), st.integers(0, 12)).map(lambda ab: (min(ab) * 0.25, max(ab) * 0.25))
+
+
 @PROPS
-@given(cases(atoms=P, batch=1), st.integers(1, 6), st.data())
-def test_open_end_bounds_contain_every_continuation(case, extra, data):
+@given(st.data(), st.integers(1, 6))
+def test_open_end_bounds_contain_every_continuation(data, extra):
     """With open_end the bounds on a prefix hold the robustness of any continuation."""
-    f, times, sig = case
+    f = data.draw(formulas(P, max_leaves=6, interval=GRID))
+    times = data.draw(sample_times(1, 16))
+    sig = data.draw(pred_signals(len(P), len(times), batch=1))
     sig = np.nan_to_num(sig, posinf=7.0, neginf=-7.0)
     T = len(times)
     step = st.sampled_from([0.1, 0.25, 0.5, 1.0])

@@ -810,6 +810,10 @@ def robustness_bounds(formula: ir.Formula, times: NDArray, lower: SignalSource, 
     may go on after ``times[-1]`` with unknown values (RoSI, the online monitor's bounds); else
     windows are cut at the trace end.  Meant also for a certificate's pessimistic robustness: the
     bounds of a state tube's predicate values give bounds of the formula.
+
+    The open end keeps the time tolerance ε of ``times``: a continuation with smaller steps
+    shrinks ε, which changes the membership of a sample lying within 10⁻⁶ steps of a window
+    boundary; such a sample is counted as on the boundary now.
     """
     t = _check_times(times)
     tol = time_tolerance(t)
