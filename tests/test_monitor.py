@@ -297,3 +297,16 @@ def test_follow_the_segway_trace_gives_the_offline_values(capsys):
     assert len(values) == len(offline.signal)
     np.testing.assert_allclose(values, offline.signal, rtol=1e-5, atol=1e-6)   # printed with 6 digits
     assert code == 1 and lines[-1].endswith("violated") and not offline.satisfied
+
+
+def test_equality_and_a_strict_disequality_at_zero():
+    """ρ(x == 1) = −|x − 1| and ρ(x != 1) = |x − 1|: at x = 1 both are 0, and the verdict is
+    the Boolean one: == holds, the strict != does not."""
+    arrays = {"time": [0.0, 1.0], "x": [1.0, 3.0]}
+    eq = monitor("spec = x == 1\n", arrays)
+    ne = monitor("spec = x != 1\n", arrays)
+    assert eq.robustness == 0 and eq.satisfied is True
+    assert ne.robustness == 0 and ne.satisfied is False
+    np.testing.assert_array_equal(monitor("spec = G[0, 1] (x != 1)\n", arrays).signal, [0, 2])
+    np.testing.assert_array_equal(monitor("spec = F[0, 1] (x == 3)\n", arrays).signal, [0, 0])
+    assert monitor("spec = F[0, 1] (x == 3)\n", arrays).satisfied
