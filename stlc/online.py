@@ -25,7 +25,9 @@ samples arrive:
 
 Each update costs O(1) amortised per operator (the deques and the two-stack aggregation); the
 bounds of the time points not yet final are computed when asked for (:meth:`pending`), and the
-bounds of ρ(φ, t₀) at each update only while ρ(φ, t₀) is not final.
+bounds of ρ(φ, t₀) at each update only while ρ(φ, t₀) is not final: then each operator's
+pending tail (as long as its own look-ahead) is bounded from its final values, and the root at
+t₀ alone, so the cost of an update does not grow with the samples seen.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import SpecError, TraceError, UsageError
-from .numerics.robustness import TIME_RTOL, bounds_step
+from .numerics.robustness import TIME_RTOL, bounds_step, window_bounds
 from .spec import ir
 
 __all__ = ["OnlineMonitor", "Verdict"]
@@ -667,6 +669,7 @@ class OnlineMonitor:
         self._raw: list[list[float]] = [[] for _ in self._preds]    # predicate values, from the clock's base
         self._trimmed_at = 0
         self._reach = {id(n): (_reach_back(n.f), _sample_lookback(n.f)) for n in self._nodes}
+        self._region = _root_region(self._root, self._nodes)
 
     # ------------------------------------------------------------------ input
     def _values(self, t: float, values: Mapping[str, Any]) -> list[float]:
@@ -872,10 +875,70 @@ class OnlineMonitor:
         return lo, hi
 
     def _bounds_at_start(self) -> tuple[float, float]:
-        if not self._clock.n:
+        """The bounds of ρ(φ, t₀) while it is not final (the first horizon: nothing is trimmed
+        yet).  Equal to ``_bounds_arrays()`` at index 0, at a cost that grows with the operators'
+        lags rather than with the samples so far: an operator's values that are final are its
+        streaming values, so only its pending tail is computed (from a segment that covers its
+        own window), and the root region (the root and what it reaches through ¬ ∧ ∨ ↔ xor, down
+        to the first G, F or U) is evaluated at t₀ alone."""
+        clock = self._clock
+        if not clock.n:
             return -INF, INF
-        _, lo, hi, base = self._bounds_arrays()
-        return float(lo[0]), float(hi[0])
+        if clock.base != 0 or self._region is None:
+            _, lo, hi, _ = self._bounds_arrays()
+            return float(lo[0]), float(hi[0])
+        times = np.array(clock.t)
+        n = times.size
+        tol = clock.eps
+        open_end = not clock.ended
+        arr: dict[int, tuple[NDArray, NDArray]] = {}       # (1, n) arrays over all samples
+        at0: dict[int, tuple[float, float]] = {}
+        for node, raw in zip(self._preds, self._raw):
+            x = np.array(raw)[None, :]
+            arr[id(node)] = (x, x)
+            at0[id(node)] = (float(x[0, 0]), float(x[0, 0]))
+        pointwise, temporal, needs = self._region
+        for node in self._nodes:
+            if isinstance(node, _Pred):
+                continue
+            f = node.f
+            key = id(node)
+            if key in needs:
+                if getattr(node, "running", False):
+                    lo, hi = self._running_bounds(node, [arr[id(c)] for c in node.kids], n)
+                else:
+                    lo, hi = self._tail_bounds(node, arr, times, tol, open_end)
+                arr[key] = (lo, hi)
+                at0[key] = (float(lo[0, 0]), float(hi[0, 0]))
+            elif key in temporal:
+                at0[key] = _bounds_at_zero(f, [arr[id(c)] for c in node.kids], times, tol, open_end)
+            elif key in pointwise:
+                kids = [(np.array([[at0[id(c)][0]]]), np.array([[at0[id(c)][1]]])) for c in node.kids]
+                lo, hi = bounds_step(f, kids, times[:1], 0.0, open_end=False)
+                at0[key] = (float(np.asarray(lo).ravel()[0]), float(np.asarray(hi).ravel()[0]))
+        return at0[id(self._root)]
+
+    def _tail_bounds(self, node: _Node, arr, times: NDArray, tol: float, open_end: bool):
+        """Bounds of ``node`` at every sample: its final values, then bounds_step on the pending
+        tail, computed on a segment that reaches back over the node's own window."""
+        n = times.size
+        lo = np.empty((1, n))
+        hi = np.empty((1, n))
+        m = min(node.n, n)
+        done = np.array(node.vals[:m], dtype=np.float64)
+        lo[0, :m] = done
+        hi[0, :m] = done
+        if m == n:
+            return lo, hi
+        f = node.f
+        back = f.b if isinstance(f, ir.PAST_TYPES) else 0.0
+        s = int(np.searchsorted(times, times[m] - back - 2 * tol, side="left"))
+        s = max(0, s - 1)                    # one sample more for prev / rise / fall
+        kids = [(a[:, s:], b[:, s:]) for a, b in (arr[id(c)] for c in node.kids)]
+        tlo, thi = bounds_step(f, kids, times[s:], tol, open_end=open_end)
+        lo[0, m:] = np.broadcast_to(tlo, (1, n - s))[0, m - s:]
+        hi[0, m:] = np.broadcast_to(thi, (1, n - s))[0, m - s:]
+        return lo, hi
 
     def pending(self) -> tuple[NDArray, NDArray, NDArray]:
         """``(times, lower, upper)`` of the time points that are not final yet: the interval of
@@ -904,6 +967,75 @@ class OnlineMonitor:
             if isinstance(node, _UntilSince):
                 total += len(node.amin.q) + len(node.agg.front) + len(node.agg.back)
         return total
+
+
+_POINTWISE = (ir.Not, ir.And, ir.Or, ir.Iff, ir.Xor)
+
+
+def _root_region(root: _Node, nodes: list[_Node]):
+    """(pointwise, temporal, needs): the ids of the root region's pointwise nodes, of its first
+    G, F and U nodes (both evaluated at t₀ only), and of every other node, whose whole signal is
+    computed.  A node shared between the region and a whole-signal operand is computed whole."""
+    pointwise: set[int] = set()
+    temporal: set[int] = set()
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        if id(node) in pointwise or id(node) in temporal:
+            continue
+        if isinstance(node.f, _POINTWISE):
+            pointwise.add(id(node))
+            stack.extend(node.kids)
+        elif isinstance(node.f, (ir.Always, ir.Eventually, ir.Until)):
+            temporal.add(id(node))
+    by_id = {id(n): n for n in nodes}
+    changed = True
+    while changed:
+        changed = False
+        needs = {k for k in by_id if k not in pointwise and k not in temporal}
+        for k in needs | temporal:
+            for c in by_id[k].kids:
+                if id(c) in pointwise or id(c) in temporal:
+                    pointwise.discard(id(c))
+                    temporal.discard(id(c))
+                    changed = True
+    needs = {k for k in by_id if k not in pointwise and k not in temporal}
+    return pointwise, temporal, needs
+
+
+def _bounds_at_zero(f: ir.Formula, kids, times: NDArray, tol: float, open_end: bool) -> tuple[float, float]:
+    """The bounds of G, F or U at the first sample from its operands' bounds at every sample:
+    one reduction over the window of t₀ (the interval extension of bounds_step at k = 0)."""
+    lo_k, hi_k = window_bounds(times, f.a, f.b, tol, at=times[:1])
+    s, e = int(lo_k[0]), int(hi_k[0])
+    incomplete = open_end and times[0] + f.b + tol > times[-1]
+    if isinstance(f, (ir.Always, ir.Eventually)):
+        (xl, xh), = kids
+        is_min = isinstance(f, ir.Always)
+        if e < s:
+            lo = hi = INF if is_min else -INF
+        else:
+            red = np.min if is_min else np.max
+            lo, hi = float(red(xl[0, s:e + 1])), float(red(xh[0, s:e + 1]))
+        if incomplete:
+            if is_min:
+                lo = -INF
+            else:
+                hi = INF
+        return lo, hi
+    (pl, ph), (ql, qh) = kids
+    out = []
+    for p_, q_ in ((pl[0], ql[0]), (ph[0], qh[0])):
+        if e < s:
+            v = -INF
+        else:
+            run = np.minimum.accumulate(p_[: e + 1])
+            v = float(np.max(np.minimum(q_[s: e + 1], run[s: e + 1])))
+        out.append(v)
+    lo, hi = out
+    if incomplete:
+        hi = max(hi, float(np.min(ph[0])))
+    return lo, hi
 
 
 def _unbounded_future(f: ir.Formula) -> ir.Formula | None:

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 import stlc
 from stlc.errors import SpecError, TraceError, UsageError
 from stlc.monitor import monitor
-from stlc.numerics.robustness import robustness
+from stlc.numerics.robustness import robustness, robustness_bounds
 from stlc.online import OnlineMonitor
 from stlc.spec import ir
 
@@ -83,6 +83,10 @@ def test_online_equals_offline_on_every_prefix(case):
         assert np.all(lo <= prefix[idx]) and np.all(prefix[idx] <= hi)
         assert np.all(lo <= full[idx]) and np.all(full[idx] <= hi)
         assert v.lower <= full[0] <= v.upper
+        if not v.final:     # the bounds of ρ(φ, t₀) are the interval robustness of the prefix
+            blo, bhi = robustness_bounds(f, times[:k + 1], {P[i]: sig[i, 0, :k + 1] for i in range(len(P))},
+                                         {P[i]: sig[i, 0, :k + 1] for i in range(len(P))}, open_end=True)
+            assert (v.lower, v.upper) == (blo[0, 0], bhi[0, 0])
         if v.final:
             assert v.robustness == full[0]
         if v.satisfied is not None:
