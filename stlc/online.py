@@ -594,8 +594,9 @@ class OnlineMonitor:
     ``spec``: spec text, a path to a ``.stl`` file, or a parsed :class:`~stlc.spec.ir.Spec`.
     Names resolve as in :func:`stlc.monitor`, against the columns, which the first
     :meth:`update` fixes (or ``columns=`` up front).  ``bounds=False`` skips the bounds of
-    ρ(φ, t₀) while it is not final (each costs O(samples so far) during the first horizon);
-    the verdict is then [−∞, +∞] until final, and :meth:`pending` still gives every bound.
+    ρ(φ, t₀) while it is not final (a few numpy calls per operator at each update of the first
+    horizon); the verdict is then [−∞, +∞] until final, and :meth:`pending` still gives every
+    bound.
 
     >>> m = OnlineMonitor("predicate p = x >= 0\\nspec = G[0, 1] p\\n")
     >>> m.update(0.0, x=1.0).upper, m.update(0.5, x=0.5).upper, m.update(1.0, x=2.0).final
