@@ -77,7 +77,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("api", ("api.py",)),
     ("pipeline", ("pipeline.py",)),
     ("report", ("report/",)),
-    ("stages", ("certify/", "validate/", "monitor.py")),
+    ("stages", ("certify/", "validate/", "monitor.py", "online.py")),
     ("task", ("task.py",)),
     ("model", ("model/",)),
     ("kernels", ("numerics/", "symbolic/")),
