@@ -13,6 +13,8 @@ from hypothesis import strategies as st
 from stlc.errors import UsageError
 from stlc.numerics import disturbances as dist
 
+from reference import draws_ref
+
 
 def exact_inside(D: np.ndarray, delta: float) -> bool:
     """Σ_j d_j² ≤ δ² for every row, in exact rational arithmetic on the floats."""
@@ -84,6 +86,47 @@ def test_uniform_magnitude_is_uniform():
     assert abs(r.mean() - 0.5) < 0.02 and r.min() < 0.01 and r.max() > 0.99
     e = D / np.linalg.norm(D, axis=1, keepdims=True)
     assert np.all(np.abs(e.mean(axis=0)) < 0.05)             # no preferred direction
+
+
+@settings(deadline=None, max_examples=30)
+@given(words=st.lists(st.integers(0, 2**64 - 1), min_size=6, max_size=6))
+def test_philox_equals_numpys_philox(words):
+    """Our vectorised Philox4x64-10 block at counter c is numpy's Philox started at c − 1."""
+    key = np.array(words[4:], dtype=np.uint64)
+    ctr = [words[0], words[1], words[2], words[3]]
+    value = sum(w << (64 * i) for i, w in enumerate(ctr))
+    prev = (value - 1) % (1 << 256)
+    start = np.array([(prev >> (64 * i)) & ((1 << 64) - 1) for i in range(4)], dtype=np.uint64)
+    ref = np.random.Philox(key=key, counter=start).random_raw(8)
+    C = np.array([ctr, [(value + 1) >> (64 * i) & ((1 << 64) - 1) for i in range(4)]], dtype=np.uint64)
+    np.testing.assert_array_equal(dist.philox4x64(C, key).ravel(), np.asarray(ref, dtype=np.uint64))
+
+
+def test_counter_draws_match_the_per_stream_reference():
+    """Draw j of (trial, stream) is numpy's Generator(Philox) uniform number j of that stream."""
+    key = dist.draw_key(2024, 3)
+    trials = np.array([0, 1, 17, 2**40 + 3])
+    U = dist.draw_uniforms(key, trials, 5, 11)
+    Z = dist.draw_normals(key, trials, 2, 7)
+    for r, i in enumerate(trials):
+        np.testing.assert_array_equal(U[r], draws_ref.uniforms(key, int(i), 5, 11))
+        np.testing.assert_allclose(Z[r], draws_ref.normals(key, int(i), 2, 7), rtol=4e-16, atol=4e-16)
+    # a draw does not depend on how many are taken, nor on the other trials of the batch
+    np.testing.assert_array_equal(dist.draw_uniforms(key, trials[2:3], 5, 3)[0], U[2, :3])
+    assert isinstance(dist.DRAWS_VERSION, str) and "philox" in dist.DRAWS_VERSION
+    z = np.concatenate([dist.draw_normals(key, np.arange(2000), 0, 4).ravel()])
+    assert abs(z.mean()) < 0.03 and abs(z.std() - 1.0) < 0.03
+
+
+def test_constant_family_is_the_documented_draws():
+    """Trial i: direction = normals 0..n−1 of stream 0 normalised, magnitude δ·(draw 0 of stream 1)."""
+    fam = dist.ConstantDisturbance(0.7, seed=11)
+    D = fam.bind(np.array([4, 9]), 3, 0.0, 1.0)(0.3)
+    key = dist.draw_key(11, dist.FAMILY_TAGS["constant"])
+    for r, i in enumerate((4, 9)):
+        g = draws_ref.normals(key, i, 0, 3)
+        u = draws_ref.uniforms(key, i, 1, 1)[0]
+        np.testing.assert_allclose(D[r], 0.7 * u * g / np.linalg.norm(g), rtol=1e-14)
 
 
 @pytest.mark.parametrize("family", ["constant", "piecewise", "smooth", "mixed"])

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from reference import draws_ref
 from stlc.errors import UsageError
+from stlc.numerics.disturbances import draw_key
 from stlc.validate.sampling import SAMPLE_TAG, sample_set
 
 
@@ -15,16 +17,20 @@ def disk(r, c=(0.0, 0.0)):
 
 
 def reference_sample(lo, hi, n, member, seed, start=0):
-    """Obviously-correct reference: one candidate at a time from sample i's own stream."""
+    """Obviously-correct reference: candidate j of sample i is numpy's Philox stream (i, j), one
+    candidate at a time (tests/reference/draws_ref.py)."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    key = draw_key(seed, SAMPLE_TAG)
     out = []
     for i in range(start, start + n):
-        g = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(SAMPLE_TAG, i))))
+        j = 0
         while True:
-            c = np.minimum(np.maximum(lo + g.random((1, lo.size)) * (hi - lo), lo), hi)
+            u = draws_ref.uniforms(key, i, j, lo.size)[None, :]
+            c = np.minimum(np.maximum(lo + u * (hi - lo), lo), hi)
             if np.all((c >= lo) & (c <= hi)) and (member is None or member(c)[0]):
                 out.append(c[0])
                 break
+            j += 1
     return np.array(out)
 
 

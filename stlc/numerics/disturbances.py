@@ -7,18 +7,31 @@ A *family* is a recipe (``δ``, options, a seed).  ``family.bind(trials, dim, t0
 it into a :class:`BoundDisturbance`, a callable ``d(t, X) -> (N, n)`` for the batch whose rows
 are the global trial indices ``trials``.  Two rules make Monte Carlo reproducible:
 
-* **Seeding.**  Trial ``i``'s draws come from its own generator
-  ``PCG64(SeedSequence(entropy, spawn_key=(*prefix, tag, i, stream)))``, where ``entropy`` and
-  ``prefix`` come from the family's seed, ``tag`` is a fixed integer per family
-  (:data:`FAMILY_TAGS`) and ``stream`` separates directions from magnitudes.  So trial ``i``
-  depends only on ``(seed, i)`` (and on ``dim``, ``t0`` and the horizon where stated): simulating
-  trials 0..N-1 in one batch or in chunks gives bit-identical disturbances.
+* **Counter-based draws** (:data:`DRAWS_VERSION`).  Every random number is a pure function of
+  ``(seed, family, trial, stream, index)``: word ``index mod 4`` of the Philox4x64-10 block
+  (Salmon et al., *Parallel random numbers: as easy as 1, 2, 3*, SC 2011; numpy's
+  :class:`numpy.random.Philox` is the same function)
+
+      block = Philox4x64-10(counter = (index // 4, stream, trial, 0), key = K(seed, tag)),
+
+  with ``K = SeedSequence(entropy, spawn_key=(*prefix, tag)).generate_state(2, uint64)``
+  computed once per family (``tag`` a fixed integer per family, :data:`FAMILY_TAGS`).
+  Uniforms are ``(word >> 11)·2⁻⁵³ ∈ [0, 1)``; normals are Box–Muller on the uniform pair
+  ``(2m, 2m + 1)`` of the same stream.  So trial ``i`` depends only on ``(seed, i)`` (and on
+  ``dim``, ``t0`` and the horizon where stated), drawn for a whole chunk in one vectorised
+  call, never by building a generator per trial: simulating trials 0..N-1 in one batch or in
+  chunks gives bit-identical disturbances.  The scheme is versioned: a change of any of these
+  rules changes :data:`DRAWS_VERSION`, which Monte Carlo writes into its JSON.
 * **The ball, exactly.**  Every value returned satisfies ``Σ_j d_j² ≤ δ²`` in exact real
   arithmetic on the returned floats (not only up to rounding), see :func:`project_to_ball`.
 
 Families: :class:`ConstantDisturbance`, :class:`PiecewiseDisturbance`,
-:class:`SmoothDisturbance`, :class:`AdversarialDisturbance` (state feedback) and
-:class:`MixedDisturbance`; :func:`make_family` builds one by name.
+:class:`SmoothDisturbance`, :class:`AdversarialDisturbance` (greedy state feedback) and
+:class:`MixedDisturbance`; :func:`make_family` builds one by name.  :class:`HeldTable` is a
+bound disturbance given by a table of held values (the falsifier's counterexamples, the
+optimal-control adversary of Monte Carlo).  A family that needs the trials' initial states
+(``needs_x0 = True``) is bound with ``bind(..., x0=X0)``; :func:`stlc.numerics.simulate.simulate`
+passes them.
 """
 
 from __future__ import annotations
@@ -42,7 +55,13 @@ __all__ = [
     "SmoothDisturbance",
     "AdversarialDisturbance",
     "MixedDisturbance",
+    "HeldTable",
     "make_family",
+    "DRAWS_VERSION",
+    "philox4x64",
+    "draw_key",
+    "draw_uniforms",
+    "draw_normals",
     "project_to_ball",
     "ball_target",
 ]
@@ -160,9 +179,87 @@ def _seed_parts(seed: object) -> tuple[object, tuple[int, ...]]:
     )
 
 
-def _trial_rng(entropy: object, prefix: tuple[int, ...], tag: int, trial: int, stream: int) -> np.random.Generator:
-    ss = np.random.SeedSequence(entropy, spawn_key=(*prefix, tag, int(trial), stream))
-    return np.random.Generator(np.random.PCG64(ss))
+# Philox4x64-10 constants (Salmon et al. 2011; the values of numpy's Philox and Random123)
+_PHILOX_M = (np.uint64(0xD2E7470EE14C6C93), np.uint64(0xCA5A826395121157))
+_PHILOX_W = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBB67AE8584CAA73B))
+_LO32 = np.uint64(0xFFFFFFFF)
+_S32 = np.uint64(32)
+_S11 = np.uint64(11)
+
+#: The reproducibility contract of every random draw of Monte Carlo and the falsifier (module
+#: docstring): bumped whenever a draw would change for the same seed.
+DRAWS_VERSION = "philox4x64-10/2"
+
+
+def _mulhilo(a: NDArray[np.uint64], b: np.uint64) -> tuple[NDArray[np.uint64], NDArray[np.uint64]]:
+    """``(hi, lo)`` 64-bit halves of the 128-bit product ``a·b`` from 32-bit pieces."""
+    a0, a1 = a & _LO32, a >> _S32
+    b0, b1 = b & _LO32, b >> _S32
+    p00, p01, p10, p11 = a0 * b0, a0 * b1, a1 * b0, a1 * b1
+    mid = (p00 >> _S32) + (p01 & _LO32) + (p10 & _LO32)
+    hi = p11 + (p01 >> _S32) + (p10 >> _S32) + (mid >> _S32)
+    return hi, a * b
+
+
+def philox4x64(counters: NDArray[np.uint64], key: NDArray[np.uint64]) -> NDArray[np.uint64]:
+    """Philox4x64-10 of each row of ``counters`` ``(M, 4)`` under ``key`` ``(2,)``: ``(M, 4)``.
+
+    Ten rounds of ``(c₀, c₁, c₂, c₃) ← (hi(M₁c₂) ⊕ c₁ ⊕ k₀, lo(M₁c₂), hi(M₀c₀) ⊕ c₃ ⊕ k₁,
+    lo(M₀c₀))`` with the Weyl key schedule ``k ← k + W``; numpy's ``Philox(key=k,
+    counter=c − 1).random_raw(4)`` returns the same four words (a test checks it).
+    """
+    C = np.asarray(counters, dtype=np.uint64)
+    if C.ndim != 2 or C.shape[1] != 4:
+        raise UsageError(f"Philox counters must have shape (M, 4), got {C.shape}")
+    c0, c1, c2, c3 = (C[:, i].copy() for i in range(4))
+    k0 = np.full(C.shape[0], np.uint64(key[0]), dtype=np.uint64)
+    k1 = np.full(C.shape[0], np.uint64(key[1]), dtype=np.uint64)
+    for _ in range(10):
+        h0, l0 = _mulhilo(c0, _PHILOX_M[0])
+        h1, l1 = _mulhilo(c2, _PHILOX_M[1])
+        c0, c1, c2, c3 = h1 ^ c1 ^ k0, l1, h0 ^ c3 ^ k1, l0
+        k0 = k0 + _PHILOX_W[0]
+        k1 = k1 + _PHILOX_W[1]
+    return np.stack([c0, c1, c2, c3], axis=1)
+
+
+def draw_key(seed: object, tag: int) -> NDArray[np.uint64]:
+    """The Philox key ``K(seed, tag)`` of a family (module docstring), shape ``(2,)``."""
+    entropy, prefix = _seed_parts(seed)
+    return _key(entropy, prefix, tag)
+
+
+def _key(entropy: object, prefix: tuple[int, ...], tag: int) -> NDArray[np.uint64]:
+    ss = np.random.SeedSequence(entropy, spawn_key=(*prefix, int(tag)))
+    return ss.generate_state(2, np.uint64)
+
+
+def draw_uniforms(key: NDArray[np.uint64], trials: NDArray[np.int64], stream: int,
+                  count: int) -> NDArray[np.float64]:
+    """``(N, count)`` uniforms in [0, 1): draws ``0..count−1`` of ``stream`` of each trial.
+
+    Draw j of (trial, stream) is word ``j mod 4`` of the block at counter
+    ``(j // 4, stream, trial, 0)``, so it does not depend on ``count`` or on the other trials.
+    """
+    trials = np.asarray(trials, dtype=np.int64).reshape(-1)
+    N, count = trials.size, int(count)
+    if N == 0 or count == 0:
+        return np.empty((N, count))
+    blocks = -(-count // 4)
+    C = np.zeros((N, blocks, 4), dtype=np.uint64)
+    C[:, :, 0] = np.arange(blocks, dtype=np.uint64)[None, :]
+    C[:, :, 1] = np.uint64(stream)
+    C[:, :, 2] = trials.astype(np.uint64)[:, None]
+    words = philox4x64(C.reshape(-1, 4), key).reshape(N, blocks * 4)[:, :count]
+    return (words >> _S11).astype(np.float64) * 2.0 ** -53
+
+
+def draw_normals(key: NDArray[np.uint64], trials: NDArray[np.int64], stream: int,
+                 count: int) -> NDArray[np.float64]:
+    """``(N, count)`` standard normals: Box–Muller ``√(−2 ln(1 − u₁))·cos(2π u₂)`` on the
+    uniform pair ``(2m, 2m + 1)`` of ``stream`` for normal m."""
+    U = draw_uniforms(key, trials, stream, 2 * int(count))
+    return np.sqrt(-2.0 * np.log1p(-U[:, 0::2])) * np.cos(2.0 * np.pi * U[:, 1::2])
 
 
 def _check_delta(delta: float) -> float:
@@ -200,14 +297,16 @@ def _check_magnitude(magnitude: str) -> str:
     return magnitude
 
 
-def _directions(rng: np.random.Generator, shape: tuple[int, ...]) -> NDArray[np.float64]:
-    """Uniform unit vectors: normalised standard normals (a zero draw is redrawn)."""
-    G = rng.standard_normal(shape)
+def _directions(G: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit vectors from standard normals ``G`` (..., n): uniform on the sphere.  A zero draw
+    (probability 0: every Box–Muller radius would have to vanish) becomes the first axis."""
     n = _norms(G)
-    while np.any(n == 0.0):  # probability 0; deterministic redraw keeps the stream defined
-        z = n == 0.0
-        G[z] = rng.standard_normal((int(z.sum()), shape[-1]))
-        n = _norms(G)
+    zero = n == 0.0
+    if zero.any():
+        G = np.array(G, copy=True)
+        G[zero] = 0.0
+        G[zero, 0] = 1.0
+        n = np.where(zero, 1.0, n)
     return G / n[..., None]
 
 
@@ -247,9 +346,11 @@ class DisturbanceFamily:
 
     name: str = ""
     delta: float = 0.0
+    #: True for a family whose draws depend on each trial's initial state (bind gets ``x0``)
+    needs_x0: bool = False
 
     def bind(self, trials: Sequence[int] | NDArray[np.int64], dim: int, t0: float = 0.0,
-             t_end: float = 0.0) -> BoundDisturbance:
+             t_end: float = 0.0, x0: NDArray[np.float64] | None = None) -> BoundDisturbance:
         raise NotImplementedError
 
     def __repr__(self) -> str:
@@ -294,6 +395,36 @@ class _Held:
         return self.values[:, self.piece(t), :]
 
 
+class HeldTable:
+    """A bound disturbance given by a table ``D`` ``(N, T, n)`` of values held per step:
+    ``d(t) = D[:, k]`` on ``[t_k, t_{k+1})``, ``k = round((t − t0)/dt)`` (clamped to the table),
+    exactly the zero-order hold of :func:`stlc.numerics.simulate.simulate`, so a table replays
+    bit for bit.  The rows must already lie in the ball (see :func:`project_to_ball`)."""
+
+    state_feedback = False
+    piecewise_constant = True
+
+    def __init__(self, D: NDArray[np.float64], t0: float, dt: float) -> None:
+        D = np.asarray(D, dtype=np.float64)
+        if D.ndim != 3:
+            raise UsageError(f"a held table has shape (N, T, n), got {D.shape}")
+        self.D = D
+        self.t0 = float(t0)
+        self.dt = float(dt)
+
+    def index(self, t: float) -> int:
+        k = int(round((float(t) - self.t0) / self.dt))
+        return min(max(k, 0), self.D.shape[1] - 1)
+
+    def breakpoints(self) -> NDArray[np.float64]:
+        return self.t0 + self.dt * np.arange(1, self.D.shape[1])
+
+    def __call__(self, t: float, X: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        if self.D.shape[1] == 0:
+            return np.zeros((self.D.shape[0], self.D.shape[2]))
+        return self.D[:, self.index(t)]
+
+
 # --------------------------------------------------------------------------------------------
 # families
 # --------------------------------------------------------------------------------------------
@@ -301,7 +432,8 @@ class _Held:
 class ConstantDisturbance(DisturbanceFamily):
     """``d(t) = r·e`` for all t: ``e`` uniform on the unit sphere, ``r`` by ``magnitude``.
 
-    Draws per trial i: directions from stream 0, the magnitude ``U ~ U[0,1)`` from stream 1.
+    Draws per trial i: the direction from normals ``0..n−1`` of stream 0, the magnitude
+    ``U ~ U[0,1)`` from draw 0 of stream 1.
     """
 
     name = "constant"
@@ -309,26 +441,23 @@ class ConstantDisturbance(DisturbanceFamily):
     def __init__(self, delta: float, *, seed: object, magnitude: str = "uniform") -> None:
         self.delta = _check_delta(delta)
         self.magnitude = _check_magnitude(magnitude)
-        self._entropy, self._prefix = _seed_parts(seed)
+        self._key = draw_key(seed, FAMILY_TAGS["constant"])
 
-    def bind(self, trials, dim, t0=0.0, t_end=0.0) -> _Held:
+    def bind(self, trials, dim, t0=0.0, t_end=0.0, x0=None) -> _Held:
         trials = _check_trials(trials)
         dim = _check_dim(dim)
         t0, t_end = _check_window(t0, t_end)
-        tag = FAMILY_TAGS["constant"]
-        V = np.empty((trials.size, 1, dim))
-        for r, i in enumerate(trials):
-            e = _directions(_trial_rng(self._entropy, self._prefix, tag, i, 0), (1, dim))
-            u = _trial_rng(self._entropy, self._prefix, tag, i, 1).random(1)
-            V[r] = e * _radii(u, self.delta, self.magnitude, dim)[:, None]
+        e = _directions(draw_normals(self._key, trials, 0, dim))
+        u = draw_uniforms(self._key, trials, 1, 1)[:, 0]
+        V = (e * _radii(u, self.delta, self.magnitude, dim)[:, None])[:, None, :]
         return _Held(project_to_ball(V, self.delta), t0, None, t_end)
 
 
 class PiecewiseDisturbance(DisturbanceFamily):
     """Piecewise constant: ``d(t) = r_j e_j`` on ``[t0 + jτ, t0 + (j+1)τ)``, τ = 0.1 s default.
 
-    Piece j of trial i is the j-th draw of trial i's streams (directions: stream 0, magnitudes:
-    stream 1), so it does not depend on the horizon either.  A sample time within ``1e-9·τ``
+    Piece j of trial i uses normals ``j·n … j·n + n − 1`` of stream 0 (its direction) and draw
+    j of stream 1 (its magnitude), so it does not depend on the horizon either.  A sample time within ``1e-9·τ``
     below a boundary belongs to the next piece (so ``t_k = k·dt`` with ``τ/dt`` an integer
     switches exactly at the sample ``k = jτ/dt``).
     """
@@ -342,19 +471,17 @@ class PiecewiseDisturbance(DisturbanceFamily):
             raise UsageError(f"the piece length τ must be positive, got {tau!r}")
         self.tau = tau
         self.magnitude = _check_magnitude(magnitude)
-        self._entropy, self._prefix = _seed_parts(seed)
+        self._key = draw_key(seed, FAMILY_TAGS["piecewise"])
 
-    def bind(self, trials, dim, t0=0.0, t_end=0.0) -> _Held:
+    def bind(self, trials, dim, t0=0.0, t_end=0.0, x0=None) -> _Held:
         trials = _check_trials(trials)
         dim = _check_dim(dim)
         t0, t_end = _check_window(t0, t_end)
         P = math.floor((t_end - t0) / self.tau + _PIECE_FUZZ) + 1
-        tag = FAMILY_TAGS["piecewise"]
-        V = np.empty((trials.size, P, dim))
-        for r, i in enumerate(trials):
-            e = _directions(_trial_rng(self._entropy, self._prefix, tag, i, 0), (P, dim))
-            u = _trial_rng(self._entropy, self._prefix, tag, i, 1).random(P)
-            V[r] = e * _radii(u, self.delta, self.magnitude, dim)[:, None]
+        N = trials.size
+        e = _directions(draw_normals(self._key, trials, 0, P * dim).reshape(N, P, dim))
+        u = draw_uniforms(self._key, trials, 1, P)
+        V = e * _radii(u, self.delta, self.magnitude, dim)[:, :, None]
         return _Held(project_to_ball(V, self.delta), t0, self.tau, t_end)
 
 
@@ -384,8 +511,8 @@ class _Smooth:
 class SmoothDisturbance(DisturbanceFamily):
     """Band-limited: ``d(t) = c · Σ_{m=1}^{M} a_m ⊙ sin(2π f_m (t − t0) + φ_m)``.
 
-    Per trial: ``f_m ~ U(0, f_max]`` (stream 0), ``a_m`` standard normal in ℝⁿ (stream 1),
-    ``φ_m ~ U[0, 2π)ⁿ`` (stream 2), magnitude ``U`` (stream 3).  Every component is a sum of
+    Per trial: ``f_m ~ U(0, f_max]`` (draws of stream 0), ``a_m`` standard normal in ℝⁿ
+    (normals of stream 1), ``φ_m ~ U[0, 2π)ⁿ`` (stream 2), magnitude ``U`` (stream 3).  Every component is a sum of
     M sinusoids of frequency ≤ ``f_max`` Hz.
 
     Normalisation ``c = r / B`` with ``r`` the magnitude (as in :class:`ConstantDisturbance`):
@@ -416,24 +543,17 @@ class SmoothDisturbance(DisturbanceFamily):
         self.n_terms = int(n_terms)
         self.magnitude = _check_magnitude(magnitude)
         self.normalise = normalise
-        self._entropy, self._prefix = _seed_parts(seed)
+        self._key = draw_key(seed, FAMILY_TAGS["smooth"])
 
-    def bind(self, trials, dim, t0=0.0, t_end=0.0) -> _Smooth:
+    def bind(self, trials, dim, t0=0.0, t_end=0.0, x0=None) -> _Smooth:
         trials = _check_trials(trials)
         dim = _check_dim(dim)
         t0, t_end = _check_window(t0, t_end)
         M, N = self.n_terms, trials.size
-        tag = FAMILY_TAGS["smooth"]
-        freq = np.empty((N, M))
-        amp = np.empty((N, M, dim))
-        phase = np.empty((N, M, dim))
-        u = np.empty(N)
-        for r, i in enumerate(trials):
-            g = [_trial_rng(self._entropy, self._prefix, tag, i, s) for s in range(4)]
-            freq[r] = self.f_max * (1.0 - g[0].random(M))  # in (0, f_max]
-            amp[r] = g[1].standard_normal((M, dim))
-            phase[r] = 2.0 * np.pi * g[2].random((M, dim))
-            u[r] = g[3].random()
+        freq = self.f_max * (1.0 - draw_uniforms(self._key, trials, 0, M))  # in (0, f_max]
+        amp = draw_normals(self._key, trials, 1, M * dim).reshape(N, M, dim)
+        phase = 2.0 * np.pi * draw_uniforms(self._key, trials, 2, M * dim).reshape(N, M, dim)
+        u = draw_uniforms(self._key, trials, 3, 1)[:, 0]
         radius = _radii(u, self.delta, self.magnitude, dim)
         unit = _Smooth(freq, amp, phase, np.ones(N), t0, self.delta)
         if self.normalise == "bound":
@@ -504,7 +624,7 @@ class AdversarialDisturbance(DisturbanceFamily):
                 raise UsageError("each predicate must be a pair (h, grad_h) of callables")
         self.predicates = preds
 
-    def bind(self, trials, dim, t0=0.0, t_end=0.0) -> _Adversarial:
+    def bind(self, trials, dim, t0=0.0, t_end=0.0, x0=None) -> _Adversarial:
         _check_trials(trials)
         _check_window(t0, t_end)
         return _Adversarial(self, _check_dim(dim))
@@ -531,7 +651,8 @@ class _Mixed:
 
 class MixedDisturbance(DisturbanceFamily):
     """Trial i uses family ``i mod k`` (``assignment="cycle"``) or a seeded uniform choice
-    (``assignment="random"``: stream 0 of trial i under tag 4).  Each sub-family is bound to
+    (``assignment="random"``: ``⌊k·u⌋`` with u draw 0 of stream 0 of trial i under tag 4).
+    A sub-family that needs initial states (``needs_x0``) gets those of its rows.  Each sub-family is bound to
     exactly the global trial indices it receives, so row i equals what that family alone gives
     for trial i.  ``delta`` is the largest sub-family δ.
     """
@@ -550,7 +671,8 @@ class MixedDisturbance(DisturbanceFamily):
         self.families = fams
         self.assignment = assignment
         self.delta = max(f.delta for f in fams)
-        self._seed = None if seed is None else _seed_parts(seed)
+        self._key = None if seed is None else draw_key(seed, FAMILY_TAGS["mixed"])
+        self.needs_x0 = any(getattr(f, "needs_x0", False) for f in fams)
 
     def assign(self, trials) -> NDArray[np.int64]:
         """The family index of each trial."""
@@ -558,11 +680,10 @@ class MixedDisturbance(DisturbanceFamily):
         k = len(self.families)
         if self.assignment == "cycle":
             return trials % k
-        entropy, prefix = self._seed  # type: ignore[misc]
-        return np.array([_trial_rng(entropy, prefix, FAMILY_TAGS["mixed"], i, 0).integers(k)
-                         for i in trials], dtype=np.int64)
+        u = draw_uniforms(self._key, trials, 0, 1)[:, 0]  # type: ignore[arg-type]
+        return np.minimum((u * k).astype(np.int64), k - 1)
 
-    def bind(self, trials, dim, t0=0.0, t_end=0.0) -> _Mixed:
+    def bind(self, trials, dim, t0=0.0, t_end=0.0, x0=None) -> _Mixed:
         trials = _check_trials(trials)
         dim = _check_dim(dim)
         which = self.assign(trials)
@@ -570,7 +691,13 @@ class MixedDisturbance(DisturbanceFamily):
         for j, fam in enumerate(self.families):
             rows = np.flatnonzero(which == j)
             if rows.size:
-                groups.append((rows, fam.bind(trials[rows], dim, t0, t_end)))
+                if getattr(fam, "needs_x0", False):
+                    if x0 is None:
+                        raise UsageError(f"the {fam.name} disturbance needs the trials' initial states")
+                    b = fam.bind(trials[rows], dim, t0, t_end, x0=np.asarray(x0)[rows])
+                else:
+                    b = fam.bind(trials[rows], dim, t0, t_end)
+                groups.append((rows, b))
         return _Mixed(groups, trials.size, dim)
 
 

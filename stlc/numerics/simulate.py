@@ -307,10 +307,12 @@ class _Recorder:
             self.push(k, np.ascontiguousarray(Y[:, k, :]))
 
 
-def _bind(disturbance, trials, n, t0, t_end):
+def _bind(disturbance, trials, n, t0, t_end, X0=None):
     if disturbance is None:
         return None
     if hasattr(disturbance, "bind"):
+        if getattr(disturbance, "needs_x0", False):
+            return disturbance.bind(trials, n, t0, t_end, x0=X0)
         return disturbance.bind(trials, n, t0, t_end)
     if callable(disturbance):
         return disturbance
@@ -367,7 +369,7 @@ def simulate(f_cl: FCl, x0: FArray, t_final: float, dt: float, *, disturbance: A
         raise UsageError("f_cl must be a callable mapping (N, n) -> (N, n)")
     X, N, n, T, times, tr, box, max_abs = _prepare(x0, t_final, dt, t0, trials, domain, max_abs)
     dt = float(dt)
-    d = _bind(disturbance, tr, n, float(times[0]), float(times[-1]))
+    d = _bind(disturbance, tr, n, float(times[0]), float(times[-1]), X)
     rec = _Recorder(record, N, n, T, times)
     exit_index = np.full(N, -1, dtype=np.int64)
     blowup = np.full(N, -1, dtype=np.int64)
@@ -490,7 +492,7 @@ def simulate_scipy(f_cl: FCl, x0: FArray, t_final: float, dt: float, *, disturba
     for r in range(N):
         x = X0[r]
         if hasattr(disturbance, "bind"):
-            d = disturbance.bind(tr[r:r + 1], n, float(times[0]), float(times[-1]))
+            d = _bind(disturbance, tr[r:r + 1], n, float(times[0]), float(times[-1]), X0[r:r + 1])
             held = hold == "sample" or bool(d.state_feedback)
         elif disturbance is None:
             d, held = None, False

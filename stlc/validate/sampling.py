@@ -1,17 +1,20 @@
 """Seeded rejection sampling of a set ``S = box ∩ {x : member(x)}``.
 
 **Reproducibility.**  Sample ``i`` depends only on ``(seed, i)``: it is the first accepted
-candidate of its own stream ``PCG64(SeedSequence(seed, spawn_key=(SAMPLE_TAG, i)))``, whose
-candidates are ``c = lo + u ⊙ (hi − lo)``, ``u ~ U[0, 1)ⁿ``, drawn in order.  The number of
-candidates drawn per round does not change which candidate is first accepted, so sampling
-indices ``0..N−1`` at once, or ``start..start+m−1`` in chunks, gives identical points.
+candidate ``c_j = lo + u_j ⊙ (hi − lo)``, ``j = 0, 1, …``, where ``u_j ∈ [0, 1)ⁿ`` are the
+counter-based draws ``0..n−1`` of trial i, stream j under the key ``K(seed, SAMPLE_TAG)``
+(:func:`stlc.numerics.disturbances.draw_uniforms`, contract
+:data:`~stlc.numerics.disturbances.DRAWS_VERSION`).  Candidates are drawn for all pending
+samples at once, and the number drawn per round does not change which one is first accepted,
+so sampling indices ``0..N−1`` at once, or ``start..start+m−1`` in chunks, gives identical
+points.
 
 **Never outside.**  A candidate is clipped into ``[lo, hi]`` (so rounding of ``lo + u·w``
 cannot leave the box) and is accepted only if it is in the box *and* ``member`` holds: the
 returned points are in S by construction, with the same membership test the caller uses.
 
-**Too small to sample.**  A pilot of ``pilot`` candidates (its own stream, tag
-``PILOT_TAG``) estimates the acceptance rate ``p̂ = vol(S)/vol(box)``.  If the expected number
+**Too small to sample.**  A pilot of ``pilot`` candidates (pilot point k: draws of trial k,
+stream 0 under the key ``K(seed, PILOT_TAG)``) estimates the acceptance rate ``p̂ = vol(S)/vol(box)``.  If the expected number
 of candidates ``N/p̂`` exceeds ``budget`` (or no pilot point is accepted, in which case
 ``p < 3/pilot`` at about 95 % confidence, the "rule of three"), a :class:`UsageError` reports
 the estimated volume fraction.  Every sample also has its own cap of draws; hitting it is the
@@ -75,17 +78,23 @@ def _accept(C: NDArray[np.float64], lo, hi, member: Member | None) -> NDArray[np
     return ok
 
 
-def _candidates(rng: np.random.Generator, m: int, lo, hi) -> NDArray[np.float64]:
-    U = rng.random((m, lo.size))
+def _candidates(key, rows: NDArray[np.int64], stream: int, lo, hi) -> NDArray[np.float64]:
+    """Candidate ``stream`` of each sample in ``rows``: ``(len(rows), n)``, clipped into the box."""
+    from ..numerics.disturbances import draw_uniforms
+
+    U = draw_uniforms(key, rows, stream, lo.size)
     return np.minimum(np.maximum(lo + U * (hi - lo), lo), hi)
 
 
 def acceptance_rate(box: Any, member: Member | None = None, *, seed: int = 0,
                     pilot: int = 4096) -> tuple[float, int]:
     """``(p̂, accepted)``: the fraction of ``pilot`` uniform box points that lie in the set."""
+    from ..numerics.disturbances import draw_key
+
     lo, hi = _box(box)
-    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(_seed(seed), spawn_key=(PILOT_TAG,))))
-    acc = int(np.count_nonzero(_accept(_candidates(rng, int(pilot), lo, hi), lo, hi, member)))
+    key = draw_key(_seed(seed), PILOT_TAG)
+    C = _candidates(key, np.arange(int(pilot), dtype=np.int64), 0, lo, hi)
+    acc = int(np.count_nonzero(_accept(C, lo, hi, member)))
     return acc / float(pilot), acc
 
 
@@ -121,23 +130,25 @@ def sample_set(box: Any, n: int, *, member: Member | None = None, seed: int = 0,
                      "describe it by a tighter box")
     # per-sample draw cap: P[a sample needs more than `cap` draws] = (1 − p)^cap ≤ 1e-12
     cap = int(min(budget, max(64, math.ceil(28.0 / p)))) if p < 1.0 else 1
-    gens = [np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(SAMPLE_TAG, int(i)))))
-            for i in range(start, start + n)]
+    from ..numerics.disturbances import draw_key
+
+    key = draw_key(seed, SAMPLE_TAG)
+    index = np.arange(start, start + n, dtype=np.int64)
     pending = np.arange(n)
-    drawn = np.zeros(n, dtype=np.int64)
+    drawn = 0  # candidates 0..drawn−1 of every pending sample were rejected
     m = 1 if p >= 0.9 else int(min(cap, max(2, math.ceil(2.0 / p))))
     while pending.size:
-        blocks = [_candidates(gens[i], m, lo, hi) for i in pending]
-        C = np.concatenate(blocks, axis=0)
-        ok = _accept(C, lo, hi, member).reshape(pending.size, m)
+        # candidates drawn .. drawn+m−1 of every pending sample: (pending, m, dim)
+        C = np.stack([_candidates(key, index[pending], drawn + j, lo, hi) for j in range(m)], axis=1)
+        ok = _accept(C.reshape(-1, dim), lo, hi, member).reshape(pending.size, m)
         hit = ok.any(axis=1)
         first = np.argmax(ok, axis=1)
         rows = pending[hit]
-        out[rows] = C.reshape(pending.size, m, dim)[np.flatnonzero(hit), first[hit]]
-        drawn[pending] += m
+        out[rows] = C[np.flatnonzero(hit), first[hit]]
+        drawn += m
         pending = pending[~hit]
-        if pending.size and np.any(drawn[pending] >= cap):
-            i = int(pending[np.argmax(drawn[pending] >= cap)]) + start
+        if pending.size and drawn >= cap:
+            i = int(pending[0]) + start
             raise UsageError(f"{what} is too small to sample: sample {i} found no point in {cap} draws "
                              f"(estimated volume fraction {p:.3g})",
                              hint="enlarge the set or describe it by a tighter box")
