@@ -187,9 +187,10 @@ def clopper_pearson_upper(failures: int, trials: int, confidence: float = 0.95) 
         return 1.0
     if failures >= trials:
         return 1.0
-    from scipy.stats import beta
+    # scipy.special only: scipy.stats costs about a second of import time for this one quantile
+    from scipy.special import betaincinv
 
-    return float(beta.ppf(confidence, failures + 1, trials - failures))
+    return float(betaincinv(failures + 1, trials - failures, confidence))
 
 
 __all__ = ["SCHEMA", "Assumption", "ConjunctResult", "Certificate", "clopper_pearson_upper", "asdict"]

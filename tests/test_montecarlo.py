@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,14 +34,27 @@ def segway():
 
 
 def test_clopper_pearson_known_values():
-    from scipy.stats import binom
+    from scipy.special import bdtr  # the binomial CDF, P[Bin(n, p) <= k]
 
     assert clopper_pearson_upper(0, 1000) == pytest.approx(0.002991, abs=5e-7)
     assert clopper_pearson_upper(0, 1000) == pytest.approx(1 - 0.05 ** (1 / 1000), rel=1e-9)
     assert clopper_pearson_upper(10, 10) == 1.0
     for k, n in ((3, 100), (38, 1000)):
         p = clopper_pearson_upper(k, n)
-        assert binom.cdf(k, n, p) == pytest.approx(0.05, abs=1e-9)
+        assert bdtr(k, n, p) == pytest.approx(0.05, abs=1e-9)
+
+
+def test_no_scipy_stats_import(tmp_path):
+    """Monte Carlo (and its Clopper–Pearson bound) never imports scipy.stats (~1 s of imports)."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom stlc.task import load_task\nfrom stlc.validate import validate\n"
+            "validate(load_task('examples/segway.stl'), delta=0.2, trials=8, keep=2)\n"
+            "assert 'scipy.stats' not in sys.modules, 'scipy.stats was imported'\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       cwd=str(Path(__file__).resolve().parent.parent))
+    assert p.returncode == 0, p.stderr
 
 
 def test_keys_and_consistency(segway):
