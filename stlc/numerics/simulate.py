@@ -50,6 +50,7 @@ __all__ = [
     "simulate_scipy",
     "n_steps",
     "default_dt",
+    "aligned_step",
     "intersample_margin",
 ]
 
@@ -183,6 +184,35 @@ def default_dt(eigenvalues: Sequence[complex] | NDArray, *, fraction: float = 0.
                 return float(f"{cand:.12g}")
         return float(f"{10.0 ** e:.12g}")  # pragma: no cover - m = 1 always fits
     return dt
+
+
+def aligned_step(points: Sequence[float], dt0: float, *, max_refine: int = 100) -> float | None:
+    """The largest step ``dt ≤ dt0`` of which every time in ``points`` is an integer multiple
+    (relative 1e-9), or None if there is none with ``dt ≥ dt0/max_refine``.
+
+    The candidates are ``dt = p_max/m`` for ``m = ⌈p_max/dt0⌉, …`` (``p_max`` the largest
+    point): a grid ``t_k = k·dt`` then has a sample on every point, so an STL window
+    ``[t_k + a, t_k + b]`` whose ends are such points always holds its end samples and is never
+    empty (a window narrower than dt between two samples would otherwise be scored +∞ or −∞).
+    Points ≤ 0 are ignored; with no positive point the answer is ``dt0``.
+    """
+    dt0 = float(dt0)
+    if not (math.isfinite(dt0) and dt0 > 0.0):
+        raise UsageError(f"the time step dt must be positive and finite, got {dt0!r}")
+    P = np.array([float(p) for p in points if float(p) > 0.0], dtype=np.float64)
+    if P.size == 0:
+        return dt0
+    if not np.all(np.isfinite(P)):
+        raise UsageError("window ends must be finite")
+    pmax = float(P.max())
+    m0 = max(1, math.ceil(pmax / dt0 - 1e-9))
+    for start in range(m0, max_refine * m0 + 1, 4096):
+        m = np.arange(start, min(start + 4096, max_refine * m0 + 1), dtype=np.float64)
+        K = P[None, :] * m[:, None] / pmax          # p / dt for dt = pmax / m
+        ok = np.all(np.abs(K - np.round(K)) <= 1e-9 * np.maximum(1.0, K), axis=1)
+        if ok.any():
+            return pmax / float(m[int(np.argmax(ok))])
+    return None
 
 
 def intersample_margin(grad_norm_max: float, speed_max: float, dt: float) -> float:

@@ -82,21 +82,86 @@ def pick_dt(task, dt: float | None) -> float:
     return default_dt(eig)
 
 
+def grid_dt(formula: ir.Formula, dt: float) -> float:
+    """The simulation step: the largest ``dt' ≤ dt`` with a sample on every window end of the
+    formula (:func:`stlc.numerics.simulate.aligned_step`), so that no window of the spec is
+    ever empty on the grid.  Refuses (:class:`UsageError`) when that needs ``dt' < dt/100``."""
+    from ..numerics.simulate import aligned_step
+
+    ends: list[float] = []
+    for node in ir.postorder(formula):
+        if isinstance(node, ir.TEMPORAL_TYPES):
+            ends.extend((float(node.a), float(node.b)))
+    step = aligned_step(ends, dt)
+    if step is None:
+        shown = ", ".join(f"{e:g}" for e in sorted(set(e for e in ends if e > 0)))
+        raise UsageError(f"cannot put a sample on every window end of the spec ({shown} s) with a "
+                         f"time step between {dt / 100:g} and {dt:g} s, and a window between two "
+                         "samples would be scored as if it held no time at all",
+                         hint="pass --dt with a step that divides every window end, or round the "
+                              "window ends of the spec")
+    return step
+
+
+def check_windows(formula: ir.Formula, times: FArray) -> None:
+    """Refuse a grid on which a window of the formula holds no sample (it would be scored ±∞:
+    a G window as satisfied, an F window as violated, whatever the trajectory does)."""
+    from ..numerics.robustness import time_tolerance, window_bounds
+    from ..spec.printer import print_formula
+
+    t = np.asarray(times, dtype=np.float64)
+    if t.size < 2:
+        return
+    tol = time_tolerance(t)
+    for node in ir.postorder(formula):
+        if not isinstance(node, ir.TEMPORAL_TYPES):
+            continue
+        lo, hi = window_bounds(t, node.a, node.b, tol)
+        live = t + node.a <= t[-1] + tol
+        empty = live & (np.asarray(lo) > np.asarray(hi))
+        if empty.any():
+            k = int(np.argmax(empty))
+            raise UsageError(f"the window [{node.a:g}, {node.b:g}] of `{print_formula(node)}` holds no "
+                             f"sample of the time grid (step {t[1] - t[0]:g} s) at t = {t[k]:g}",
+                             hint="pass a --dt that divides every window end")
+
+
 class Scorer:
-    """The formula's predicates, their kernels, and robustness of simulated signals."""
+    """The formula's predicates, their kernels, its top-level conjuncts (in the order of
+    :func:`stlc.spec.fragments.classify`, which is the certificate's), and robustness of
+    simulated signals."""
 
     def __init__(self, task) -> None:
+        from ..spec.fragments import classify
+
         self.formula = task.spec.formula
         self.preds = ir.predicates(self.formula)
         self.kernels = [task.kernels.for_pred(p) for p in self.preds]
         self.horizon = float(ir.horizon(self.formula))
         self.names = [k.name for k in self.kernels]
+        self.conjuncts = [(c.text, c.formula) for c in classify(self.formula)]
+
+    def name_of(self, pred: ir.Pred | None) -> str | None:
+        """The kernel name of a predicate of the formula (as in ``predicates`` of a trajectory)."""
+        if pred is None:
+            return None
+        for p, nm in zip(self.preds, self.names):
+            if p == pred:
+                return nm
+        return pred.name
 
     def h_all(self, X: FArray) -> FArray:
         """``(N, P)`` predicate values."""
         with np.errstate(all="ignore"):
             return np.stack([np.asarray(k.h(X), dtype=np.float64).reshape(X.shape[0])
                              for k in self.kernels], axis=1) if self.kernels else np.empty((X.shape[0], 0))
+
+    def score_conjuncts(self, times: FArray, signals: dict[int, FArray]) -> tuple[FArray, NDArray[np.bool_]]:
+        """``(ρ, sat)`` of every top-level conjunct, each ``(B, C)``, with the conventions of
+        :meth:`score`; ``min_c ρ_c`` and ``all_c sat_c`` are the formula's own (ρ of an ∧ is the
+        min of its arguments, and the negation normal form keeps ρ exactly)."""
+        cols = [self._score(f, times, signals) for _, f in self.conjuncts]
+        return np.stack([c[0] for c in cols], axis=1), np.stack([c[1] for c in cols], axis=1)
 
     def record(self) -> dict[int, Callable[[FArray], FArray]]:
         return {j: k.h for j, k in enumerate(self.kernels)}
@@ -106,6 +171,10 @@ class Scorer:
 
         Rows with a NaN signal (blown-up trials) get ρ = NaN and satisfied = False.
         """
+        return self._score(self.formula, times, signals)
+
+    def _score(self, formula: ir.Formula, times: FArray,
+               signals: dict[int, FArray]) -> tuple[FArray, NDArray[np.bool_]]:
         from ..numerics.robustness import robustness_at_start
 
         B = next(iter(signals.values())).shape[0] if signals else 1
@@ -113,13 +182,13 @@ class Scorer:
         for s in signals.values():
             bad |= np.isnan(s).any(axis=1)
         sig = {p: np.where(bad[:, None], 0.0, signals[j]) for j, p in enumerate(self.preds)}
-        rho = np.array(robustness_at_start(self.formula, times, sig, batch=B), dtype=np.float64)
+        rho = np.array(robustness_at_start(formula, times, sig, batch=B), dtype=np.float64)
         sat = rho > 0
         zero = (rho == 0) & ~bad
         if zero.any():
             boolean = {p: np.where((sig[p] > 0) if p.strict else (sig[p] >= 0), 1.0, -1.0)
                        for p in self.preds}
-            bval = np.asarray(robustness_at_start(self.formula, times, boolean, batch=B))
+            bval = np.asarray(robustness_at_start(formula, times, boolean, batch=B))
             sat = np.where(zero, bval > 0, sat)
         rho[bad] = np.nan
         sat[bad] = False

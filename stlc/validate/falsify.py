@@ -13,63 +13,47 @@ zero-order hold of :func:`stlc.numerics.simulate.simulate`.  Every row is projec
 ball (:func:`stlc.numerics.disturbances.project_to_ball`), so ``‖D[k]‖₂ ≤ δ`` exactly.  A
 counterexample reports this table; simulating it again reproduces the trajectory bit for bit.
 
-**Outer loop.**  Bracket, then bisect on δ, per method.  The bracket grows δ geometrically (×2)
-from ``cap·2⁻¹²`` until a method finds a violation or ``cap`` is reached (the optimal-control
-search starts instead from the greedy result and shrinks it by factors of 8); the default cap is
-``10 · max ‖f_cl(x)‖₂`` over a sample of the domain (vertices and 256 seeded points): a
-disturbance ten times stronger than the fastest closed-loop motion overrides the controller
-anywhere, so a task that survives it is, for practical purposes, not falsifiable by size alone.
-The bisection is the Illinois variant of regula falsi on the attack's objective (negative once
-violated), safeguarded to the middle 80 % of the bracket, and stops at relative width ``rtol``
-(1e-3) or at the budget.
+**Time grid.**  ``dt`` (default: from the closed-loop eigenvalues) is refined to the largest
+step that puts a sample on every window end of the spec (:func:`._common.grid_dt`), so that no
+window is ever empty; where that is impossible the search refuses with a clear message.
 
-**Inner loop** (an attack at fixed δ; stops at the first verified violation):
+**Stages** (each counted in simulations; the search is deterministic in them):
 
-1. ``greedy``: the state feedback ``d = −δ ∇h_{j*}/‖∇h_{j*}‖``, ``j* = argmin_j h_j(x)`` of
-   :class:`~stlc.numerics.disturbances.AdversarialDisturbance`, from the worst nominal initial
-   states and the vertices of X₀: a cheap baseline.
-2. ``optimal_control``: Pontryagin's principle for ``min J = s·Σ_k w_k h_j(x(t_k))`` over
-   ``‖d‖ ≤ δ`` and x₀.  With the Hamiltonian ``λᵀ(f_cl(x) + d)``, the minimiser is
-   ``d(t) = −δ λ(t)/‖λ(t)‖`` and the costate obeys ``λ̇ = −Df_cl(x)ᵀ λ`` with jumps
-   ``λ(t_k⁻) = λ(t_k⁺) + s·w_k ∇h_j(x(t_k))``, ending at ``λ(T⁺) = 0``.  For a single weight
-   at ``T′`` this is the textbook ``λ(T′) = ∇h(x(T′))``.  ``∂J/∂x₀ = λ(0)``, so x₀ moves to the
-   vertex of the box X₀ that ``−λ(0)`` points to (for a constrained X₀: the point of a seeded
-   pool of members, with the feasible vertices, that minimises ``λ(0)ᵀx₀``).  Each sweep is a
-   forward simulation with the current d, a backward costate integration along it (Heun), and
-   the update ``d ← δ·normalise(d + α(d_new − d))`` (α = 1, then 0.6).  Where ``λ = 0`` (after
-   the last weighted sample) d is the greedy direction of the target predicate.
-
-   Objectives come from the formula (a heuristic: every candidate is scored by the exact
-   robustness, so a poor objective only costs time).  Each predicate occurrence gets its
-   polarity s (−1 under an odd number of negations) and its innermost temporal operator with
-   the time range accumulated from the root.  Under ``G[a,b]`` (or ``F`` under negation) the
-   binding time is any ``T′`` of the window: one objective per ``T′`` on a grid of up to 10
-   times, ``w = e_{T′}``.  Under ``F[a,b]`` the value is a max over the window, and lowering
-   one sample only moves the max, so the objective is the soft-max
-   ``w_k ∝ exp((h_k − max h)/τ)`` over the window (``τ`` = 5 % of the current spread of h
-   there), recomputed at every sweep: it pushes the whole window down, mostly where it is
-   highest.  ``U`` is treated as ``G`` for its left and ``F`` for its right operand.  All
-   objectives and several x₀ starts (the worst nominal initial states) run as one batch.
-3. ``differential_evolution``: :func:`scipy.optimize.differential_evolution` (seeded,
-   ``polish=False``, vectorised) over ``z = (u, v_1..v_K)``: ``x₀ = lo + u ⊙ (hi − lo)``,
-   ``u ∈ [0,1]ⁿ``, and K = 10 pieces ``v_j ∈ [−1, 1]ⁿ`` mapped onto the ball by
-   ``d_j = δ·v_j / max(1, ‖v_j‖)`` (most of the cube maps to the sphere, where worst cases
-   live).  The initial population holds the optimal-control solution (averaged per piece), the
-   worst nominal initial states, the caller's ``hints`` and seeded uniform points.  It refines
-   the bracket below the best δ found by the cheaper methods, each attack bounded by a slice
-   of the remaining budget and 60 generations.  Below the best δ found so far it line-searches
-   ``δ = δ_best·(1 − s)`` with s = 1 %, doubled after a success and quartered after a failure,
-   and stops after a failure at s = 1 % (so its resolution is 1 %).
+1. ``nominal``: no disturbance, from the vertices, face centres and centre of X₀ and 64 seeded
+   members; a violation there is δ_upper = 0.
+2. ``optimal_control``: the Pontryagin adversary of :mod:`stlc.validate.adversary`.  The starts
+   are the vertices and face centres of X₀ (64 seeded vertices above 6 states), the centre, the
+   four worst nominal states and the caller's ``hints``; the targets are the adversary's choices
+   (which conjunct fails, at which time of its G window, through which literal).  One sweep at
+   d = 0 screens every (start, target) pair by the linear prediction of its critical radius; the
+   best rows (each target's best start first) are iterated with δ updated by Newton's rule
+   ``δ ← δ + v/∫‖λ‖`` and x₀ moved to the vertex that −λ(0) points to, until δ settles.  Then
+   the best rows are refined along their ray (x₀ and the direction table fixed, δ by bracketing
+   on ρ), and the best target's time is refined between its grid neighbours (twice).
+3. ``greedy``: the state feedback ``d = −δ ∇h_{j*}/‖∇h_{j*}‖``,
+   ``j* = argmin_j h_j(x)`` (:class:`~stlc.numerics.disturbances.AdversarialDisturbance`), from
+   the same starts, by bracketing and bisection on δ: a cheap baseline.
+4. ``piecewise``: a seeded differential evolution (DE/rand/1/bin, counter-based draws) over
+   x₀ and K = 10 constant pieces of d together (``x₀ = lo + u ⊙ (hi − lo)``, ``d_j = δ·v_j /
+   max(1, ‖v_j‖)``), each attack a fixed population and number of generations; it line-searches
+   ``δ = δ_best·(1 − s)`` below the best δ so far (s = 2 %, doubled after a success, quartered
+   after a failure, at most :data:`_DE_ATTACKS` attacks), its first population seeded with the
+   best counterexample so far.
 
 **Verification.**  A candidate counts only after an independent re-simulation (a fresh
 :func:`simulate` call on the exact table D, one trial) gives ``ρ < 0`` (or a Boolean violation
-at ρ = 0) with the robustness recomputed.  The reported counterexample is also integrated by
-``solve_ivp`` with the same held values (``robustness_reference``).  Blown-up runs are never
-counterexamples.
+at ρ = 0), scored by the same code as Monte Carlo.  The reported counterexample is also
+integrated by ``solve_ivp`` with the same held values (``robustness_reference``), and names the
+predicate sample that decides ρ (``binding``, traced through the min/max choices).  Blown-up runs
+are never counterexamples.
 
-Seeded: all draws come from ``seed``.  Bounded: every loop checks the deadline
-``budget_s`` and returns the best verified result so far (which then depends on machine speed);
-the one ``solve_ivp`` reference run of the reported counterexample happens after the search.
+**Budgets.**  ``evaluations`` (simulated trajectories, default :data:`DEFAULT_EVALUATIONS`)
+bounds the search and makes it reproducible: the same inputs and seed give the same
+``delta_upper`` on any machine and under any load.  ``budget_s`` is only a cap on wall-clock
+time (default :data:`DEFAULT_TIME_CAP`); hitting it stops the search early and says so
+(``stopped: "budget"``), the one case whose result depends on the machine.  ``stopped`` is
+``"converged"`` (every stage ran its course), ``"evaluations"`` (the evaluation budget ran out)
+or ``"budget"``.
 """
 
 from __future__ import annotations
@@ -84,27 +68,29 @@ from numpy.typing import NDArray
 
 from ..errors import UsageError
 from ..spec import ir
-from ._common import Scorer, pick_dt, set_view, x0_dict
+from ._common import Scorer, check_windows, grid_dt, pick_dt, set_view, x0_dict
+from .adversary import (AVERAGE, Budget, BudgetExhausted, FormulaGraph, Sweeper, Target, unit_rows,
+                        update_tables)
 
-__all__ = ["falsify", "objectives", "Objective"]
+__all__ = ["falsify", "DEFAULT_EVALUATIONS", "DEFAULT_TIME_CAP", "STOP_REASONS"]
 
 FArray = NDArray[np.float64]
-METHODS = ("nominal", "greedy", "optimal_control", "differential_evolution")
-_PIECES = 10
-_SWEEPS = 12
-_GRID_T = 10
+METHODS = ("nominal", "optimal_control", "greedy", "piecewise")
+STOP_REASONS = ("converged", "evaluations", "budget")
+#: simulations the search may run (the reproducible budget); enough for every stage on the
+#: shipped examples, e.g. the Segway's 0.3632 in about 4,000
+DEFAULT_EVALUATIONS = 30_000
+#: wall-clock cap in seconds (only a cap: hitting it is reported as stopped: "budget")
+DEFAULT_TIME_CAP = 120.0
+FALSIFY_TAG = 2001
 _RTOL = 1e-3
-_DE_STEP = 0.01
-_DE_GENERATIONS = 60
-
-
-class _Timeout(Exception):
-    pass
-
-
-class _Found(Exception):
-    def __init__(self, cand: "_Cand") -> None:
-        self.cand = cand
+_SWEEPS = 14
+_ROWS = 24
+_ZOOMS = 2
+_PIECES = 10
+_DE_ATTACKS = 4
+_DE_STEP = 0.02
+_DE_GENERATIONS = 30
 
 
 @dataclass
@@ -116,152 +102,46 @@ class _Cand:
     delta: float
     rho: float
     method: str
-    objective: float = math.nan  # the attack's own objective (for the δ root search)
-
-
-@dataclass(frozen=True)
-class Objective:
-    """``J = s · Σ_k w_k h_j(x(t_k))``: point weight at ``t`` (kind "point") or a soft-max
-    over ``[t + a, t + b]`` (kind "softmax")."""
-
-    pred: int
-    sign: float
-    kind: str
-    t: float
-    a: float = 0.0
-    b: float = 0.0
-
-
-def objectives(formula: ir.Formula, preds: tuple[ir.Pred, ...], horizon: float,
-               grid: int = _GRID_T) -> list[Objective]:
-    """The optimal-control objectives of a formula (see the module docstring), deduplicated."""
-    index = {p: j for j, p in enumerate(preds)}
-    out: list[Objective] = []
-    seen: set[tuple] = set()
-    # (node, lo, hi, sign, inner) with inner = None | ("G", a, b) | ("F", a, b)
-    stack: list[tuple[Any, float, float, float, Any]] = [(formula, 0.0, 0.0, 1.0, None)]
-
-    def add(o: Objective) -> None:
-        key = (o.pred, o.sign, o.kind, round(o.t, 12), round(o.a, 12), round(o.b, 12))
-        if key not in seen:
-            seen.add(key)
-            out.append(o)
-
-    def grid_of(lo: float, hi: float) -> np.ndarray:
-        lo, hi = min(lo, horizon), min(hi, horizon)
-        return np.array([lo]) if hi <= lo else np.linspace(lo, hi, grid)
-
-    while stack:
-        node, lo, hi, s, inner = stack.pop()
-        if isinstance(node, ir.Pred):
-            j = index.get(node)
-            if j is None:
-                continue
-            kind = None if inner is None else inner[0]
-            if kind is not None and s < 0:
-                kind = "F" if kind == "G" else "G"
-            if kind == "F":
-                a, b = inner[1], inner[2]
-                for t in grid_of(lo, hi):
-                    add(Objective(j, s, "softmax", float(t), a, b))
-            else:
-                a, b = (inner[1], inner[2]) if inner is not None else (0.0, 0.0)
-                for t in grid_of(lo + a, hi + b):
-                    add(Objective(j, s, "point", float(t)))
-        elif isinstance(node, ir.Not):
-            stack.append((node.arg, lo, hi, -s, inner))
-        elif isinstance(node, (ir.And, ir.Or)):
-            for ch in node.args:
-                stack.append((ch, lo, hi, s, inner))
-        elif isinstance(node, ir.Always):
-            if isinstance(node.arg, ir.Pred):
-                stack.append((node.arg, lo, hi, s, ("G", node.a, node.b)))
-            else:
-                stack.append((node.arg, lo + node.a, hi + node.b, s, None))
-        elif isinstance(node, ir.Eventually):
-            if isinstance(node.arg, ir.Pred):
-                stack.append((node.arg, lo, hi, s, ("F", node.a, node.b)))
-            else:
-                stack.append((node.arg, lo + node.a, hi + node.b, s, None))
-        elif isinstance(node, ir.Until):
-            stack.append((node.left, lo, hi, s, ("G", 0.0, node.b)) if isinstance(node.left, ir.Pred)
-                         else (node.left, lo, hi + node.b, s, None))
-            stack.append((node.right, lo, hi, s, ("F", node.a, node.b)) if isinstance(node.right, ir.Pred)
-                         else (node.right, lo + node.a, hi + node.b, s, None))
-    return out
-
-
-class _Table:
-    """``d(t, X) = D[:, k]`` with ``k = round((t − t₀)/dt)``: the held-per-step table."""
-
-    state_feedback = False
-    piecewise_constant = False
-
-    def __init__(self, D: FArray, t0: float, dt: float) -> None:
-        self.D = D
-        self.t0 = t0
-        self.dt = dt
-
-    def breakpoints(self) -> FArray:
-        return np.empty(0)
-
-    def __call__(self, t: float, X: FArray | None = None) -> FArray:
-        k = int(round((float(t) - self.t0) / self.dt))
-        return self.D[:, min(max(k, 0), self.D.shape[1] - 1)]
-
-
-class _Recorded:
-    """Wrap a bound state-feedback disturbance and keep every held value it returned."""
-
-    def __init__(self, inner, N: int, T: int, n: int, t0: float, dt: float) -> None:
-        self.inner = inner
-        self.D = np.zeros((N, max(T, 1), n))
-        self.t0, self.dt, self.T = t0, dt, T
-
-    def __call__(self, t: float, X: FArray) -> FArray:
-        D = np.asarray(self.inner(t, X), dtype=np.float64)
-        k = int(round((float(t) - self.t0) / self.dt))
-        if 0 <= k < self.T:
-            self.D[:, k] = D
-        return D
 
 
 class _Problem:
-    """Everything an attack needs, plus the evaluation counter and the deadline."""
+    """Everything the stages need: kernels, grid, sets, the budget and the verified finds."""
 
-    def __init__(self, task, dt: float, initial: Any, deadline: float, seed: int) -> None:
+    def __init__(self, task, dt: float, initial: Any, budget: Budget) -> None:
         from ..numerics.simulate import n_steps
+        from ..spec.fragments import nnf
 
         self.task = task
         self.scorer = Scorer(task)
         self.f_cl = task.kernels.f_cl
-        self.jac = task.kernels.jac_f_cl
         self.n = len(task.state_names)
         self.dt = dt
         self.H = self.scorer.horizon
         self.T = n_steps(self.H, dt)
         self.domain = (task.domain.lo, task.domain.hi)
         self.set = set_view(task, initial)
-        self.deadline = deadline
-        self.seed = seed
-        self.evaluations = 0
+        self.budget = budget
         self.times = dt * np.arange(self.T + 1)
-        self.objectives = objectives(self.scorer.formula, self.scorer.preds, self.H)
-
-    def check_time(self) -> None:
-        if time.perf_counter() > self.deadline:
-            raise _Timeout()
+        check_windows(self.scorer.formula, self.times)
+        self.graph = FormulaGraph(nnf(self.scorer.formula), self.scorer.preds, self.times)
+        self.sweeper = Sweeper(self.f_cl, task.kernels.jac_f_cl, self.scorer.kernels, self.graph,
+                               dt, self.T, self.domain, self.n)
+        self.targets = self.graph.targets() if self.scorer.kernels else []
+        self.found: list[_Cand] = []
+        self.methods: dict[str, float | None] = {m: None for m in METHODS}
 
     def simulate(self, X0: FArray, D: FArray | None, *, states: bool = False):
-        """Run rows ``X0`` with tables ``D`` (N, T, n) (None: no disturbance); returns
-        ``(rho, satisfied, result)``; blown-up rows have ρ = NaN."""
+        """Rows ``X0`` with tables ``D`` (N, T, n) (None: no disturbance), charged to the
+        budget; returns ``(rho, satisfied, result)``, blown-up rows with ρ = NaN."""
+        from ..numerics.disturbances import HeldTable
         from ..numerics.simulate import simulate
 
-        dist = None if D is None or self.T == 0 else _Table(D, 0.0, self.dt)
+        self.budget.charge(X0.shape[0])
+        dist = None if D is None or self.T == 0 else HeldTable(D, 0.0, self.dt)
         rec = "full" if states else self.scorer.record()
         res = simulate(self.f_cl, X0, self.H, self.dt, disturbance=dist, domain=self.domain, record=rec)
-        self.evaluations += X0.shape[0]
-        return (*self._score(res, states), res)
+        rho, sat = self._score(res, states)
+        return rho, sat, res
 
     def _score(self, res, states: bool):
         if not self.scorer.kernels:
@@ -276,188 +156,316 @@ class _Problem:
             sig = res.signals
         return self.scorer.score(res.times, sig)
 
-    def verify(self, cand: _Cand) -> _Cand | None:
-        """Independent re-simulation of one candidate with its exact table; None if not violated."""
+    def accept(self, x0: FArray, D: FArray, delta: float, method: str) -> _Cand | None:
+        """Verify a candidate by an independent re-simulation; record and return it if violated."""
         from ..numerics.disturbances import project_to_ball
 
-        D = project_to_ball(cand.D, cand.delta)
-        if not np.array_equal(D, cand.D):
+        best = self.best()
+        if best is not None and best.delta <= delta and (self.methods[method] or math.inf) <= delta:
+            return None  # cannot improve anything: not worth a verification run
+        D = project_to_ball(D, delta)
+        x0 = np.minimum(np.maximum(np.asarray(x0, dtype=np.float64), self.set.lo), self.set.hi)
+        if not self.set.contains(x0[None])[0]:
             return None
-        if not self.set.contains(cand.x0[None])[0]:
-            return None
-        rho, sat, res = self.simulate(cand.x0[None].copy(), D[None].copy())
+        rho, sat, res = self.simulate(x0[None].copy(), D[None].copy())
         if sat[0] or not np.isfinite(rho[0]) or res.blew_up[0]:
             return None
-        return _Cand(cand.x0.copy(), D, cand.delta, float(rho[0]), cand.method)
+        c = _Cand(x0.copy(), D, float(delta), float(rho[0]), method)
+        self.found.append(c)
+        if self.methods[method] is None or c.delta < self.methods[method]:
+            self.methods[method] = c.delta
+        return c
+
+    def best(self) -> _Cand | None:
+        return min(self.found, key=lambda c: c.delta, default=None)
+
+    def move_x0(self, X0: FArray, lam0: FArray, pool: FArray | None) -> FArray:
+        """x₀ ← the vertex of the box X₀ that −λ(0) points to (constrained X₀: the pool point
+        that minimises λ(0)ᵀx₀)."""
+        sv = self.set
+        if sv.is_box:
+            return np.where(lam0 > 0, sv.lo, np.where(lam0 < 0, sv.hi, X0))
+        if pool is None or pool.shape[0] == 0:
+            return X0
+        return pool[np.argmin(lam0 @ pool.T, axis=1)].copy()
 
 
 # --------------------------------------------------------------------------------------------
-# attacks
+# the optimal-control stage
 # --------------------------------------------------------------------------------------------
 
-def _unit(V: FArray) -> tuple[FArray, NDArray[np.bool_]]:
-    nrm = np.sqrt(np.sum(V * V, axis=-1))
-    ok = np.isfinite(nrm) & (nrm > 1e-300)
-    U = np.zeros_like(V)
-    U[ok] = V[ok] / nrm[ok][..., None]
-    return U, ok
+def _slope(P: _Problem, Lam: FArray) -> FArray:
+    """``S = ∫‖λ(t)‖dt`` per row: −dJ/dδ at the adversary's optimum."""
+    return P.dt * np.sqrt(np.sum(Lam * Lam, axis=2)).sum(axis=1)
 
 
-def _ball(D: FArray, delta: float) -> FArray:
-    from ..numerics.disturbances import project_to_ball
-
-    return project_to_ball(D, delta)
-
-
-def _best_row(rho: FArray) -> int:
-    key = np.where(np.isfinite(rho), rho, np.inf)
-    return int(np.argmin(key))
-
-
-def _greedy(P: _Problem, delta: float, starts: FArray) -> _Cand:
-    from ..numerics.disturbances import AdversarialDisturbance
-    from ..numerics.simulate import simulate
-
-    P.check_time()
-    N = starts.shape[0]
-    fam = AdversarialDisturbance(delta, [(k.h, k.grad_h) for k in P.scorer.kernels])
-    bound = fam.bind(np.arange(N), P.n, 0.0, P.H)
-    rec = _Recorded(bound, N, P.T, P.n, 0.0, P.dt)
-    res = simulate(P.f_cl, starts, P.H, P.dt, disturbance=rec if P.T else None, domain=P.domain,
-                   record=P.scorer.record())
-    P.evaluations += N
-    rho, sat = P._score(res, False)
-    i = _best_row(np.where(sat, np.inf, rho)) if (~sat).any() else _best_row(rho)
-    return _Cand(starts[i].copy(), rec.D[i].copy(), delta, float(rho[i]), "greedy")
-
-
-def _weights(P: _Problem, objs: list[Objective], Hv: FArray) -> FArray:
-    """``(N, T+1)`` weights of each row's objective given its predicate values ``Hv`` (N, T+1)."""
-    t = P.times
-    W = np.zeros_like(Hv)
-    tol = 1e-6 * P.dt
-    for r, o in enumerate(objs):
-        if o.kind == "point":
-            k = int(np.argmin(np.abs(t - o.t)))
-            W[r, k] = 1.0
-        else:
-            m = (t >= o.t + o.a - tol) & (t <= o.t + o.b + tol)
-            if not m.any():
-                m[int(np.argmin(np.abs(t - (o.t + o.a))))] = True
-            h = o.sign * Hv[r, m]
-            h = np.where(np.isfinite(h), h, -np.inf)
-            spread = float(np.max(h) - np.min(h[np.isfinite(h)])) if np.isfinite(h).any() else 0.0
-            tau = max(0.05 * spread, 1e-12)
-            e = np.exp((h - np.max(h)) / tau) if np.isfinite(np.max(h)) else np.ones_like(h)
-            W[r, m] = e / e.sum()
-    return W
-
-
-def _optimal_control(P: _Problem, delta: float, starts: FArray, pool: FArray | None,
-                     sweeps: int = _SWEEPS) -> _Cand:
-    """Forward–backward sweeps of the Pontryagin adversary, batched over objectives × starts."""
-    objs_all = P.objectives
-    if not objs_all or P.T == 0:
-        return _greedy(P, delta, starts)
-    rows = [(o, x) for x in starts for o in objs_all]
-    objs = [o for o, _ in rows]
-    X0 = np.array([x for _, x in rows], dtype=np.float64)
-    N, n, T, dt = X0.shape[0], P.n, P.T, P.dt
-    sign = np.array([o.sign for o in objs])
-    pj = np.array([o.pred for o in objs])
-    D = np.zeros((N, T, n))
-    best = _Cand(X0[0].copy(), D[0].copy(), delta, math.inf, "optimal_control")
-    stall = 0
-    best_J = np.full(N, np.inf)
-    for sweep in range(sweeps):
-        P.check_time()
-        rho, sat, res = P.simulate(X0, D, states=True)
-        S = res.states  # (N, T+1, n)
-        i = _best_row(np.where(sat, np.inf, rho)) if (~sat).any() else _best_row(rho)
-        if np.isfinite(rho[i]) and (rho[i] < best.rho or not sat[i]):
-            best = _Cand(X0[i].copy(), D[i].copy(), delta, float(rho[i]), "optimal_control")
-        if not sat[i] and np.isfinite(rho[i]):
-            best.objective = min(float(np.min(best_J)), best.rho)
-            return best
-        # predicate values and gradients along each row's trajectory, for its own predicate
-        flat = S.reshape(N * (T + 1), n)
-        finite_rows = np.isfinite(flat).all(axis=1)
-        flat_safe = np.where(finite_rows[:, None], flat, 0.0)
-        Hv = np.empty((N, T + 1))
-        G = np.zeros((N, T + 1, n))
-        with np.errstate(all="ignore"):
-            for j, k in enumerate(P.scorer.kernels):
-                sel = pj == j
-                if not sel.any():
-                    continue
-                Xs = flat_safe.reshape(N, T + 1, n)[sel].reshape(-1, n)
-                Hv[sel] = np.asarray(k.h(Xs), dtype=np.float64).reshape(-1, T + 1)
-                G[sel] = np.asarray(k.grad_h(Xs), dtype=np.float64).reshape(-1, T + 1, n)
-            A = np.asarray(P.jac(flat_safe), dtype=np.float64).reshape(N, T + 1, n, n)
-        G = np.where(np.isfinite(G), G, 0.0)
-        A = np.where(np.isfinite(A), A, 0.0)
-        W = _weights(P, objs, Hv) * sign[:, None]
-        # stall test on the rows' own objectives J_r = s·Σ_k w_k h(x_k) (the full ρ may be
-        # clipped by another conjunct and not move at all)
-        J = np.sum(W * np.where(np.isfinite(Hv), Hv, 0.0), axis=1)
-        J = np.where(np.isfinite(rho), J, np.inf)
-        gain = best_J - J > 1e-6 * (1.0 + np.abs(J))
-        best_J = np.minimum(best_J, J)
-        stall = 0 if gain.any() else stall + 1
-        if stall >= 2:
+def _screen(P: _Problem, starts: FArray, targets: list[Target], pool, cap: float, keep: int):
+    """One sweep at d = 0 from every start; rank the (start, target) pairs by the predicted
+    critical radius ``v/S``; return the first rows ``(X0, δ, D, targets)``."""
+    sw = P.sweeper
+    res = sw.simulate(starts, None, P.budget)
+    H, G, A = sw.along(res.states)
+    _, vals = sw.score(H, [])
+    S_, T_ = starts.shape[0], len(targets)
+    crit = np.full((S_, T_), np.inf)
+    lams: list[tuple[FArray, FArray]] = []
+    for t_i, tg in enumerate(targets):
+        v, W = P.graph.weights(vals, tg)
+        Lam, lam0 = sw.costate(A, G, W)
+        S = _slope(P, Lam)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c = np.where(v <= 0, 0.0, np.where(S > 1e-300, v / S, np.inf))
+        crit[:, t_i] = np.where(np.isfinite(v), c, np.inf)
+        lams.append((Lam, lam0))
+    # each target's best start, then the best pairs overall, without repeats
+    order: list[tuple[int, int]] = []
+    for t_i in np.argsort(crit.min(axis=0), kind="stable"):
+        s_i = int(np.argmin(crit[:, t_i]))
+        if np.isfinite(crit[s_i, t_i]):
+            order.append((s_i, int(t_i)))
+    flat = np.argsort(crit, axis=None, kind="stable")
+    for f in flat:
+        s_i, t_i = divmod(int(f), T_)
+        if not np.isfinite(crit[s_i, t_i]):
             break
-        # backward costate: λ̇ = −Aᵀλ, jumps λ(t_k⁻) = λ(t_k⁺) + w_k ∇h(x_k)  (Heun, backwards)
-        lam = W[:, T, None] * G[:, T]
-        lam0_dir = np.zeros((N, T, n))
-        for k in range(T - 1, -1, -1):
-            a1 = np.einsum("nji,nj->ni", A[:, k + 1], lam)
-            mid = lam + dt * a1
-            a0 = np.einsum("nji,nj->ni", A[:, k], mid)
-            new = lam + 0.5 * dt * (a1 + a0)
-            lam0_dir[:, k] = 0.5 * (lam + new)
-            lam = new + W[:, k, None] * G[:, k]
-        lam = np.where(np.isfinite(lam), lam, 0.0)
-        U, ok = _unit(lam0_dir)
-        Dnew = -delta * U
-        # where the costate vanishes: the greedy direction of the row's predicate
-        gU, gok = _unit(G[:, :T] * sign[:, None, None])
-        fill = ~ok & gok
-        Dnew[fill] = -delta * gU[fill]
-        keep = ~ok & ~gok
-        Dnew[keep] = D[keep]
+        if (s_i, t_i) not in order:
+            order.append((s_i, t_i))
+        if len(order) >= max(keep, T_):
+            break
+    order = order[:max(keep, min(T_, 2 * keep))]
+    if not order:
+        return None
+    N = len(order)
+    X0 = np.empty((N, P.n))
+    delta = np.empty(N)
+    D = np.zeros((N, P.T, P.n))
+    tg: list[Target] = []
+    for r, (s_i, t_i) in enumerate(order):
+        Lam, lam0 = lams[t_i]
+        delta[r] = min(cap, max(crit[s_i, t_i], cap * 1e-9))
+        D[r] = update_tables(np.zeros((1, P.T, P.n)), Lam[s_i:s_i + 1], delta[r:r + 1], 1.0)[0]
+        X0[r] = P.move_x0(starts[s_i:s_i + 1], lam0[s_i:s_i + 1], pool)[0]
+        tg.append(targets[t_i])
+    return X0, delta, D, tg
+
+
+def _iterate(P: _Problem, X0: FArray, delta: FArray, D: FArray, targets: list[Target], pool,
+             cap: float, sweeps: int = _SWEEPS) -> list[tuple[float, FArray, FArray, Target, float]]:
+    """Newton–Pontryagin sweeps (module docstring of :mod:`.adversary`) on a batch of rows.
+
+    Returns per row ``(δ, x₀, D, target, v)`` of its last sweep; verified violations met on the
+    way are recorded by :meth:`_Problem.accept`."""
+    sw = P.sweeper
+    N = X0.shape[0]
+    active = np.ones(N, dtype=bool)
+    out: list[Any] = [None] * N
+    Wbar = np.zeros((N, len(P.scorer.kernels), P.T + 1))
+    for sweep in range(sweeps):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        res = sw.simulate(X0[idx], D[idx], P.budget)
+        H, G, A = sw.along(res.states)
+        rho, vals = sw.score(H, [])
+        v = np.empty(idx.size)
+        W = np.zeros((idx.size, len(P.scorer.kernels), P.T + 1))
+        tg_local = [targets[i] for i in idx]
+        groups: dict[Target, list[int]] = {}
+        for r, tg in enumerate(tg_local):
+            groups.setdefault(tg, []).append(r)
+        for tg, rows in groups.items():
+            rr = np.array(rows)
+            v[rr], W[rr] = P.graph.weights(vals, tg, rr)
+        for r, i in enumerate(idx):
+            out[i] = (float(delta[i]), X0[i].copy(), D[i].copy(), targets[i], float(v[r]))
+        viol = np.flatnonzero(np.isfinite(rho) & (rho < 0) & ~res.blew_up)
+        if viol.size:  # verify the smallest violating radius of the sweep
+            r = int(viol[np.argmin(delta[idx][viol])])
+            P.accept(X0[idx[r]], D[idx[r]], float(delta[idx[r]]), "optimal_control")
+        # fictitious play on the weights of the max nodes (F, ∨): a running mean of the soft
+        # best responses approaches the minimax multipliers (at the optimum the pushed-down
+        # branches are equal, so memoryless soft weights would split them evenly, not
+        # optimally); point weights are unchanged by it
+        gamma = 1.0 if sweep == 0 else AVERAGE
+        Wbar[idx] = Wbar[idx] + gamma * (W - Wbar[idx])
+        Lam, lam0 = sw.costate(A, G, Wbar[idx])
+        S = _slope(P, Lam)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.where(S > 1e-300, v / S, np.inf)
+        d_old = delta[idx]
+        d_new = np.where(np.isfinite(step), d_old + step, 2.0 * d_old)
+        d_new = np.where(np.isfinite(v), d_new, d_old)
+        d_new = np.clip(d_new, d_old / 4.0, 4.0 * d_old)
+        d_new = np.minimum(d_new, cap)
+        settled = np.abs(d_new - d_old) <= 1e-4 * d_old
+        gone = (d_old >= cap) & (v > 0)
         alpha = 1.0 if sweep == 0 else 0.6
-        mix, mok = _unit(D + alpha * (Dnew - D))
-        D = np.where(mok[..., None], delta * mix, Dnew)
-        D = _ball(D, delta)
-        X0 = _move_x0(P, X0, lam, pool)
-    best.objective = float(np.min(best_J)) if np.isfinite(best_J).any() else best.rho
+        D[idx] = update_tables(D[idx], Lam, d_new, alpha)
+        delta[idx] = d_new
+        X0[idx] = P.move_x0(X0[idx], lam0, pool)
+        active[idx[settled | gone | ~np.isfinite(v)]] = False
+    return [o for o in out if o is not None]
+
+
+def _ray(P: _Problem, x0: FArray, U: FArray, guess: float, cap: float, rounds: int = 3,
+         points: int = 8) -> _Cand | None:
+    """The smallest violating δ along the ray ``δ·U`` from x₀ (U a unit table), near ``guess``:
+    a batch of ``points`` radii in a bracket around the guess, then ``rounds − 1`` batches inside
+    the first bracketing pair.  Verified finds are recorded."""
+    lo, hi = guess * 0.97, min(cap, guess * 1.05)
+    best: _Cand | None = None
+    for _ in range(rounds):
+        ds = np.linspace(lo, hi, points)
+        X = np.repeat(x0[None], points, axis=0)
+        D = ds[:, None, None] * U[None]
+        from ..numerics.disturbances import project_to_ball
+        for r in range(points):
+            D[r] = project_to_ball(D[r], float(ds[r]))
+        rho, sat, res = P.simulate(X, D)
+        viol = np.flatnonzero(~sat & np.isfinite(rho) & ~res.blew_up)
+        if viol.size == 0:
+            return best
+        j = int(viol[0])
+        c = P.accept(x0, D[j], float(ds[j]), "optimal_control")
+        if c is not None and (best is None or c.delta < best.delta):
+            best = c
+        if j == 0:
+            lo, hi = max(0.0, ds[0] * 0.9), ds[0]
+        else:
+            lo, hi = ds[j - 1], ds[j]
+        if hi - lo <= 1e-5 * hi:
+            break
     return best
 
 
-def _move_x0(P: _Problem, X0: FArray, lam0: FArray, pool: FArray | None) -> FArray:
-    """x₀ ← the vertex that −λ(0) points to (box X₀), or the pool point minimising λ(0)ᵀx₀."""
-    sv = P.set
-    if sv.is_box:
-        V = np.where(lam0 > 0, sv.lo, np.where(lam0 < 0, sv.hi, X0))
-        return V
-    if pool is None or pool.shape[0] == 0:
-        return X0
-    score = lam0 @ pool.T  # (N, M)
-    pick = np.argmin(score, axis=1)
-    return pool[pick].copy()
+def _optimal_control(P: _Problem, starts: FArray, pool, cap: float, say) -> None:
+    """Screen, iterate, refine along rays, and refine the best target's time (twice)."""
+    from .adversary import GRID_T
+
+    if not P.targets or P.T == 0:
+        return
+    say("optimal-control adversary: screening")
+    first = _screen(P, starts, P.targets, pool, cap, _ROWS)
+    if first is None:
+        return
+    X0, delta, D, tg = first
+    say(f"optimal-control adversary: {len(tg)} rows")
+    rows = _iterate(P, X0, delta, D, tg, pool, cap)
+    step = None
+    for zoom in range(_ZOOMS + 1):
+        # rows that settled on their root first, by radius
+        rows.sort(key=lambda r: (not np.isfinite(r[4]), r[0]))
+        for dl, x0, Dt, _t, _v in rows[:3]:
+            if dl > 0:
+                _ray(P, x0, unit_rows(Dt)[0], dl, cap)
+        if zoom == _ZOOMS or not rows:
+            break
+        dl, x0, Dt, t, _v = rows[0]
+        j = t.time_index
+        if j is None:
+            break
+        _node, _k, lo, hi = t.window  # type: ignore[misc]
+        step = max(1, math.ceil((hi - lo) / (GRID_T - 1))) if step is None else max(1, step // 4)
+        new_js = sorted({int(x) for x in np.round(np.linspace(max(lo, j - step), min(hi, j + step), 9))} - {j})
+        if not new_js:
+            break
+        say(f"optimal-control adversary: refining the time of the best target ({len(new_js)} rows)")
+        M = len(new_js)
+        rows = rows[:1] + _iterate(P, np.repeat(x0[None], M, axis=0), np.full(M, dl),
+                                   np.repeat(Dt[None], M, axis=0), [t.with_time(jj) for jj in new_js],
+                                   pool, cap)
+        if step == 1:
+            break
 
 
-def _piecewise(P: _Problem, V: FArray, delta: float, K: int) -> FArray:
+# --------------------------------------------------------------------------------------------
+# greedy and piecewise stages
+# --------------------------------------------------------------------------------------------
+
+class _Recorded:
+    """Wrap a bound state-feedback disturbance and keep every held value it returned."""
+
+    def __init__(self, inner, N: int, T: int, n: int, dt: float) -> None:
+        self.inner = inner
+        self.D = np.zeros((N, max(T, 1), n))
+        self.dt, self.T = dt, T
+
+    def __call__(self, t: float, X: FArray) -> FArray:
+        D = np.asarray(self.inner(t, X), dtype=np.float64)
+        k = int(round(float(t) / self.dt))
+        if 0 <= k < self.T:
+            self.D[:, k] = D
+        return D
+
+
+def _greedy_attack(P: _Problem, delta: float, starts: FArray) -> tuple[bool, float]:
+    from ..numerics.disturbances import AdversarialDisturbance
+    from ..numerics.simulate import simulate
+
+    N = starts.shape[0]
+    P.budget.charge(N)
+    fam = AdversarialDisturbance(delta, [(k.h, k.grad_h) for k in P.scorer.kernels])
+    rec = _Recorded(fam.bind(np.arange(N), P.n, 0.0, P.H), N, P.T, P.n, P.dt)
+    res = simulate(P.f_cl, starts, P.H, P.dt, disturbance=rec if P.T else None, domain=P.domain,
+                   record=P.scorer.record())
+    rho, sat = P._score(res, False)
+    key = np.where(np.isfinite(rho), rho, np.inf)
+    i = int(np.argmin(key))
+    if not sat[i] and np.isfinite(rho[i]) and P.accept(starts[i], rec.D[i][:P.T], delta, "greedy"):
+        return True, float(rho[i])
+    return False, float(key[i])
+
+
+def _greedy(P: _Problem, starts: FArray, cap: float, hint: float | None, say) -> None:
+    """Bracket (×2 from the hint, or from cap·2⁻¹²) and bisect to relative width 1 %."""
+    if not P.scorer.kernels or P.T == 0:
+        return
+    say("greedy adversary")
+    lo, hi = 0.0, None
+    d = hint if hint is not None else cap * 2.0 ** -12
+    hit, _ = _greedy_attack(P, d, starts)
+    if hit:
+        hi = d
+        while hi > cap * 2.0 ** -24:
+            d = hi / 2.0
+            hit, _ = _greedy_attack(P, d, starts)
+            if not hit:
+                lo = d
+                break
+            hi = d
+    else:
+        lo = d
+        while d < cap:
+            d = min(cap, 2.0 * d)
+            hit, _ = _greedy_attack(P, d, starts)
+            if hit:
+                hi = d
+                break
+            lo = d
+    if hi is None:
+        return
+    while hi - lo > 0.01 * hi:
+        d = 0.5 * (lo + hi)
+        hit, _ = _greedy_attack(P, d, starts)
+        if hit:
+            hi = d
+        else:
+            lo = d
+
+
+def _pieces_to_table(P: _Problem, V: FArray, delta: float, K: int) -> FArray:
     """``(M, K·n)`` piece vectors in [−1, 1]ⁿ → ``(M, T, n)`` held tables on the ball."""
+    from ..numerics.disturbances import project_to_ball
+
     M = V.shape[0]
     V = V.reshape(M, K, P.n)
     nrm = np.sqrt(np.sum(V * V, axis=2, keepdims=True))
     Dp = delta * V / np.maximum(1.0, nrm)
     piece = np.minimum((np.arange(P.T) * K) // max(P.T, 1), K - 1)
-    return _ball(Dp[:, piece, :], delta)
+    return project_to_ball(Dp[:, piece, :], delta)
 
 
-def _to_pieces(P: _Problem, D: FArray, delta: float, K: int) -> FArray:
+def _table_to_pieces(P: _Problem, D: FArray, delta: float, K: int) -> FArray:
     """A held table (T, n) → K piece vectors (the per-piece mean direction, on the sphere)."""
     piece = np.minimum((np.arange(P.T) * K) // max(P.T, 1), K - 1)
     out = np.zeros((K, P.n))
@@ -465,101 +473,137 @@ def _to_pieces(P: _Problem, D: FArray, delta: float, K: int) -> FArray:
         m = piece == j
         if m.any():
             v = D[m].mean(axis=0) / max(delta, 1e-300)
-            nv = float(np.linalg.norm(v))
+            nv = float(np.sqrt(np.sum(v * v)))
             out[j] = v / nv if nv > 1e-12 else v
     return np.clip(out, -1.0, 1.0).ravel()
 
 
-def _differential_evolution(P: _Problem, delta: float, warm: list[_Cand], starts: FArray,
-                            hints: list[FArray], slice_s: float, rng: np.random.Generator) -> _Cand:
-    """DE over (x₀, K pieces); raises nothing, returns the best candidate (verified or not)."""
-    import inspect
-
-    from scipy.optimize import differential_evolution
+def _de_attack(P: _Problem, delta: float, warm: list[_Cand], starts: FArray, key, attack: int) -> bool:
+    """One seeded DE/rand/1/bin over (x₀, K pieces) at δ; True on a verified violation."""
+    from ..numerics.disturbances import draw_uniforms
 
     K = _PIECES if P.T >= _PIECES else max(1, P.T)
     n, sv = P.n, P.set
     width = np.where(sv.hi > sv.lo, sv.hi - sv.lo, 1.0)
-    S = n + K * n
-    bounds = [(0.0, 1.0)] * n + [(-1.0, 1.0)] * (K * n)
-    stop = min(P.deadline, time.perf_counter() + slice_s)
-    best: dict[str, Any] = {"f": math.inf, "z": None}
+    dim = n + K * n
+    M = int(min(48, max(16, 2 * dim)))
 
-    def decode(Z: FArray) -> tuple[FArray, FArray]:
-        X0 = sv.lo + np.clip(Z[:, :n], 0.0, 1.0) * (sv.hi - sv.lo)
-        return X0, _piecewise(P, Z[:, n:], delta, K)
+    def draws(gen: int, stream: int, count: int) -> FArray:
+        return draw_uniforms(key, np.array([attack * 1000 + gen]), stream, count)[0]
 
-    def func(Zt: FArray) -> FArray:
-        if time.perf_counter() > stop:
-            raise _Timeout()
-        Z = np.atleast_2d(Zt.T) if Zt.ndim == 2 else Zt[None]
-        X0, D = decode(Z)
-        f = np.full(Z.shape[0], 1e6)
-        inside = sv.contains(X0)
-        if inside.any():
-            rho, sat, _ = P.simulate(X0[inside], D[inside])
-            vals = np.where(np.isfinite(rho), rho, 1e6)
-            vals = np.where(sat | (rho > 0), vals, np.minimum(vals, -1e-300))
-            f[inside] = vals
-            viol = np.flatnonzero(inside)[~sat & np.isfinite(rho)]
-            if viol.size:
-                r = viol[int(np.argmin(f[viol]))]
-                raise _Found(_Cand(X0[r].copy(), D[r].copy(), delta, float(f[r]), "differential_evolution"))
-        i = int(np.argmin(f))
-        if f[i] < best["f"]:
-            best["f"], best["z"] = float(f[i]), Z[i].copy()
-        return f
-
-    # initial population: warm starts, worst nominal x0 (zero and greedy-free pieces), hints, uniform
     init = []
     for c in warm:
         u = np.where(sv.hi > sv.lo, (c.x0 - sv.lo) / width, 0.5)
-        init.append(np.r_[np.clip(u, 0, 1), _to_pieces(P, c.D, delta, K)])
-    for x in list(starts) + list(hints):
-        u = np.clip(np.where(sv.hi > sv.lo, (np.asarray(x) - sv.lo) / width, 0.5), 0, 1)
-        init.append(np.r_[u, np.zeros(K * n)])
-        if warm:
-            init.append(np.r_[u, _to_pieces(P, warm[0].D, delta, K)])
-    M = int(min(200, max(5 * S, 40)))
-    rand = rng.random((max(0, M - len(init)), S))
-    rand[:, n:] = 2.0 * rand[:, n:] - 1.0
-    pop = np.vstack([np.array(init).reshape(-1, S), rand])[:max(M, len(init))]
-    kw: dict[str, Any] = dict(maxiter=_DE_GENERATIONS, tol=0.0, atol=0.0, polish=False, init=pop,
-                              vectorized=True, updating="deferred", mutation=(0.5, 1.0),
-                              recombination=0.9)
-    sub_seed = int(rng.integers(0, 2**31 - 1))
-    if "rng" in inspect.signature(differential_evolution).parameters:
-        kw["rng"] = np.random.default_rng(sub_seed)
-    else:  # pragma: no cover - older scipy
-        kw["seed"] = sub_seed
+        init.append(np.r_[np.clip(u, 0, 1), _table_to_pieces(P, c.D, delta, K)])
+    for x in starts[:4]:
+        u = np.clip(np.where(sv.hi > sv.lo, (x - sv.lo) / width, 0.5), 0, 1)
+        init.append(np.r_[u, _table_to_pieces(P, warm[0].D, delta, K) if warm else np.zeros(K * n)])
+    R = draws(0, 0, max(0, M - len(init)) * dim).reshape(-1, dim)
+    R[:, n:] = 2.0 * R[:, n:] - 1.0
+    pop = np.vstack([np.array(init).reshape(-1, dim), R])[:M]
+    M = pop.shape[0]
+
+    def evaluate(Z: FArray) -> FArray:
+        X0 = sv.lo + np.clip(Z[:, :n], 0.0, 1.0) * (sv.hi - sv.lo)
+        f = np.full(Z.shape[0], 1e6)
+        inside = sv.contains(X0)
+        if inside.any():
+            D = _pieces_to_table(P, Z[inside, n:], delta, K)
+            rho, sat, res = P.simulate(X0[inside], D)
+            vals = np.where(np.isfinite(rho), rho, 1e6)
+            f[inside] = np.where(sat | (vals > 0), vals, np.minimum(vals, -1e-300))
+            viol = np.flatnonzero(~sat & np.isfinite(rho) & ~res.blew_up)
+            for r in viol[np.argsort(f[np.flatnonzero(inside)][viol], kind="stable")][:1]:
+                if P.accept(X0[inside][r], D[r], delta, "piecewise") is not None:
+                    raise _Hit()
+        return f
+
     try:
-        differential_evolution(func, bounds, **kw)
-    except _Found as hit:
-        return hit.cand
-    except _Timeout:
-        pass
-    if best["z"] is None:
-        return _Cand(starts[0].copy(), np.zeros((P.T, n)), delta, math.inf, "differential_evolution")
-    X0, D = decode(best["z"][None])
-    return _Cand(X0[0], D[0], delta, best["f"], "differential_evolution")
+        fit = evaluate(pop)
+        for gen in range(1, _DE_GENERATIONS + 1):
+            U = draws(gen, 1, 3 * M).reshape(M, 3)
+            picks = np.minimum((U * (M - 1)).astype(np.int64), M - 2)
+            # three distinct partners ≠ i: shift past i and past each other deterministically
+            a = picks[:, 0]
+            a = a + (a >= np.arange(M))
+            b = (a + 1 + picks[:, 1] % (M - 1)) % M
+            b = np.where(b == np.arange(M), (b + 1) % M, b)
+            c = (b + 1 + picks[:, 2] % (M - 1)) % M
+            c = np.where((c == np.arange(M)) | (c == a), (c + 1) % M, c)
+            c = np.where((c == np.arange(M)) | (c == a), (c + 1) % M, c)
+            F = 0.5 + 0.5 * draws(gen, 2, M)[:, None]
+            trial = pop[a] + F * (pop[b] - pop[c])
+            cross = draws(gen, 3, M * dim).reshape(M, dim) < 0.9
+            forced = np.minimum((draws(gen, 4, M) * dim).astype(np.int64), dim - 1)
+            cross[np.arange(M), forced] = True
+            trial = np.where(cross, trial, pop)
+            trial[:, :n] = np.clip(trial[:, :n], 0.0, 1.0)
+            trial[:, n:] = np.clip(trial[:, n:], -1.0, 1.0)
+            ft = evaluate(trial)
+            better = ft <= fit
+            pop[better], fit[better] = trial[better], ft[better]
+    except _Hit:
+        return True
+    return False
+
+
+class _Hit(Exception):
+    pass
+
+
+def _piecewise(P: _Problem, starts: FArray, seed: int, say) -> None:
+    from ..numerics.disturbances import draw_key
+
+    best = P.best()
+    if best is None or best.delta <= 0 or P.T == 0 or not P.scorer.kernels:
+        return
+    say("piecewise-constant search")
+    key = draw_key(seed, FALSIFY_TAG)
+    step = _DE_STEP
+    hi, warm = best.delta, [best]
+    for attack in range(_DE_ATTACKS):
+        d = hi * (1.0 - step)
+        if _de_attack(P, d, warm, starts, key, attack):
+            hi, warm, step = d, [P.best()] + warm[:1], min(0.5, 2.0 * step)
+        elif step <= _DE_STEP:
+            break
+        else:
+            step = max(_DE_STEP, step / 4.0)
 
 
 # --------------------------------------------------------------------------------------------
-# the outer loop
+# the whole search
 # --------------------------------------------------------------------------------------------
 
-def _vertices(lo: FArray, hi: FArray, rng: np.random.Generator, limit: int = 64) -> FArray:
+def _vertices(lo: FArray, hi: FArray, key, limit: int = 64) -> FArray:
+    from ..numerics.disturbances import draw_uniforms
+
     n = lo.size
     if n <= 6:
         bits = (np.arange(2 ** n)[:, None] >> np.arange(n)[None, :]) & 1
     else:
-        bits = rng.integers(0, 2, size=(limit, n))
+        bits = (draw_uniforms(key, np.arange(limit), 0, n) < 0.5).astype(int)
     return np.where(bits == 1, hi, lo).astype(np.float64)
 
 
-def _default_cap(P: _Problem, rng: np.random.Generator) -> float:
+def _face_centres(lo: FArray, hi: FArray) -> FArray:
+    c = 0.5 * (lo + hi)
+    out = []
+    for i in range(lo.size):
+        if hi[i] > lo[i]:
+            for v in (lo[i], hi[i]):
+                x = c.copy()
+                x[i] = v
+                out.append(x)
+    return np.array(out).reshape(-1, lo.size)
+
+
+def _default_cap(P: _Problem, key) -> float:
+    from ..numerics.disturbances import draw_uniforms
+
     lo, hi = P.domain
-    pts = np.vstack([_vertices(lo, hi, rng), lo + rng.random((256, P.n)) * (hi - lo), 0.5 * (lo + hi)[None]])
+    pts = np.vstack([_vertices(lo, hi, key), lo + draw_uniforms(key, np.arange(256), 1, P.n) * (hi - lo),
+                     0.5 * (lo + hi)[None]])
     with np.errstate(all="ignore"):
         F = np.asarray(P.f_cl(pts), dtype=np.float64)
     nrm = np.sqrt(np.sum(F * F, axis=1))
@@ -590,37 +634,54 @@ def _hint_points(P: _Problem, hints: Any) -> list[FArray]:
     return out
 
 
-def falsify(task, *, seed: int = 0, budget_s: float = 20.0, cap: float | None = None,
+def _positive_int(name: str, v: Any) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+        raise UsageError(f"{name} must be a positive integer, got {v!r}")
+    return int(v)
+
+
+def falsify(task, *, seed: int = 0, evaluations: int = DEFAULT_EVALUATIONS,
+            budget_s: float | None = DEFAULT_TIME_CAP, cap: float | None = None,
             certified: float | None = None, hints: Any = None, dt: float | None = None,
             initial: Any = None, rtol: float = _RTOL,
             progress: Callable[[str], None] | None = None) -> dict:
     """Search the smallest violating δ (module docstring); returns the ``falsification`` block.
 
-    ``cap``: the largest δ tried (default ``10·max‖f_cl‖`` over the domain).  ``certified``: a
-    claimed radius; a violation at ``δ ≤ certified`` sets ``contradicts_certificate``.
-    ``hints``: initial states to seed the search with (mappings state → value or vectors, e.g.
-    the δ⁰ argmin).  ``initial``: the set searched (default X₀).  ``progress(message)`` is called
-    at each stage.
+    ``evaluations``: the number of simulated trajectories the search may use (the reproducible
+    budget).  ``budget_s``: a wall-clock cap in seconds (None: none); hitting it is reported as
+    ``stopped: "budget"``.  ``cap``: the largest δ tried (default ``10·max‖f_cl‖`` over the
+    domain).  ``certified``: a claimed radius; a violation at ``δ ≤ certified`` sets
+    ``contradicts_certificate``.  ``hints``: initial states to start from (mappings state →
+    value or vectors, e.g. the δ⁰ argmin).  ``initial``: the set searched (default X₀).
+    ``progress(message)`` is called at each stage.
 
-    Keys: delta_upper, cap, counterexample, evaluations, budget_s, elapsed_s, methods,
-    contradicts_certificate, certified, seed, dt, horizon, stopped, lower_tried, semantics.
+    Keys: delta_upper, cap, counterexample, evaluations, evaluations_budget, budget_s,
+    elapsed_s, methods, attacks, contradicts_certificate, certified, seed, dt, dt_requested,
+    horizon, stopped, rtol, semantics.
     """
     from .sampling import sample_set
 
     t_start = time.perf_counter()
-    try:
-        budget_s = float(budget_s)
-    except (TypeError, ValueError):
-        raise UsageError(f"the budget must be a number of seconds, got {budget_s!r}") from None
-    if not (budget_s > 0 and math.isfinite(budget_s)):
-        raise UsageError(f"the budget must be positive, got {budget_s!r}")
+    if budget_s is not None:
+        try:
+            budget_s = float(budget_s)
+        except (TypeError, ValueError):
+            raise UsageError(f"the time cap must be a number of seconds, got {budget_s!r}") from None
+        if not (budget_s > 0 and math.isfinite(budget_s)):
+            raise UsageError(f"the time cap must be positive, got {budget_s!r}")
+    evaluations = _positive_int("the evaluation budget", evaluations)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise UsageError(f"the seed must be a non-negative integer, got {seed!r}")
     seed = int(seed)
-    P = _Problem(task, pick_dt(task, dt), initial, t_start + budget_s, seed)
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2001,)))
+    dt_req = pick_dt(task, dt)
+    step = grid_dt(task.spec.formula, dt_req)
+    budget = Budget(evaluations, None if budget_s is None else t_start + budget_s)
+    P = _Problem(task, step, initial, budget)
+    from ..numerics.disturbances import draw_key
+
+    key = draw_key(seed, FALSIFY_TAG)
     if cap is None:
-        cap = _default_cap(P, rng)
+        cap = _default_cap(P, key)
         cap_note = "10·max‖f_cl‖ over a sample of the domain"
     else:
         cap = float(cap)
@@ -630,156 +691,54 @@ def falsify(task, *, seed: int = 0, budget_s: float = 20.0, cap: float | None = 
     if certified is not None:
         certified = float(certified)
     say = progress or (lambda msg: None)
-
-    methods: dict[str, float | None] = {m: None for m in METHODS}
-    attacks: dict[str, int] = {}
-    found: list[_Cand] = []
     stopped = "converged"
-    lower_tried = 0.0
+    used: dict[str, int] = {}
 
-    def accept(c: _Cand) -> _Cand | None:
-        if not (np.isfinite(c.rho) and c.rho <= 0):
-            return None
-        v = P.verify(c)
-        if v is not None:
-            found.append(v)
-            if methods[v.method] is None or v.delta < methods[v.method]:
-                methods[v.method] = v.delta
-        return v
-
-    # nominal grid: vertices, centre and seeded members of the set, no disturbance
     sv = P.set
-    grid = [sample_set((sv.lo, sv.hi), 64, member=sv.member, seed=seed,
-                       what="the initial set" if initial is None else "the given set")]
-    V = _vertices(sv.lo, sv.hi, rng)
-    grid.append(V[sv.contains(V)])
-    c = 0.5 * (sv.lo + sv.hi)
-    if sv.contains(c[None])[0]:
-        grid.append(c[None])
-    G0 = np.vstack(grid)
+    what = "the initial set" if initial is None else "the given set"
+    V = _vertices(sv.lo, sv.hi, key)
+    Fc = _face_centres(sv.lo, sv.hi)
+    c = 0.5 * (sv.lo + sv.hi)[None]
+    corners = np.vstack([V, Fc, c])
+    corners = corners[sv.contains(corners)]
+    G0 = np.vstack([corners, sample_set((sv.lo, sv.hi), 64, member=sv.member, seed=seed, what=what)])
     pool = None if sv.is_box else np.vstack([G0, sample_set((sv.lo, sv.hi), 256, member=sv.member,
-                                                            seed=seed, start=64)])
+                                                            seed=seed, start=64, what=what)])
     hint_pts = _hint_points(P, hints)
-    say("nominal runs")
-    rho0, sat0, _ = P.simulate(G0, None)
-    order = np.argsort(np.where(np.isfinite(rho0), rho0, -np.inf), kind="stable")
-    starts = G0[order[:4]]
-    if hint_pts:
-        starts = np.vstack([np.array(hint_pts), starts])
-    delta_upper: float | None = None
-    if (~sat0).any():
-        i = int(order[0])
-        v = accept(_Cand(G0[i].copy(), np.zeros((P.T, P.n)), 0.0, float(rho0[i]), "nominal"))
-        if v is not None:
-            delta_upper = 0.0
 
-    def attack(method: str, delta: float, warm: list[_Cand], slice_s: float = 0.0) -> tuple[_Cand | None, float]:
-        """One attack at δ: (the verified counterexample or None, the attack's objective value)."""
-        if method == "greedy":
-            gstarts = np.vstack([starts, V[sv.contains(V)]]) if sv.contains(V).any() else starts
-            c = _greedy(P, delta, gstarts)
-            f = c.rho
-        elif method == "optimal_control":
-            c = _optimal_control(P, delta, starts[:2], pool)
-            f = c.objective if np.isfinite(c.objective) else c.rho
-        else:
-            c = _differential_evolution(P, delta, warm, starts, hint_pts, slice_s, rng)
-            f = c.rho
-        v = accept(c) if c.rho <= 0 else None
-        attacks[method] = attacks.get(method, 0) + 1
-        say(f"{method}: δ = {delta:.6g} {'violated' if v is not None else 'not violated'} "
-            f"(objective {f:+.4g})")
-        return v, (v.rho if v is not None else f)
-
-    def search(method: str, hi0: float | None) -> float | None:
-        """Smallest δ the method violates.
-
-        Bracket: from ``hi0`` (if it is violated) down by factors of 8, or up from cap·2⁻¹² by
-        factors of 2.  Then the Illinois variant of regula falsi on ``δ ↦ f(δ)`` (the attack's
-        objective, negative once violated), safeguarded to the middle 80 % of the bracket so
-        that it never does worse than a slowed bisection, down to width ``rtol·δ``.
-        """
-        nonlocal lower_tried
-        lo, f_lo, hi, f_hi = 0.0, math.nan, None, math.nan
-        if hi0 is not None:
-            v, f = attack(method, hi0, [])
-            if v is not None:
-                hi, f_hi = hi0, f
-                d = hi0 / 8.0
-                while d > cap * 2.0 ** -24:
-                    v, f = attack(method, d, [])
-                    if v is None:
-                        lo, f_lo = d, f
-                        break
-                    hi, f_hi, d = d, f, d / 8.0
-        if hi is None:
-            d = cap * 2.0 ** -12
-            while True:
-                v, f = attack(method, d, [])
-                if v is not None:
-                    hi, f_hi = d, f
-                    break
-                lo, f_lo = d, f
-                if d >= cap:
-                    return None
-                d = min(cap, 2.0 * d)
-        side = 0
-        while hi - lo > rtol * hi:
-            w = hi - lo
-            if np.isfinite(f_lo) and np.isfinite(f_hi) and f_lo > 0 > f_hi:
-                d = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
-                d = min(max(d, lo + 0.1 * w), hi - 0.1 * w)
-            else:
-                d = lo + 0.5 * w
-            v, f = attack(method, d, [])
-            if v is not None:
-                hi, f_hi = d, f
-                if side == -1:
-                    f_lo *= 0.5
-                side = -1
-            else:
-                lo, f_lo = d, (f if f > 0 else abs(f_hi) * 1e-3 if np.isfinite(f_hi) else 1e-12)
-                if side == 1:
-                    f_hi *= 0.5
-                side = 1
-        lower_tried = max(lower_tried, lo)
-        return hi
+    def stage(name: str, fn, *args) -> None:
+        before = budget.used
+        try:
+            fn(*args)
+        finally:
+            used[name] = used.get(name, 0) + budget.used - before
 
     try:
-        if delta_upper is None:
-            say("greedy adversary")
-            g = search("greedy", None)
-            say("optimal-control adversary")
-            search("optimal_control", g)
-            best = min((c for c in found), key=lambda c: c.delta, default=None)
-            say("differential evolution")
-            if best is not None:
-                # line search below the best δ: shrink by `step`, doubling it on success and
-                # quartering it on failure, until a failure at step ≤ 1 %
-                hi, step, warm = best.delta, 0.01, [best]
-                while True:
-                    remaining = P.deadline - time.perf_counter()
-                    if remaining <= 0.05:
-                        raise _Timeout()
-                    d = hi * (1.0 - step)
-                    c, _ = attack("differential_evolution", d, warm, slice_s=max(0.5, remaining / 3.0))
-                    if c is not None:
-                        hi, warm, step = d, [c] + warm[:1], min(0.5, 2.0 * step)
-                    elif step <= _DE_STEP:
-                        break
-                    else:
-                        step = max(_DE_STEP, step / 4.0)
-            else:
-                # nothing found by the cheap methods up to the cap: let DE try the cap itself
-                attack("differential_evolution", cap, [], slice_s=max(0.5, P.deadline - time.perf_counter()))
-    except _Timeout:
-        stopped = "budget"
+        say("nominal runs")
+        before = budget.used
+        rho0, sat0, _ = P.simulate(G0, None)
+        used["nominal"] = budget.used - before
+        nominal_hit = False
+        if (~sat0).any():
+            order = np.argsort(np.where(np.isfinite(rho0), rho0, -np.inf), kind="stable")
+            for i in order[:4]:
+                if not sat0[i] and P.accept(G0[i], np.zeros((P.T, P.n)), 0.0, "nominal") is not None:
+                    nominal_hit = True
+                    break
+        if not nominal_hit:
+            order = np.argsort(np.where(np.isfinite(rho0), rho0, -np.inf), kind="stable")
+            worst = G0[order[:4]]
+            starts = np.vstack([np.array(hint_pts).reshape(-1, P.n), corners, worst])
+            starts = np.unique(starts, axis=0) if starts.size else starts
+            stage("optimal_control", _optimal_control, P, starts, pool, cap, say)
+            b = P.best()
+            stage("greedy", _greedy, P, starts, cap, None if b is None else b.delta, say)
+            stage("piecewise", _piecewise, P, starts, seed, say)
+    except BudgetExhausted as stop:
+        stopped = stop.reason
 
-    best = min(found, key=lambda c: c.delta, default=None)
-    if best is not None:
-        delta_upper = best.delta
-    elif stopped != "budget":
-        stopped = "cap"
+    best = P.best()
+    delta_upper = None if best is None else best.delta
     counterexample = _report(P, best) if best is not None else None
     contradicts = None
     if certified is not None:
@@ -789,15 +748,19 @@ def falsify(task, *, seed: int = 0, budget_s: float = 20.0, cap: float | None = 
         "cap": cap,
         "cap_rule": cap_note,
         "counterexample": counterexample,
-        "evaluations": int(P.evaluations),
+        "evaluations": int(budget.used),
+        "evaluations_budget": evaluations,
+        "evaluations_by_stage": used,
         "budget_s": budget_s,
         "elapsed_s": time.perf_counter() - t_start,
-        "methods": methods,
-        "attacks": attacks,
+        "methods": dict(P.methods),
+        "method": None if best is None else best.method,
+        "targets": len(P.targets),
         "certified": certified,
         "contradicts_certificate": contradicts,
         "seed": seed,
         "dt": P.dt,
+        "dt_requested": dt_req,
         "horizon": P.H,
         "stopped": stopped,
         "rtol": rtol,
@@ -806,22 +769,36 @@ def falsify(task, *, seed: int = 0, budget_s: float = 20.0, cap: float | None = 
 
 
 def _report(P: _Problem, c: _Cand) -> dict:
-    """The verified counterexample: one more fresh RK4 run, and a solve_ivp reference."""
-    from ..numerics.simulate import simulate_scipy
+    """The verified counterexample: one more fresh RK4 run (not charged), its binding predicate
+    sample, and a solve_ivp reference."""
+    from ..numerics.disturbances import HeldTable
+    from ..numerics.robustness import robustness
+    from ..numerics.simulate import simulate, simulate_scipy
 
-    rho, sat, res = P.simulate(c.x0[None].copy(), c.D[None].copy(), states=True)
+    dist = None if P.T == 0 else HeldTable(c.D[None], 0.0, P.dt)
+    res = simulate(P.f_cl, c.x0[None].copy(), P.H, P.dt, disturbance=dist, domain=P.domain, record="full")
+    rho, sat = P._score(res, True)
     S = res.states[0]
     ref_rho = None
     try:
         if P.T:
-            rr = simulate_scipy(P.f_cl, c.x0[None], P.H, P.dt, disturbance=_Table(c.D[None], 0.0, P.dt),
-                                domain=P.domain, record="full", rtol=1e-9, atol=1e-12)
+            rr = simulate_scipy(P.f_cl, c.x0[None], P.H, P.dt, disturbance=HeldTable(c.D[None], 0.0, P.dt),
+                                domain=P.domain, record="full", rtol=1e-9, atol=1e-12, hold="sample")
             Hh = P.scorer.h_all(rr.states[0])
             r2, _ = P.scorer.score(rr.times, {j: Hh[:, j][None] for j in range(Hh.shape[1])})
             ref_rho = float(r2[0]) if np.isfinite(r2[0]) else None
     except Exception:  # noqa: BLE001 - the reference is informative only
         ref_rho = None
     Hs = P.scorer.h_all(S)
+    binding = None
+    if P.scorer.kernels:
+        sig = {p: Hs[:, j][None] for j, p in enumerate(P.scorer.preds)}
+        rb = robustness(P.scorer.formula, res.times, sig, binding=True)
+        pred = rb.binding_predicate[0] if rb.binding_predicate else None
+        k = int(rb.binding_index[0]) if rb.binding_index is not None else -1
+        if pred is not None and k >= 0:
+            binding = {"predicate": P.scorer.name_of(pred), "time": float(res.times[k]),
+                       "value": float(Hs[k, P.scorer.preds.index(pred)])}
     norms = np.sqrt(np.sum(c.D * c.D, axis=1)) if c.D.size else np.zeros(0)
     return {
         "x0": x0_dict(P.task.state_names, c.x0),
@@ -834,6 +811,7 @@ def _report(P: _Problem, c: _Cand) -> dict:
         "left_domain": bool(res.left_domain[0]),
         "max_norm": float(norms.max()) if norms.size else 0.0,
         "dt": P.dt,
+        "binding": binding,
         "times": [float(t) for t in res.times],
         "states": [[float(v) for v in row] for row in S],
         "disturbance": [[float(v) for v in row] for row in c.D],
