@@ -10,8 +10,16 @@ Verdict:
 * ``certified`` — every conjunct certified (or unbounded), no assumption violated, and neither
   Monte Carlo nor the falsifier found a violation at or below the certified δ;
 * ``unsound`` — a violation was found at or below the certified δ: the certificate is wrong,
-  and the counterexample is in the report;
+  and the counterexample is in the report.  For Monte Carlo only a trial that *stayed in the
+  model's domain* and violated the spec counts (``in_domain_violations``): outside the domain
+  the model is not trusted, so such a trial neither satisfies nor refutes anything; it is
+  counted in ``left_domain_count`` and reported;
 * ``not_certified`` — otherwise, with the reason.
+
+Monte Carlo runs at ``--delta`` if given, else at the certified δ (δ = 1 when every δ is
+certified).  With nothing certified it runs at δ = 0, as a diagnostic of the task itself ("the
+task fails without disturbance from 12 % of X₀"), never at the paper's δ, which can be a grid
+artefact; ``validation.radius_source`` says which.
 """
 
 from __future__ import annotations
@@ -39,7 +47,8 @@ class CheckOptions:
     metric: str = "lyapunov"            # the contraction variant's metric: lyapunov or optimised
     dt: float | None = None             # certification time step (0/None: automatic)
     falsify: bool = True
-    falsify_budget: float = 10.0        # seconds
+    falsify_budget: float | None = None  # seconds: a cap only (None: the falsifier's default)
+    falsify_evaluations: int | None = None  # simulations (None: the falsifier's default)
     family: str = "mixed"
     command: str | None = None
     executor: Any = None                # stlc.parallel executor: δ⁰ grid, Δ_d, Monte Carlo chunks
@@ -136,38 +145,38 @@ def _run_check(spec, model, opts, progress) -> Certificate:
 
     # ------------------------------------------------------------------ Monte Carlo
     validation = None
-    mc_delta = opts.delta
-    if mc_delta is None:
-        mc_delta = cres.delta if cres.delta is not None else (
-            cres.paper_delta if (cres.paper_delta is not None and cres.paper_delta > 0) else None)
-        if mc_delta is None and cres.unbounded:
-            mc_delta = 1.0
-    if opts.trials > 0 and mc_delta is not None:
+    if opts.delta is not None:
+        mc_delta, source = float(opts.delta), "--delta"
+    elif cres.delta is not None:
+        mc_delta, source = float(cres.delta), "certified δ"
+    elif cres.unbounded:
+        mc_delta, source = 1.0, "δ = 1 (certified for every δ)"
+    else:
+        mc_delta, source = 0.0, "δ = 0 (diagnostic: nothing certified)"
+    if opts.trials > 0:
         t0 = time.perf_counter()
         say(f"Monte Carlo: {opts.trials} trials at δ = {mc_delta:.4g}")
-        validation = run_validate(task, delta=float(mc_delta), trials=opts.trials, seed=opts.seed,
-                                  family=opts.family, dt=default_dt(task), executor=opts.executor)
-        validation = dict(validation)
-        validation["radius_source"] = ("--delta" if opts.delta is not None else
-                                       "certified δ" if cres.delta is not None else
-                                       "paper δ (not certified)" if not cres.unbounded else
-                                       "δ = 1 (certified for every δ)")
+        validation = dict(run_validate(task, delta=mc_delta, trials=opts.trials, seed=opts.seed,
+                                       family=opts.family, dt=default_dt(task), executor=opts.executor))
+        validation["radius_source"] = source
+        if source.startswith("δ = 0"):
+            validation["diagnostic"] = _diagnostic(validation)
         timings["validation"] = time.perf_counter() - t0
-    elif opts.trials > 0:
-        validation = {"trials": 0, "satisfied": 0, "min_robustness": None, "violation_upper95": None,
-                      "left_domain": None, "delta": None, "disturbances": {},
-                      "skipped": "no certified or paper δ to validate at; pass --delta D"}
 
     # ------------------------------------------------------------------ falsification
     falsification = None
     if opts.falsify:
+        from .validate.falsify import DEFAULT_EVALUATIONS, DEFAULT_TIME_CAP
+
         t0 = time.perf_counter()
-        say(f"falsification (budget {opts.falsify_budget:g} s)")
+        evaluations = opts.falsify_evaluations or DEFAULT_EVALUATIONS
+        cap_s = opts.falsify_budget if opts.falsify_budget is not None else DEFAULT_TIME_CAP
+        say(f"falsification ({evaluations:,} simulations at most, time cap {cap_s:g} s)")
         hints = []
         for r in conjuncts:
             if r.argmin:
                 hints.append([r.argmin[n] for n in task.state_names])
-        falsification = run_falsify(task, seed=opts.seed, budget_s=opts.falsify_budget,
+        falsification = run_falsify(task, seed=opts.seed, evaluations=evaluations, budget_s=cap_s,
                                     certified=cres.delta, hints=hints or None, dt=default_dt(task))
         timings["falsification"] = time.perf_counter() - t0
 
@@ -177,9 +186,10 @@ def _run_check(spec, model, opts, progress) -> Certificate:
     if cres.certified and cres.delta is not None:
         contradictions = []
         if validation and validation.get("trials") and validation.get("delta") is not None \
-                and validation["delta"] <= cres.delta and validation["satisfied"] < validation["trials"]:
-            contradictions.append(f"Monte Carlo found {validation['trials'] - validation['satisfied']} "
-                                  f"violating trials at δ = {validation['delta']:.4g} <= certified {cres.delta:.4g}")
+                and validation["delta"] <= cres.delta and validation.get("in_domain_violations", 0) > 0:
+            contradictions.append(f"Monte Carlo found {validation['in_domain_violations']} trials that "
+                                  f"stayed in the domain and violated the spec at δ = "
+                                  f"{validation['delta']:.4g} <= certified {cres.delta:.4g}")
         if falsification and falsification.get("delta_upper") is not None \
                 and falsification["delta_upper"] <= cres.delta:
             contradictions.append(f"the falsifier found a violation at δ = {falsification['delta_upper']:.4g} "
@@ -195,8 +205,10 @@ def _run_check(spec, model, opts, progress) -> Certificate:
 
     settings = {
         "spec_file": task.source, "resolution": opts.resolution or None, "cells": opts.cells or None, "metric": opts.metric,
-        "dt_certification": opts.dt, "dt_simulation": default_dt(task), "trials": opts.trials,
-        "family": opts.family, "falsify": opts.falsify, "falsify_budget_s": opts.falsify_budget,
+        "dt_certification": opts.dt, "dt_simulation": (validation or {}).get("dt", default_dt(task)), "trials": opts.trials,
+        "family": opts.family, "falsify": opts.falsify,
+        "falsify_budget_s": None if falsification is None else falsification.get("budget_s"),
+        "falsify_evaluations": None if falsification is None else falsification.get("evaluations_budget"),
         "seed": opts.seed, "bounds_timings": cres.timings,
     }
     return Certificate(
@@ -207,6 +219,24 @@ def _run_check(spec, model, opts, progress) -> Certificate:
         settings=settings, timings=timings, versions=_versions(), seed=opts.seed,
         kernel={"sha256": task.kernels.sha256, "source": task.kernels.source},
         command=opts.command)
+
+
+def _diagnostic(val: dict) -> str:
+    """The δ = 0 run in words: does the task hold without any disturbance?"""
+    n = val.get("trials") or 0
+    bad = int(val.get("in_domain_violations") or 0)
+    out = int(val.get("left_domain_count") or 0)
+    if not n:
+        return "no trials"
+    if bad == 0 and out == 0:
+        return f"without disturbance the task holds from all {n} sampled initial states"
+    parts = []
+    if bad:
+        parts.append(f"the task fails without disturbance from {100.0 * bad / n:.3g} % of X₀ "
+                     f"({bad} of {n} sampled initial states)")
+    if out:
+        parts.append(f"{100.0 * out / n:.3g} % of the undisturbed runs leave the model's domain")
+    return "; ".join(parts)
 
 
 def command_line() -> str:

@@ -18,18 +18,21 @@ with τ = :data:`SOFT` × the spread of the values it combines (so the weights c
 extreme values, and follow them as the trajectory changes).  Its gradient with respect to the
 predicate samples is a set of weights ``w_{μ,k} ≥ 0`` (signed under negation): products of
 softmax weights along the tree (:meth:`FormulaGraph.weights`), and the objective is, to first
-order, ``J = Σ_{μ,k} w_{μ,k} h_μ(x(t_k))``.  Across sweeps the weights are a running mean
-(step :data:`AVERAGE`) of these soft best responses: at the adversary's optimum the branches of
-a max that it pushes down are equal, and the weights that balance them are the minimax
+order, ``J = Σ_{μ,k} w_{μ,k} h_μ(x(t_k))``.  Across sweeps the weights are the running mean of
+these soft best responses (:func:`average_step`): at the adversary's optimum the branches of a
+max that it pushes down are equal, and the weights that balance them are the minimax
 multipliers (Danskin), which memoryless soft weights would not find (they split equal values
-evenly); the mean is fictitious play on that inner game.
+evenly); the mean is fictitious play on that inner game.  An ∨ at a target's end also gets the
+pure strategies, one target per disjunct pushed alone (``Target.focus``).
 
 **Pontryagin's principle.**  With the Hamiltonian ``λᵀ(f_cl(x) + d)``, the minimising d is
 ``d(t) = −δ λ(t)/‖λ(t)‖``; the costate obeys ``λ̇ = −Df_cl(x)ᵀ λ`` between samples with jumps
 ``λ(t_k⁻) = λ(t_k⁺) + Σ_μ w_{μ,k} ∇h_μ(x(t_k))`` and ``λ(T⁺) = 0`` (for one point weight at T′ it
 is the textbook ``λ(T′) = ∇h(x(T′))``); ``∂J/∂x₀ = λ(0⁻)``.  A *sweep* is a forward simulation
 with the current table D, the backward costate along it (Heun), and the update
-``D ← δ·normalise(D + α(D* − D))`` (α = 1, then 0.6), D* = the minimiser above.
+``D ← δ·normalise(D + α_s(D* − D))``, D* = the minimiser above, with the damping
+``α_s = max(0.1, 1/(1 + s/2))`` of sweep s (:func:`damping`; a fixed damping cycles around the
+optimum of a nonsmooth objective).
 
 **The radius, by Newton.**  At the optimum, ``dJ/dδ = −∫‖λ(t)‖dt =: −S`` (envelope theorem;
 exact for a linear system, where J is affine in δ).  The falsifier therefore updates each row's
@@ -56,6 +59,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from ..numerics.disturbances import DisturbanceFamily
 from ..spec import ir
 
 __all__ = ["FormulaGraph", "Target", "Sweeper", "OptimalControlFamily", "SOFT", "GRID_T"]
@@ -65,9 +69,11 @@ FArray = NDArray[np.float64]
 SOFT = 0.05
 #: target times per G window
 GRID_T = 12
-#: step of the running mean of the soft weights across sweeps (fictitious play on max nodes)
-AVERAGE = 0.3
+
 _TINY = 1e-300
+_SCALES = 8
+#: counter-based draw tag of the adversarial family's choice of conjunct (beside FAMILY_TAGS)
+ADVERSARY_TAG = 5
 
 
 @dataclass(frozen=True)
@@ -78,13 +84,16 @@ class Target:
     the choice is a child index for ∧, a sample index for G); ``end``: ``(node, sample)`` where
     the soft objective starts; ``conjunct``: the root ∧'s child index (0 when the root is not
     an ∧); ``window``: for a target that chose a G time, ``(node, k, lo, hi)`` of that window
-    (for refining the time), else None.
+    (for refining the time), else None; ``focus``: for a target that ends at an ∨, the child
+    all the weight goes to (a pure strategy: push that disjunct alone), else None; the value is
+    still the ∨'s.
     """
 
     path: tuple[tuple[int, int, int], ...]
     end: tuple[int, int]
     conjunct: int
     window: tuple[int, int, int, int] | None = None
+    focus: int | None = None
 
     def with_time(self, j: int) -> "Target":
         """The same target with its G time moved to sample j (the ∧ choices below it kept)."""
@@ -93,7 +102,7 @@ class Target:
         node, k, _, _ = self.window
         i = next(i for i, (p, s, _) in enumerate(self.path) if p == node and s == k)
         path = self.path[:i] + ((node, k, int(j)),) + tuple((p, int(j), c) for (p, _, c) in self.path[i + 1:])
-        return Target(path, (self.end[0], int(j)), self.conjunct, self.window)
+        return Target(path, (self.end[0], int(j)), self.conjunct, self.window, self.focus)
 
     @property
     def time_index(self) -> int | None:
@@ -203,6 +212,10 @@ class FormulaGraph:
                                       (p, k, lo, hi), True))
                     continue
             out.append(Target(path, (p, k), conj, window))
+            if isinstance(n, ir.Or):
+                # the pure strategies of the ∨: push one disjunct alone (the soft target above
+                # mixes them); which one works best depends on the dynamics
+                out.extend(Target(path, (p, k), conj, window, c) for c in range(len(self.children[p])))
         return out
 
     # ------------------------------------------------------------------ backward
@@ -218,6 +231,8 @@ class FormulaGraph:
         W = np.zeros((B, P, T1))
         e_node, e_k = target.end
         v = V[e_node][:, e_k].copy()
+        if target.focus is not None:
+            e_node = self.children[e_node][target.focus]
         acc: dict[int, FArray] = {e_node: np.zeros((B, T1))}
         acc[e_node][:, e_k] = 1.0
         # nodes below the end, parents first (positions are children-first, so descending)
@@ -428,6 +443,16 @@ class Sweeper:
         return rho, vals
 
 
+def average_step(sweep: int) -> float:
+    """γ_s = 1/(1 + s): the weights after sweep s are the mean of the soft best responses."""
+    return 1.0 / (1.0 + sweep)
+
+
+def damping(sweep: int) -> float:
+    """α_s = max(0.1, 1/(1 + s/2)): the step of the tables toward the costate's minimiser."""
+    return max(0.1, 1.0 / (1.0 + 0.5 * sweep))
+
+
 def _matT_vec(A: FArray, v: FArray) -> FArray:
     """``Aᵀv`` per row, ``(N, n, n) × (N, n) → (N, n)``, as explicit sums over the state index
     (row-wise and in a fixed order, so a row's result does not depend on its batch)."""
@@ -467,14 +492,20 @@ def update_tables(D: FArray, Lam: FArray, delta: FArray, alpha: float) -> FArray
 # Monte Carlo's adversarial family
 # --------------------------------------------------------------------------------------------
 
-class OptimalControlFamily:
+class OptimalControlFamily(DisturbanceFamily):
     """The ``adversarial`` family of Monte Carlo: per trial, the Pontryagin adversary at the
     fixed radius δ from the trial's own (random) initial state.
 
-    ``bind(trials, dim, t0, t_end, x0)`` screens every target from x₀ (one simulation at d = 0,
-    one costate per target), keeps the target with the lowest linear prediction ``v − δS``,
-    and runs ``sweeps − 1`` more sweeps on it; the table of the best sweep (lowest value of the
-    target) is the trial's disturbance, held per step (:class:`~stlc.numerics.disturbances.HeldTable`).
+    Each trial attacks one top-level conjunct, chosen by the counter-based draw 0 of stream 0
+    under the tag :data:`ADVERSARY_TAG` (uniform over the conjuncts that have targets), so that
+    every conjunct's margin is probed, not only the one the other conjuncts hide.
+    ``bind(trials, dim, t0, t_end, x0)`` screens that conjunct's targets from x₀ (one simulation
+    at d = 0, one costate per target), keeps the target with the lowest linear prediction ``v − δS``,
+    and runs ``sweeps − 1`` more sweeps on it; the table D of the best sweep (lowest value of
+    the target) is scaled to the smallest ``s·D``, ``s ∈ {1/8, …, 1}``, that violates the spec
+    (D itself if none does): the trial's disturbance, held per step
+    (:class:`~stlc.numerics.disturbances.HeldTable`).  So above the true radius the family shows
+    violations just past the boundary, which is where a certificate's claim is decided.
     No random draw: the trial's randomness is its x₀.  Every row is computed independently of
     the others, so chunks give identical tables.
     """
@@ -483,9 +514,10 @@ class OptimalControlFamily:
     needs_x0 = True
     state_feedback = False
 
-    def __init__(self, delta: float, sweeper: Sweeper, targets: list[Target], sweeps: int = 8) -> None:
+    def __init__(self, delta: float, sweeper: Sweeper, targets: list[Target], *, seed: object = 0,
+                 sweeps: int = 8) -> None:
         from ..errors import UsageError
-        from ..numerics.disturbances import _check_delta
+        from ..numerics.disturbances import _check_delta, draw_key
 
         self.delta = _check_delta(delta)
         if not targets:
@@ -493,13 +525,24 @@ class OptimalControlFamily:
         self.sweeper = sweeper
         self.targets = targets
         self.sweeps = int(sweeps)
+        self.conjuncts = sorted({t.conjunct for t in targets})
+        self._key = draw_key(seed, ADVERSARY_TAG)
 
-    def tables(self, X0: FArray) -> FArray:
-        """``(N, T, n)`` held tables, one per initial state."""
+    def conjunct_of(self, trials) -> NDArray[np.int64]:
+        """The top-level conjunct each trial attacks."""
+        from ..numerics.disturbances import draw_uniforms
+
+        k = len(self.conjuncts)
+        u = draw_uniforms(self._key, np.asarray(trials, dtype=np.int64), 0, 1)[:, 0]
+        return np.array(self.conjuncts, dtype=np.int64)[np.minimum((u * k).astype(np.int64), k - 1)]
+
+    def tables(self, X0: FArray, trials) -> FArray:
+        """``(N, T, n)`` held tables, one per trial and initial state."""
         sw = self.sweeper
         N, n, T = X0.shape[0], sw.n, sw.T
         if N == 0 or T == 0 or self.delta == 0.0:
             return np.zeros((N, T, n))
+        conj = self.conjunct_of(trials)
         delta = np.full(N, self.delta)
         res = sw.simulate(X0, None, None)
         H, G, A = sw.along(res.states)
@@ -508,10 +551,13 @@ class OptimalControlFamily:
         Dbest = np.zeros((N, T, n))
         chosen = np.zeros(N, dtype=np.int64)
         for t_i, tg in enumerate(self.targets):
+            mine = conj == tg.conjunct
+            if not mine.any():
+                continue
             v, W = sw.graph.weights(vals, tg)
             Lam, _ = sw.costate(A, G, W)
             S = sw.dt * np.sqrt(np.sum(Lam * Lam, axis=2)).sum(axis=1)
-            pred = np.where(np.isfinite(v), v - self.delta * S, np.inf)
+            pred = np.where(np.isfinite(v) & mine, v - self.delta * S, np.inf)
             better = pred < best_pred
             if better.any():
                 best_pred[better] = pred[better]
@@ -537,10 +583,20 @@ class OptimalControlFamily:
             keep_v[better] = v[better]
             if sweep == self.sweeps - 1:
                 break
-            Wbar = W if Wbar is None else Wbar + AVERAGE * (W - Wbar)
+            Wbar = W if Wbar is None else Wbar + average_step(sweep) * (W - Wbar)
             Lam, _ = sw.costate(A, G, Wbar)
-            D = update_tables(D, Lam, delta, 0.6)
-        return keep
+            D = update_tables(D, Lam, delta, damping(sweep))
+        # the least aggressive violating scale s·D, s ∈ {1/8, …, 1}: a violation just past the
+        # boundary (which tends to stay in the model's domain), not the deepest one at δ
+        s = np.arange(1, _SCALES + 1) / _SCALES
+        Xs = np.repeat(X0, _SCALES, axis=0)
+        Ds = (keep[:, None] * s[None, :, None, None]).reshape(N * _SCALES, T, n)
+        res = sw.simulate(Xs, Ds, None)
+        H, _, _ = sw.along(res.states)
+        rho, _ = sw.score(H, [])
+        viol = (np.isfinite(rho) & (rho < 0)).reshape(N, _SCALES)
+        j = np.where(viol.any(axis=1), np.argmax(viol, axis=1), _SCALES - 1)
+        return keep * s[j][:, None, None]
 
     def bind(self, trials, dim, t0=0.0, t_end=0.0, x0=None):
         from ..errors import UsageError
@@ -554,7 +610,7 @@ class OptimalControlFamily:
         ok = np.isfinite(X0).all(axis=1)
         D = np.zeros((X0.shape[0], self.sweeper.T, self.sweeper.n))
         if ok.any():
-            D[ok] = self.tables(X0[ok])
+            D[ok] = self.tables(X0[ok], np.asarray(trials, dtype=np.int64)[ok])
         return HeldTable(D, float(t0), self.sweeper.dt)
 
     def __repr__(self) -> str:

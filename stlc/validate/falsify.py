@@ -42,7 +42,8 @@ window is ever empty; where that is impossible the search refuses with a clear m
 
 **Verification.**  A candidate counts only after an independent re-simulation (a fresh
 :func:`simulate` call on the exact table D, one trial) gives ``ρ < 0`` (or a Boolean violation
-at ρ = 0), scored by the same code as Monte Carlo.  The reported counterexample is also
+at ρ = 0), scored by the same code as Monte Carlo; the candidates a stage finds in its batches
+are verified at the end, the smallest δ of each method first.  The reported counterexample is also
 integrated by ``solve_ivp`` with the same held values (``robustness_reference``), and names the
 predicate sample that decides ρ (``binding``, traced through the min/max choices).  Blown-up runs
 are never counterexamples.
@@ -67,10 +68,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import UsageError
-from ..spec import ir
 from ._common import Scorer, check_windows, grid_dt, pick_dt, set_view, x0_dict
-from .adversary import (AVERAGE, Budget, BudgetExhausted, FormulaGraph, Sweeper, Target, unit_rows,
-                        update_tables)
+from .adversary import (Budget, BudgetExhausted, FormulaGraph, Sweeper, Target, average_step, damping,
+                        unit_rows, update_tables)
 
 __all__ = ["falsify", "DEFAULT_EVALUATIONS", "DEFAULT_TIME_CAP", "STOP_REASONS"]
 
@@ -87,10 +87,12 @@ _RTOL = 1e-3
 _SWEEPS = 14
 _ROWS = 24
 _ZOOMS = 2
+_RESTART_SWEEPS = 6
+_RESTARTS = 6
 _PIECES = 10
 _DE_ATTACKS = 4
 _DE_STEP = 0.02
-_DE_GENERATIONS = 30
+_DE_GENERATIONS = 20
 
 
 @dataclass
@@ -157,27 +159,48 @@ class _Problem:
         return self.scorer.score(res.times, sig)
 
     def accept(self, x0: FArray, D: FArray, delta: float, method: str) -> _Cand | None:
-        """Verify a candidate by an independent re-simulation; record and return it if violated."""
+        """Record a violating candidate found in a batch (verified later, by :meth:`verified`);
+        returns it, or None when it improves neither the best δ nor its method's."""
         from ..numerics.disturbances import project_to_ball
 
         best = self.best()
-        if best is not None and best.delta <= delta and (self.methods[method] or math.inf) <= delta:
-            return None  # cannot improve anything: not worth a verification run
+        mine = min((c.delta for c in self.found if c.method == method), default=math.inf)
+        if best is not None and best.delta <= delta and mine <= delta:
+            return None
         D = project_to_ball(D, delta)
         x0 = np.minimum(np.maximum(np.asarray(x0, dtype=np.float64), self.set.lo), self.set.hi)
         if not self.set.contains(x0[None])[0]:
             return None
-        rho, sat, res = self.simulate(x0[None].copy(), D[None].copy())
-        if sat[0] or not np.isfinite(rho[0]) or res.blew_up[0]:
-            return None
-        c = _Cand(x0.copy(), D, float(delta), float(rho[0]), method)
+        c = _Cand(x0.copy(), D, float(delta), math.nan, method)
         self.found.append(c)
-        if self.methods[method] is None or c.delta < self.methods[method]:
-            self.methods[method] = c.delta
         return c
 
     def best(self) -> _Cand | None:
         return min(self.found, key=lambda c: c.delta, default=None)
+
+    def verified(self) -> _Cand | None:
+        """Verify candidates by an independent re-simulation (one trial, a fresh
+        :func:`simulate` call on the exact table), smallest δ first per method; fills
+        :attr:`methods` with each method's smallest verified δ and returns the overall best.
+        Not charged to the budget, so a search stopped by it still reports what it found."""
+        from ..numerics.disturbances import HeldTable
+        from ..numerics.simulate import simulate
+
+        best: _Cand | None = None
+        for m in METHODS:
+            for c in sorted((c for c in self.found if c.method == m), key=lambda c: c.delta):
+                dist = None if self.T == 0 else HeldTable(c.D[None].copy(), 0.0, self.dt)
+                res = simulate(self.f_cl, c.x0[None].copy(), self.H, self.dt, disturbance=dist,
+                               domain=self.domain, record=self.scorer.record())
+                rho, sat = self._score(res, False)
+                if sat[0] or not np.isfinite(rho[0]) or res.blew_up[0]:
+                    continue
+                c.rho = float(rho[0])
+                self.methods[m] = c.delta
+                if best is None or c.delta < best.delta:
+                    best = c
+                break
+        return best
 
     def move_x0(self, X0: FArray, lam0: FArray, pool: FArray | None) -> FArray:
         """x₀ ← the vertex of the box X₀ that −λ(0) points to (constrained X₀: the pool point
@@ -250,11 +273,13 @@ def _screen(P: _Problem, starts: FArray, targets: list[Target], pool, cap: float
 
 
 def _iterate(P: _Problem, X0: FArray, delta: FArray, D: FArray, targets: list[Target], pool,
-             cap: float, sweeps: int = _SWEEPS) -> list[tuple[float, FArray, FArray, Target, float]]:
-    """Newton–Pontryagin sweeps (module docstring of :mod:`.adversary`) on a batch of rows.
+             cap: float, sweeps: int = _SWEEPS,
+             fixed: bool = False) -> list[tuple[float, FArray, FArray, Target, float]]:
+    """Newton–Pontryagin sweeps (module docstring of :mod:`.adversary`) on a batch of rows
+    (``fixed``: δ kept, the sweeps only push the target down).
 
-    Returns per row ``(δ, x₀, D, target, v)`` of its last sweep; verified violations met on the
-    way are recorded by :meth:`_Problem.accept`."""
+    Returns per row ``(δ, x₀, D, target, v)`` of its last sweep (``fixed``: of its sweep with
+    the lowest v); verified violations met on the way are recorded by :meth:`_Problem.accept`."""
     sw = P.sweeper
     N = X0.shape[0]
     active = np.ones(N, dtype=bool)
@@ -277,16 +302,18 @@ def _iterate(P: _Problem, X0: FArray, delta: FArray, D: FArray, targets: list[Ta
             rr = np.array(rows)
             v[rr], W[rr] = P.graph.weights(vals, tg, rr)
         for r, i in enumerate(idx):
-            out[i] = (float(delta[i]), X0[i].copy(), D[i].copy(), targets[i], float(v[r]))
+            if not fixed or out[i] is None or v[r] < out[i][4]:
+                out[i] = (float(delta[i]), X0[i].copy(), D[i].copy(), targets[i], float(v[r]))
         viol = np.flatnonzero(np.isfinite(rho) & (rho < 0) & ~res.blew_up)
         if viol.size:  # verify the smallest violating radius of the sweep
             r = int(viol[np.argmin(delta[idx][viol])])
             P.accept(X0[idx[r]], D[idx[r]], float(delta[idx[r]]), "optimal_control")
-        # fictitious play on the weights of the max nodes (F, ∨): a running mean of the soft
+        # fictitious play on the weights of the max nodes (F, ∨): the running mean of the soft
         # best responses approaches the minimax multipliers (at the optimum the pushed-down
         # branches are equal, so memoryless soft weights would split them evenly, not
-        # optimally); point weights are unchanged by it
-        gamma = 1.0 if sweep == 0 else AVERAGE
+        # optimally); point weights are unchanged by it.  The tables' damping α decreases too:
+        # a fixed damping cycles around the optimum of a nonsmooth (max) objective
+        gamma = average_step(sweep)
         Wbar[idx] = Wbar[idx] + gamma * (W - Wbar[idx])
         Lam, lam0 = sw.costate(A, G, Wbar[idx])
         S = _slope(P, Lam)
@@ -294,12 +321,12 @@ def _iterate(P: _Problem, X0: FArray, delta: FArray, D: FArray, targets: list[Ta
             step = np.where(S > 1e-300, v / S, np.inf)
         d_old = delta[idx]
         d_new = np.where(np.isfinite(step), d_old + step, 2.0 * d_old)
-        d_new = np.where(np.isfinite(v), d_new, d_old)
+        d_new = np.where(np.isfinite(v) & (not fixed), d_new, d_old)
         d_new = np.clip(d_new, d_old / 4.0, 4.0 * d_old)
         d_new = np.minimum(d_new, cap)
-        settled = np.abs(d_new - d_old) <= 1e-4 * d_old
-        gone = (d_old >= cap) & (v > 0)
-        alpha = 1.0 if sweep == 0 else 0.6
+        settled = (np.abs(d_new - d_old) <= 1e-4 * d_old) & (not fixed)
+        gone = (d_old >= cap) & (v > 0) & (not fixed)
+        alpha = damping(sweep)
         D[idx] = update_tables(D[idx], Lam, d_new, alpha)
         delta[idx] = d_new
         X0[idx] = P.move_x0(X0[idx], lam0, pool)
@@ -339,7 +366,8 @@ def _ray(P: _Problem, x0: FArray, U: FArray, guess: float, cap: float, rounds: i
 
 
 def _optimal_control(P: _Problem, starts: FArray, pool, cap: float, say) -> None:
-    """Screen, iterate, refine along rays, and refine the best target's time (twice)."""
+    """Screen, iterate, refine the best targets' times (the best row of every conjunct), refine
+    the best rows along their rays, then restart at fixed radii below the best."""
     from .adversary import GRID_T
 
     if not P.targets or P.T == 0:
@@ -351,31 +379,63 @@ def _optimal_control(P: _Problem, starts: FArray, pool, cap: float, say) -> None
     X0, delta, D, tg = first
     say(f"optimal-control adversary: {len(tg)} rows")
     rows = _iterate(P, X0, delta, D, tg, pool, cap)
-    step = None
-    for zoom in range(_ZOOMS + 1):
-        # rows that settled on their root first, by radius
-        rows.sort(key=lambda r: (not np.isfinite(r[4]), r[0]))
-        for dl, x0, Dt, _t, _v in rows[:3]:
-            if dl > 0:
-                _ray(P, x0, unit_rows(Dt)[0], dl, cap)
-        if zoom == _ZOOMS or not rows:
+
+    def rank(r):  # rows that settled on their root first, by radius
+        return (not np.isfinite(r[4]), r[0])
+
+    def leaders(rows):
+        """The best row of each conjunct, best first."""
+        seen, out = set(), []
+        for r in sorted(rows, key=rank):
+            if r[3].conjunct not in seen:
+                seen.add(r[3].conjunct)
+                out.append(r)
+        return out
+
+    for zoom in range(_ZOOMS):
+        new = []
+        for dl, x0, Dt, t, _v in leaders(rows):
+            j = t.time_index
+            if j is None:
+                continue
+            _node, _k, lo, hi = t.window  # type: ignore[misc]
+            step = max(1, math.ceil((hi - lo) / (GRID_T - 1) / 4 ** zoom))
+            js = sorted({int(x) for x in np.round(np.linspace(max(lo, j - step), min(hi, j + step), 9))} - {j})
+            new += [(x0, dl, Dt, t.with_time(jj)) for jj in js]
+        if not new:
             break
-        dl, x0, Dt, t, _v = rows[0]
-        j = t.time_index
-        if j is None:
-            break
-        _node, _k, lo, hi = t.window  # type: ignore[misc]
-        step = max(1, math.ceil((hi - lo) / (GRID_T - 1))) if step is None else max(1, step // 4)
-        new_js = sorted({int(x) for x in np.round(np.linspace(max(lo, j - step), min(hi, j + step), 9))} - {j})
-        if not new_js:
-            break
-        say(f"optimal-control adversary: refining the time of the best target ({len(new_js)} rows)")
-        M = len(new_js)
-        rows = rows[:1] + _iterate(P, np.repeat(x0[None], M, axis=0), np.full(M, dl),
-                                   np.repeat(Dt[None], M, axis=0), [t.with_time(jj) for jj in new_js],
-                                   pool, cap)
-        if step == 1:
-            break
+        say(f"optimal-control adversary: refining the times of the best targets ({len(new)} rows)")
+        rows = rows + _iterate(P, np.array([r[0] for r in new]), np.array([r[1] for r in new]),
+                               np.array([r[2] for r in new]), [r[3] for r in new], pool, cap)
+    for dl, x0, Dt, _t, _v in sorted(rows, key=rank)[:3]:
+        if dl > 0:
+            _ray(P, x0, unit_rows(Dt)[0], dl, cap)
+    _restarts(P, first, pool, cap, say)
+
+
+def _restarts(P: _Problem, first, pool, cap: float, say) -> None:
+    """Fresh fixed-δ attacks below the best δ: every screened row restarts from its screening
+    state (d from the nominal costate) at ``δ = δ_best·(1 − s)``, ``s = 4 %`` doubled after a
+    success and halved after a failure, down to 1 %.  Newton's continuation follows one basin
+    of a nonconvex problem; a restart at a fixed, smaller δ can fall into a better one."""
+    X0, delta0, D0, tg = first
+    s = 0.04
+    for _ in range(_RESTARTS):
+        best = P.best()
+        if best is None or best.delta <= 0:
+            return
+        d = best.delta * (1.0 - s)
+        say(f"optimal-control adversary: restarts at δ = {d:.6g}")
+        U = unit_rows(D0)[0]
+        _iterate(P, X0.copy(), np.full(len(tg), d), U * d, list(tg), pool, cap,
+                 sweeps=_RESTART_SWEEPS, fixed=True)
+        after = P.best()
+        if after is not None and after.delta <= d:
+            s = min(0.5, 2.0 * s)
+        elif s <= 0.01:
+            return
+        else:
+            s = max(0.01, 0.5 * s)
 
 
 # --------------------------------------------------------------------------------------------
@@ -737,7 +797,7 @@ def falsify(task, *, seed: int = 0, evaluations: int = DEFAULT_EVALUATIONS,
     except BudgetExhausted as stop:
         stopped = stop.reason
 
-    best = P.best()
+    best = P.verified()
     delta_upper = None if best is None else best.delta
     counterexample = _report(P, best) if best is not None else None
     contradicts = None

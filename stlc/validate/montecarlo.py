@@ -5,24 +5,38 @@ that experiment, reproducible and chunked:
 
 * **Initial states**: trial i starts at sample i of :func:`stlc.validate.sampling.sample_set`
   on X₀ (or the caller's set, e.g. the certified set), which depends only on ``(seed, i)``.
-* **Disturbances**: ``‖d(t)‖₂ ≤ δ`` from one family of :mod:`stlc.numerics.disturbances`
-  (``mixed`` cycles constant / piecewise / smooth / adversarial by trial index), seeded with
-  ``seed`` and bound to the *global* trial indices, so trial i's draws depend only on
-  ``(seed, i)``.
+* **Disturbances**: ``‖d(t)‖₂ ≤ δ`` from one family (``mixed`` cycles constant / piecewise /
+  smooth / adversarial by trial index).  The random families draw from counter-based streams
+  keyed by ``(seed, family, trial)`` (:data:`~stlc.numerics.disturbances.DRAWS_VERSION`, written
+  into the JSON as ``draws_version``); the ``adversarial`` family is the falsifier's
+  optimal-control adversary run from the trial's own random x₀ at the fixed radius δ
+  (:class:`~stlc.validate.adversary.OptimalControlFamily`), so it finds violations wherever δ
+  exceeds the true radius by a margin, not only where greedy feedback would.
 * **Simulation**: RK4 (or ``solve_ivp``) from t = 0 to the spec's horizon ``hrz(φ)``
-  (:func:`stlc.spec.ir.horizon`), disturbance held per step; only the predicate signals are
-  recorded, so memory is ``O(chunk · T · P)``.
-* **Scoring**: ``ρ(φ, 0)`` by :func:`stlc.numerics.robustness.robustness`; a trial satisfies
-  the spec if ``ρ > 0`` (at ``ρ = 0`` exactly, the Boolean semantics decide).  A trial that
-  blows up (NaN/inf) is *violated* and unscored (``robustness`` null), and is counted in
-  ``blew_up``; ``min_robustness`` is the minimum over scored trials.
+  (:func:`stlc.spec.ir.horizon`), disturbance held per step, on a grid whose step puts a sample
+  on every window end of the spec (:func:`._common.grid_dt`; ``dt`` is the step used,
+  ``dt_requested`` the one asked for): a window is never empty, so never scored ±∞ silently.
+  Only the predicate signals are recorded, so memory is ``O(chunk · T · P)``.
+* **Scoring**: ``ρ(φ, 0)`` by :func:`stlc.numerics.robustness.robustness_at_start`, and ``ρ`` of
+  every top-level conjunct (the split of :func:`stlc.spec.fragments.classify`, the certificate's
+  order), so that a conjunct's margin is not hidden behind another's.  A trial *satisfies* the
+  spec if ``ρ > 0`` (at ``ρ = 0`` exactly, the Boolean semantics decide) **and it stayed in the
+  model's domain** X: outside X the model is not trusted, so a trial that left it is counted in
+  ``left_domain_count`` and never as satisfied; ``in_domain_violations`` counts the trials that
+  stayed in X and violated the spec, the only ones that contradict a certificate.  A trial that
+  blows up (NaN/inf) is violated and unscored (``robustness`` null), counted in ``blew_up``.
+  ``min_robustness``, the histograms and the per-conjunct values are over the trials that stayed
+  in the domain.
 
 Because every trial depends only on ``(seed, i)`` and all kernels are row-wise, the result is
-bit-for-bit the same for any ``chunk``.  The representative trajectories are re-simulated alone
-with full recording, which for the same reason reproduces the chunked run exactly.
+bit-for-bit the same for any ``chunk`` and any executor.  The representative trajectories (the
+worst trial, the undisturbed run from the worst trial's x₀ labelled ``nominal``, and a few
+typical trials) are re-simulated in one batch with full recording, which for the same reason
+reproduces the chunked run exactly.
 
-``violation_upper95`` is the one-sided Clopper–Pearson bound: with k violations in N trials,
-``p_upper = Beta⁻¹(0.95; k + 1, N − k)`` (e.g. 0.002991 for k = 0, N = 1000).
+``violation_upper95`` is the one-sided Clopper–Pearson bound on the probability that a trial is
+not satisfied: with k such trials in N, ``p_upper = Beta⁻¹(0.95; k + 1, N − k)`` (e.g. 0.002991
+for k = 0, N = 1000).
 """
 
 from __future__ import annotations
@@ -39,26 +53,60 @@ import numpy as np
 from ..errors import UsageError
 from ..parallel import WorkerCache, is_serial, map_chunks
 from ..task import task_from_recipe, task_recipe
-from ._common import Scorer, downsample_index, grad_norms, pick_dt, set_view, x0_dict
+from ._common import Scorer, check_windows, downsample_index, grad_norms, grid_dt, pick_dt, set_view, x0_dict
 
 __all__ = ["validate", "FAMILIES"]
 
 FAMILIES = ("mixed", "constant", "piecewise", "smooth", "adversarial")
 _HIST_BINS = 30
 _MAX_VIOLATIONS = 10
+#: sweeps of the optimal-control adversary per adversarial trial
+ADVERSARY_SWEEPS = 8
 
 
-def _family(name: str, delta: float, seed: int, scorer: Scorer):
-    from ..numerics.disturbances import make_family
+def _sweeper(task_like, scorer: Scorer, dt: float, H: float):
+    from ..numerics.simulate import n_steps
+    from ..spec.fragments import nnf
+    from .adversary import FormulaGraph, Sweeper
+
+    T = n_steps(H, dt)
+    graph = FormulaGraph(nnf(scorer.formula), scorer.preds, dt * np.arange(T + 1))
+    domain = (task_like.domain.lo, task_like.domain.hi)
+    sw = Sweeper(task_like.kernels.f_cl, task_like.kernels.jac_f_cl, scorer.kernels, graph, dt, T,
+                 domain, len(task_like.domain.lo))
+    return sw, graph.targets()
+
+
+def _family(name: str, delta: float, seed: int, scorer: Scorer, task_like=None, dt: float = 0.01,
+            H: float = 0.0):
+    from ..numerics.disturbances import (ConstantDisturbance, MixedDisturbance, PiecewiseDisturbance,
+                                         SmoothDisturbance)
+    from .adversary import OptimalControlFamily
 
     if name not in FAMILIES:
         from ..errors import did_you_mean
         raise UsageError(f"unknown disturbance family {name!r}",
                          hint=did_you_mean(str(name), FAMILIES, what="families"))
-    preds = [(k.h, k.grad_h) for k in scorer.kernels]
-    if name == "adversarial" and not preds:
+    if name == "adversarial" and not scorer.kernels:
         raise UsageError("the adversarial family needs at least one predicate in the formula")
-    return make_family(name, delta, seed=seed, predicates=preds or None)
+    simple = {"constant": ConstantDisturbance, "piecewise": PiecewiseDisturbance,
+              "smooth": SmoothDisturbance}
+    if name in simple:
+        return simple[name](delta, seed=seed)
+    adv = None
+    if scorer.kernels and task_like is not None:
+        sw, targets = _sweeper(task_like, scorer, dt, H)
+        if targets:
+            adv = OptimalControlFamily(delta, sw, targets, seed=seed, sweeps=ADVERSARY_SWEEPS)
+    if name == "adversarial":
+        if adv is None:
+            raise UsageError("the adversarial family needs a task with a time horizon and predicates")
+        return adv
+    fams = [ConstantDisturbance(delta, seed=seed), PiecewiseDisturbance(delta, seed=seed),
+            SmoothDisturbance(delta, seed=seed)]
+    if adv is not None:
+        fams.append(adv)
+    return MixedDisturbance(fams, assignment="cycle")
 
 
 def _family_names(fam, trials: np.ndarray) -> list[str]:
@@ -96,8 +144,10 @@ class _Part:
     """One chunk's results: trials ``start … start + len(rho) − 1``, and the sampled maxima."""
 
     start: int
-    rho: np.ndarray
-    sat: np.ndarray
+    rho: np.ndarray       # (B,) ρ(φ, 0), NaN for a blown-up trial
+    sat: np.ndarray       # (B,) the spec's verdict on the trajectory (domain not considered)
+    rho_c: np.ndarray     # (B, C) ρ of each top-level conjunct
+    sat_c: np.ndarray     # (B, C)
     left: np.ndarray
     blew: np.ndarray
     gmax: float
@@ -110,20 +160,21 @@ STATS_STRIDE = 10   # samples between evaluations of the sampled maxima (see _si
 def _simulate_chunk(ctx: _Context, start: int, X0c: np.ndarray) -> _Part:
     """Simulate and score trials ``start, start+1, …`` from the initial states ``X0c``.
 
-    Disturbances are bound to the global trial indices, so the part depends only on
-    ``(seed, start, X0c)``, not on which process computes it.
+    Disturbances are bound to the global trial indices (and, for the adversary, to the trials'
+    own x₀), so the part depends only on ``(seed, start, X0c)``, not on which process computes it.
     """
     scorer, f_cl = ctx.scorer, ctx.f_cl
     idx = np.arange(start, start + X0c.shape[0], dtype=np.int64)
     stats = {"g": 0.0, "f": 0.0}
-    buf: dict[int, list] = {j: [] for j in range(len(scorer.kernels))}
+    from ..numerics.simulate import n_steps
 
-    T = int(round(ctx.H / ctx.dt)) if ctx.dt > 0 else 0
+    P = len(scorer.kernels)
+    T = n_steps(ctx.H, ctx.dt)
+    sig = np.empty((P, X0c.shape[0], T + 1))
 
     def observe(k, t, X):
-        H_ = scorer.h_all(X)
-        for j in buf:
-            buf[j].append(H_[:, j])
+        if P:
+            sig[:, :, k] = scorer.h_all(X).T
         # the sampled maxima of ‖f_cl‖ and ‖∇h‖ only feed the reported inter-sample margin (an
         # estimate); every STATS_STRIDE-th sample and the last one are plenty for that
         if k % STATS_STRIDE and k < T:
@@ -141,9 +192,18 @@ def _simulate_chunk(ctx: _Context, start: int, X0c: np.ndarray) -> _Part:
 
     res = ctx.sim(f_cl, X0c, ctx.H, ctx.dt, disturbance=ctx.fam, domain=ctx.domain,
                   record=observe, trials=idx)
-    sig = {j: np.stack(buf[j], axis=1) for j in buf}
-    r, ok = scorer.score(res.times, sig) if sig else (np.full(idx.size, np.inf), np.ones(idx.size, bool))
-    return _Part(int(start), np.asarray(r, dtype=np.float64), np.asarray(ok, dtype=bool),
+    B = idx.size
+    if P:
+        signals = {j: sig[j, :, :res.times.size] for j in range(P)}
+        rho_c, sat_c = scorer.score_conjuncts(res.times, signals)
+    else:
+        C = max(1, len(scorer.conjuncts))
+        rho_c, sat_c = np.full((B, C), np.inf), np.ones((B, C), dtype=bool)
+    with np.errstate(invalid="ignore"):
+        rho = np.min(rho_c, axis=1)
+    sat = np.all(sat_c, axis=1)
+    return _Part(int(start), np.asarray(rho, dtype=np.float64), np.asarray(sat, dtype=bool),
+                 np.asarray(rho_c, dtype=np.float64), np.asarray(sat_c, dtype=bool),
                  np.asarray(res.left_domain, dtype=bool), np.asarray(res.blew_up, dtype=bool),
                  stats["g"], stats["f"])
 
@@ -158,7 +218,7 @@ def _worker_context(recipe: bytes, params: tuple) -> _Context:
         family, delta, seed, integrator, H, dt, domain = params
         task = task_from_recipe(recipe)
         scorer = Scorer(SimpleNamespace(spec=task.spec, kernels=task.kernels))
-        fam = _family(family, delta, seed, scorer)
+        fam = _family(family, delta, seed, scorer, task, dt, H)
         return _Context(scorer, task.kernels.f_cl, fam, domain, H, dt, _sim(integrator))
 
     return _CONTEXTS.get(key, build)
@@ -178,18 +238,22 @@ def validate(task, *, delta: float, trials: int = 1000, seed: int = 0, family: s
 
     ``initial``: None (X₀ = ``task.initial``), an InitialSet-like object, a Box, or a pair
     ``(box, member)``.  ``chunk``: trials simulated at once (memory, not results).  ``keep``:
-    trajectories returned (the worst, the nominal run, and ``keep − 2`` typical ones at evenly
-    spaced robustness quantiles).  ``progress(done, total)`` is called after each chunk.
-    ``executor``: None (this process) or an executor of :func:`stlc.parallel.get_executor`
-    (process pool, Dask); the chunks of global trial indices ``[s, s + chunk)`` are simulated
-    by the module-level :func:`_mc_chunk` and reduced in chunk order, so the result is
-    bit-for-bit the one of the serial run, for any executor and number of workers.
+    trajectories returned (the worst, the nominal run from the worst trial's x₀, and
+    ``keep − 2`` typical ones at evenly spaced robustness quantiles).  ``progress(done, total)``
+    is called after each chunk.  ``executor``: None (this process) or an executor of
+    :func:`stlc.parallel.get_executor` (process pool, Dask); the chunks of global trial indices
+    ``[s, s + chunk)`` are simulated by the module-level :func:`_mc_chunk` and reduced in chunk
+    order, so the result is bit-for-bit the one of the serial run, for any executor and number
+    of workers.
 
-    Keys: trials, satisfied, min_robustness, violation_upper95, left_domain, delta,
-    disturbances, histogram, trajectories, state_names, dt, horizon, integrator, seed, family,
-    blew_up, violations, violations_by_family, intersample_margin, intersample, initial_set, robustness_quantiles.
+    Keys: trials, satisfied, min_robustness, violation_upper95, left_domain, left_domain_count,
+    in_domain_violations, delta, disturbances, conjuncts, histogram, trajectories, state_names,
+    dt, dt_requested, horizon, integrator, seed, family, draws_version, blew_up, violated,
+    violations, violations_by_family, intersample_margin, intersample, initial_set,
+    robustness_quantiles.
     """
-    from ..numerics.simulate import intersample_margin
+    from ..numerics.disturbances import DRAWS_VERSION
+    from ..numerics.simulate import intersample_margin, n_steps
     from ..results import clopper_pearson_upper
     from .sampling import sample_set
 
@@ -207,18 +271,23 @@ def validate(task, *, delta: float, trials: int = 1000, seed: int = 0, family: s
     trials, chunk, keep, seed = int(trials), int(chunk), int(keep), int(seed)
     sim = _sim(integrator)
     scorer = Scorer(task)
-    dt = pick_dt(task, dt)
+    dt_req = pick_dt(task, dt)
+    dt = grid_dt(scorer.formula, dt_req)
     H = scorer.horizon
-    fam = _family(family, delta, seed, scorer)
+    check_windows(scorer.formula, dt * np.arange(n_steps(H, dt) + 1))
+    fam = _family(family, delta, seed, scorer, task, dt, H)
     sv = set_view(task, initial)
     X0 = sample_set((sv.lo, sv.hi), trials, member=sv.member, seed=seed,
                     what="the initial set" if initial is None else "the given set")
     f_cl = task.kernels.f_cl
     domain = (task.domain.lo, task.domain.hi)
     names = list(task.state_names)
+    C = max(1, len(scorer.conjuncts))
 
     rho = np.empty(trials)
     sat = np.empty(trials, dtype=bool)
+    rho_c = np.empty((trials, C))
+    sat_c = np.empty((trials, C), dtype=bool)
     left = np.empty(trials, dtype=bool)
     blew = np.empty(trials, dtype=bool)
     acc = {"g": 0.0, "f": 0.0}
@@ -227,6 +296,8 @@ def validate(task, *, delta: float, trials: int = 1000, seed: int = 0, family: s
         sl = slice(part.start, part.start + part.rho.size)
         rho[sl] = part.rho
         sat[sl] = part.sat
+        rho_c[sl] = part.rho_c
+        sat_c[sl] = part.sat_c
         left[sl] = part.left
         blew[sl] = part.blew
         acc["g"] = max(acc["g"], part.gmax)
@@ -246,46 +317,61 @@ def validate(task, *, delta: float, trials: int = 1000, seed: int = 0, family: s
         map_chunks(_mc_chunk, payloads, executor, on_result=lambda i, part: absorb(part))
     gmax, fmax = acc["g"], acc["f"]
 
+    inside = ~left
+    ok = sat & inside                      # satisfied: met the spec and stayed in the domain
     fam_names = _family_names(fam, np.arange(trials))
     counts: dict[str, int] = {}
     for nm in fam_names:
         counts[nm] = counts.get(nm, 0) + 1
-    k_viol = int(trials - sat.sum())
+    k_fail = int(trials - ok.sum())
     by_family: dict[str, int] = {nm: 0 for nm in counts}
-    for i in np.flatnonzero(~sat):
+    for i in np.flatnonzero(~ok):
         by_family[fam_names[i]] += 1
-    scored = np.isfinite(rho)
-    finite = rho[scored & np.isfinite(rho)]
+    scored = np.isfinite(rho) & inside
+    finite = rho[scored]
     hist = _histogram(finite)
-    viol_idx = np.flatnonzero(~sat)[:_MAX_VIOLATIONS]
+    viol_idx = np.flatnonzero(~ok)[:_MAX_VIOLATIONS]
     violations = [{"trial": int(i), "x0": x0_dict(names, X0[i]),
                    "robustness": None if not np.isfinite(rho[i]) else float(rho[i]),
                    "family": fam_names[i], "blew_up": bool(blew[i]),
                    "left_domain": bool(left[i])} for i in viol_idx]
+    conjuncts = []
+    for c, (text, _f) in enumerate(scorer.conjuncts or [("", None)]):
+        rc = rho_c[:, c]
+        fin = rc[inside & np.isfinite(rc)]
+        conjuncts.append({"formula": text,
+                          "min_robustness": float(fin.min()) if fin.size else None,
+                          "satisfied": int(np.sum(sat_c[:, c] & inside)),
+                          "histogram": _histogram(fin)})
     speed = fmax + delta
     margin = intersample_margin(gmax, speed, dt)
-    trajectories = _representatives(task, scorer, fam, X0, rho, blew, sv, H, dt, sim, keep, domain)
+    trajectories = _representatives(task, scorer, fam, X0, rho, left, H, dt, sim, keep, domain)
     qs = {}
     if finite.size:
         for q in (0.0, 0.01, 0.05, 0.5, 0.95, 1.0):
             qs[str(q)] = float(np.quantile(finite, q))
     return {
         "trials": trials,
-        "satisfied": int(sat.sum()),
+        "satisfied": int(ok.sum()),
         "min_robustness": float(finite.min()) if finite.size else None,
-        "violation_upper95": clopper_pearson_upper(k_viol, trials),
+        "violation_upper95": clopper_pearson_upper(k_fail, trials),
         "left_domain": float(left.mean()),
+        "left_domain_count": int(left.sum()),
+        "in_domain_violations": int(np.sum(~sat & inside)),
         "delta": delta,
         "disturbances": counts,
-        "violated": k_viol,
+        "violated": k_fail,
         "violations_by_family": by_family,
         "blew_up": int(blew.sum()),
         "family": family,
         "seed": seed,
+        "draws_version": DRAWS_VERSION,
         "dt": dt,
+        "dt_requested": dt_req,
         "horizon": H,
         "integrator": integrator,
         "state_names": names,
+        "conjuncts": conjuncts,
         "histogram": hist,
         "robustness_quantiles": qs,
         "violations": violations,
@@ -309,50 +395,79 @@ def _histogram(values: np.ndarray) -> dict[str, list]:
     return {"edges": [float(e) for e in edges], "counts": [int(c) for c in counts]}
 
 
-def _representatives(task, scorer, fam, X0, rho, blew, sv, H, dt, sim, keep, domain) -> list[dict]:
-    """Re-simulate the worst, a nominal and a few typical trials alone, fully recorded."""
+class _Batch:
+    """The representatives' disturbance: row r is trial ``trials[r]`` of the family, or no
+    disturbance where ``trials[r] < 0`` (the nominal run)."""
+
+    state_feedback = True
+    piecewise_constant = False
+
+    def __init__(self, fam, trials: np.ndarray, X0: np.ndarray, n: int, H: float) -> None:
+        self.rows = np.flatnonzero(trials >= 0)
+        self.N, self.n = trials.size, n
+        self.bound = None
+        if self.rows.size:
+            tr = trials[self.rows]
+            if getattr(fam, "needs_x0", False):
+                self.bound = fam.bind(tr, n, 0.0, H, x0=X0[self.rows])
+            else:
+                self.bound = fam.bind(tr, n, 0.0, H)
+
+    def breakpoints(self) -> np.ndarray:
+        return np.empty(0)
+
+    def __call__(self, t: float, X: np.ndarray) -> np.ndarray:
+        D = np.zeros((self.N, self.n))
+        if self.bound is not None:
+            D[self.rows] = self.bound(t, X[self.rows])
+        return D
+
+
+def _representatives(task, scorer, fam, X0, rho, left, H, dt, sim, keep, domain) -> list[dict]:
+    """Re-simulate the worst trial, the undisturbed run from its x₀ (``nominal``) and a few
+    typical trials, in one batch, fully recorded."""
     if keep <= 0:
         return []
     order_key = np.where(np.isfinite(rho), rho, -np.inf)  # blown-up trials are the worst
-    worst = int(np.argmin(order_key))
-    picks: list[tuple[str, int | None]] = [("worst", worst)]
+    pool = np.flatnonzero(~left) if (~left).any() else np.arange(rho.size)
+    worst = int(pool[np.argmin(order_key[pool])])
+    picks: list[tuple[str, int]] = [("worst", worst)]
     if keep >= 2:
-        picks.append(("nominal", None))
+        picks.append(("nominal", -1 - worst))
     n_typ = keep - len(picks)
     if n_typ > 0:
-        finite = np.flatnonzero(np.isfinite(rho))
+        finite = pool[np.isfinite(rho[pool])]
         if finite.size:
             srt = finite[np.argsort(rho[finite], kind="stable")]
             for q in np.linspace(0.0, 1.0, n_typ + 2)[1:-1]:
                 i = int(srt[min(srt.size - 1, int(round(q * (srt.size - 1))))])
                 if all(i != p for _, p in picks):
                     picks.append(("typical", i))
+    trials = np.array([p if p >= 0 else -1 for _, p in picks], dtype=np.int64)
+    X = np.array([X0[p if p >= 0 else -1 - p] for _, p in picks])
+    n = X.shape[1]
+    d = _Batch(fam, trials, X, n, H)
+    res = sim(task.kernels.f_cl, X, H, dt, disturbance=d, domain=domain, record="full",
+              trials=np.maximum(trials, 0))
     out = []
-    f_cl = task.kernels.f_cl
-    for label, i in picks:
-        if i is None:
-            centre = 0.5 * (sv.lo + sv.hi)
-            x0 = centre if sv.contains(centre[None])[0] else X0[0]
-            res = sim(f_cl, x0[None], H, dt, disturbance=None, domain=domain, record="full")
-        else:
-            x0 = X0[i]
-            res = sim(f_cl, x0[None], H, dt, disturbance=fam, domain=domain, record="full",
-                      trials=np.array([i]))
-        S = res.states[0]
-        sig = {j: scorer.h_all(S)[:, j][None] for j in range(len(scorer.kernels))}
-        r, ok = scorer.score(res.times, sig) if sig else (np.array([np.inf]), np.array([True]))
+    for r, (label, p) in enumerate(picks):
+        S = res.states[r]
+        Hs_all = scorer.h_all(S)
+        sig = {j: Hs_all[:, j][None] for j in range(len(scorer.kernels))}
+        rr, ok = scorer.score(res.times, sig) if sig else (np.array([np.inf]), np.array([True]))
         keep_idx = downsample_index(res.times.size)
-        Hs = scorer.h_all(S[keep_idx])
+        Hs = Hs_all[keep_idx]
         out.append({
             "label": label,
-            "trial": i,
-            "x0": x0_dict(task.state_names, x0),
+            "trial": None if p < 0 else int(p),
+            "x0": x0_dict(task.state_names, X[r]),
             "times": [float(t) for t in res.times[keep_idx]],
             "states": [[float(v) if np.isfinite(v) else None for v in row] for row in S[keep_idx]],
-            "robustness": float(r[0]) if np.isfinite(r[0]) else None,
-            "satisfied": bool(ok[0]),
+            "robustness": float(rr[0]) if np.isfinite(rr[0]) else None,
+            "satisfied": bool(ok[0]) and not bool(res.left_domain[r]),
+            "left_domain": bool(res.left_domain[r]),
             "predicates": {nm: [float(v) if np.isfinite(v) else None for v in Hs[:, j]]
                            for j, nm in enumerate(scorer.names)},
-            "blew_up": bool(res.blew_up[0]),
+            "blew_up": bool(res.blew_up[r]),
         })
     return out
