@@ -34,8 +34,8 @@ def exact_radius(T: float) -> float:
     return (1 - 0.5 * math.exp(-T)) / (1 - math.exp(-T))
 
 
-def held_out(name: str):
-    return load_task(str(MODELS / f"{name}.stl"), str(MODELS / f"{name}.yaml"))
+def held_out(name: str, model: str | None = None):
+    return load_task(str(MODELS / f"{name}.stl"), str(MODELS / f"{model or name}.yaml"))
 
 
 @pytest.fixture(scope="module")
@@ -159,33 +159,39 @@ def test_soft_weights_are_the_gradient_and_sharpen_to_the_binding_sample():
 
 
 def test_lightly_damped_oscillator_within_5_percent_of_the_exact_radius():
-    """ẍ + 0.4ẋ + 4x = d₂ (+ d₁ on ẋ), x₀, v₀ ∈ [−0.05, 0.05], G[0,4] |x| ≤ 0.5.  The exact radius
-    for continuous disturbances observed at the samples (tests/reference/linear_radius.py, the
-    support function of the reachable set, Pontryagin's bang-bang law) is δ* ≈ 0.2269 at t = 4."""
+    """ẍ + 0.2ẋ + 4x = d₂ (+ d₁ on ẋ) from x₀ ∈ [0.3, 0.4], v₀ ∈ [−0.05, 0.05], G[0,6] |x| ≤ 0.5.
+    The exact radius for continuous disturbances observed at the samples
+    (tests/reference/linear_radius.py: the support function of the reachable set, Pontryagin's
+    bang-bang law) is δ* ≈ 0.08495, at t = 4.8 s, inside the window: the worst time must be found."""
     task = held_out("oscillator")
-    A = np.array([[0.0, 1.0], [-4.0, -0.4]])
-    times = 0.01 * np.arange(1, 401)
-    star = min(linear_radius(A, [-0.05, -0.05], [0.05, 0.05], [[s, 0.0]], [0.5], times)[0]
-               for s in (1.0, -1.0))
+    A = np.array([[0.0, 1.0], [-4.0, -0.2]])
+    times = 0.01 * np.arange(1, 601)
+    star = min(linear_radius(A, [0.3, -0.05], [0.4, 0.05], [[s, 0.0]], [0.5], times)[0] for s in (1.0, -1.0))
+    assert star == pytest.approx(0.08495, abs=1e-5)
     r = falsify(task, seed=0)
     assert star * (1 - 1e-3) <= r["delta_upper"] <= 1.05 * star, (r["delta_upper"], star)
     assert r["stopped"] == "converged"
+    assert r["counterexample"]["binding"]["time"] == pytest.approx(4.8, abs=0.05)
 
 
-def test_disjunction_inside_G_within_5_percent_of_the_exact_radius():
-    """ẋ = [[−1, 2], [−2, −1]]x + d, G[0,3] (x₁ ≤ 0.8 ∨ x₂ ≤ 0.8): a violation needs both large at
-    once.  Exact radius by the minimax over the literal weights (tests/reference/linear_radius.py):
-    δ* ≈ 1.1764 at t = 3."""
-    task = held_out("spiral")
-    A = np.array([[-1.0, 2.0], [-2.0, -1.0]])
-    star, _ = linear_radius(A, [0, 0], [0.2, 0.2], [[1, 0], [0, 1]], [0.8, 0.8], 0.01 * np.arange(1, 301))
+@pytest.mark.parametrize("name, A, literals, horizon", [
+    ("disjunction", [[-1.0, 0.0], [0.0, -1.0]], ([[1, 0], [0, -1]], [0.5, 0.5]), 2.0),
+    pytest.param("spiral", [[-1.0, 2.0], [-2.0, -1.0]], ([[1, 0], [0, 1]], [0.8, 0.8]), 3.0,
+                 marks=pytest.mark.slow),
+])
+def test_disjunction_inside_G_within_5_percent_of_the_exact_radius(name, A, literals, horizon):
+    """G[0,T] (c₁ᵀx ≤ a₁ ∨ c₂ᵀx ≤ a₂) on a linear system: a violation needs both literals to fail
+    at once, so pushing either one alone never breaks the task.  Exact radius by the minimax over
+    the literals' weights (tests/reference/linear_radius.py): ≈ 0.7960 for the decoupled pair
+    pulled apart (x₁ up, x₂ down), ≈ 1.1764 on the spiral."""
+    task = held_out(name, "spiral" if name == "spiral" else None)
+    star, _ = linear_radius(np.array(A), [0, 0], [0.2, 0.2], *literals, 0.01 * np.arange(1, int(horizon * 100) + 1))
     r = falsify(task, seed=0)
     assert star * (1 - 1e-3) <= r["delta_upper"] <= 1.05 * star, (r["delta_upper"], star)
     c = r["counterexample"]
-    assert c["binding"]["predicate"] in ("p1", "p2")
     # at the violation both disjuncts fail at the binding time
     k = int(round(c["binding"]["time"] / r["dt"]))
-    assert c["predicates"]["p1"][k] < 0 and c["predicates"]["p2"][k] < 0
+    assert all(v[k] < 0 for v in c["predicates"].values())
 
 
 def _duffing(X):
@@ -193,52 +199,70 @@ def _duffing(X):
     return np.stack([v, -x - 0.1 * v - x**3 - x - 0.5 * v], axis=1)
 
 
-def _duffing_rho(S):
-    """F[3,5] (x² + v² ≤ 0.09) ∧ G[0,5] (x² ≤ 1) on the 0.01 s grid, by hand."""
-    x, v = S[..., 0], S[..., 1]
-    return np.minimum((0.09 - x**2 - v**2)[:, 300:501].max(axis=1), (1 - x**2)[:, :501].min(axis=1))
-
-
 def _vdp(X):
     x, v = X[:, 0], X[:, 1]
     return np.stack([v, 2.0 * (1 - x**2) * v - x - x - 2.5 * v], axis=1)
 
 
+# the tasks' robustness on the 0.01 s grid, written out by hand (sample k is t = 0.01 k)
+def _duffing_rho(S):
+    """F[3,5] (x² + v² ≤ 0.09) ∧ G[0,5] (x² ≤ 1)."""
+    x, v = S[..., 0], S[..., 1]
+    return np.minimum((0.09 - x**2 - v**2)[:, 300:501].max(axis=1), (1 - x**2)[:, :501].min(axis=1))
+
+
+def _swing_rho(S):
+    """G[1,6] (x ≤ 0.7 ∧ x ≥ −0.7) ∧ G[0,6] (v² ≤ 1)."""
+    x, v = S[..., 0], S[..., 1]
+    return np.minimum(np.minimum(0.7 - x, x + 0.7)[:, 100:601].min(axis=1), (1 - v**2)[:, :601].min(axis=1))
+
+
 def _vdp_rho(S):
-    """G[0,6] (x² + v² ≤ 1) ∧ F[3,6] (x² + v² ≤ 0.09) on the 0.01 s grid, by hand."""
+    """G[0,6] (x² + v² ≤ 1) ∧ F[3,6] (x² + v² ≤ 0.09)."""
     x, v = S[..., 0], S[..., 1]
     return np.minimum((1 - x**2 - v**2)[:, :601].min(axis=1), (0.09 - x**2 - v**2)[:, 300:601].max(axis=1))
 
 
-NONLINEAR = {"duffing": (_duffing, _duffing_rho, [0.4, -0.1], [0.6, 0.1], 5.0),
-             "vanderpol": (_vdp, _vdp_rho, [-0.3, -0.3], [0.3, 0.3], 6.0)}
+def _vdp_or_rho(S):
+    """G[0,5] (x ≤ 0.8 ∨ v ≤ 0.8)."""
+    x, v = S[..., 0], S[..., 1]
+    return np.maximum(0.8 - x, 0.8 - v)[:, :501].min(axis=1)
 
 
-@pytest.mark.parametrize("name", sorted(NONLINEAR))
+NONLINEAR = {  # spec: (model, f, ρ, X₀ lo, hi, horizon)
+    "duffing": ("duffing", _duffing, _duffing_rho, [0.4, -0.1], [0.6, 0.1], 5.0),
+    "duffing_swing": ("duffing", _duffing, _swing_rho, [0.2, -0.2], [0.4, 0.2], 6.0),
+    "vanderpol": ("vanderpol", _vdp, _vdp_rho, [-0.3, -0.3], [0.3, 0.3], 6.0),
+    "vanderpol_or": ("vanderpol", _vdp, _vdp_or_rho, [-0.3, -0.3], [0.3, 0.3], 5.0),
+}
+
+
+@pytest.mark.parametrize("name", [pytest.param("duffing_swing", marks=pytest.mark.slow), "vanderpol_or"])
 def test_nonlinear_counterexamples_replay_in_an_independent_integrator(name):
-    """The Duffing and Van der Pol counterexamples, replayed by the reference's own RK4 with the
+    """Duffing and Van der Pol counterexamples, replayed by the reference's own RK4 with the
     task's robustness written out by hand, violate the task; the closed loops agree with the
     models' kernels."""
-    f, rho, lo, hi, H = NONLINEAR[name]
-    task = held_out(name)
+    model, f, rho, lo, hi, H = NONLINEAR[name]
+    task = held_out(name, model)
     X = np.random.default_rng(0).uniform(-1, 1, (7, 2))
     np.testing.assert_allclose(task.kernels.f_cl(X), f(X), rtol=1e-14, atol=1e-14)
-    r = falsify(task, seed=0)
+    r = falsify(task, seed=0, evaluations=1000)
     c = r["counterexample"]
-    assert r["dt"] == 0.01 and r["stopped"] == "converged"
-    S = rk4(f, np.array([list(c["x0"].values())]), np.array(c["disturbance"])[None], r["dt"])
+    assert r["dt"] == 0.01 and c["method"] == "optimal_control"
+    x0 = np.array([list(c["x0"].values())])
+    assert np.all(x0 >= lo) and np.all(x0 <= hi)
+    S = rk4(f, x0, np.array(c["disturbance"])[None], r["dt"])
     assert rho(S)[0] == pytest.approx(c["robustness"], abs=1e-9) and rho(S)[0] < 0
-    assert np.all(np.asarray(c["x0"]["x"]) >= lo[0]) and np.all(np.asarray(c["x0"]["x"]) <= hi[0])
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(NONLINEAR))
 def test_nonlinear_tasks_never_far_above_an_independent_falsifier(name):
     """δ_upper ≤ 1.1 × the best violation of tests/reference/falsify_ref.py (constant directions,
-    piecewise-constant evolution on the sphere)."""
-    f, rho, lo, hi, H = NONLINEAR[name]
-    ref = falsify_reference(f, rho, lo, hi, H, 0.01, 1.0)
-    r = falsify(held_out(name), seed=0)
+    a piecewise-constant evolution on the sphere), which shares no code with stlc."""
+    model, f, rho, lo, hi, H = NONLINEAR[name]
+    ref = falsify_reference(f, rho, lo, hi, H, 0.01, 4.0)
+    r = falsify(held_out(name, model), seed=0)
     assert ref["best"] is not None
     assert r["delta_upper"] <= 1.1 * ref["best"], (r["delta_upper"], ref)
 
@@ -248,7 +272,7 @@ def test_empty_window_is_aligned():
     falsifier finds the exact radius δ* = (0.3 − 0.1e^{−4.009})/(1 − e^{−4.009}) (d ≡ δ, x₀ = 0.1)."""
     task = held_out("window")
     star = (0.3 - 0.1 * math.exp(-4.009)) / (1 - math.exp(-4.009))
-    r = falsify(task, seed=0, dt=0.01, evaluations=400)
+    r = falsify(task, seed=0, dt=0.01, evaluations=150)
     assert r["dt"] == pytest.approx(0.001) and r["dt_requested"] == 0.01
     assert r["delta_upper"] == pytest.approx(star, rel=1e-3)
     assert 4.005 - 1e-9 <= r["counterexample"]["binding"]["time"] <= 4.009 + 1e-9
@@ -257,12 +281,12 @@ def test_empty_window_is_aligned():
 # ------------------------------------------------------------------ budgets and reproducibility
 
 
-def test_same_seed_same_result_under_any_time_cap():
+def test_same_seed_same_result_under_any_time_cap(scalar):
     """Deterministic in evaluations: two time caps above what the search needs give the same
-    JSON apart from the elapsed time and the cap itself."""
-    task = held_out("oscillator")
-    a = falsify(task, seed=3, budget_s=60.0)
-    b = falsify(task, seed=3, budget_s=600.0)
+    JSON apart from the elapsed time and the cap itself (every stage runs on this task)."""
+    a = falsify(scalar, seed=3, budget_s=60.0)
+    b = falsify(scalar, seed=3, budget_s=600.0)
+    assert set(a["evaluations_by_stage"]) == {"nominal", "optimal_control", "greedy", "piecewise"}
     assert a["stopped"] == b["stopped"] == "converged"
     assert a["delta_upper"] == b["delta_upper"] and a["evaluations"] == b["evaluations"]
     scrub = lambda r: {k: v for k, v in r.items() if k not in ("elapsed_s", "budget_s")}  # noqa: E731

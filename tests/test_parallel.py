@@ -205,3 +205,30 @@ def test_chunk_rng_depends_on_seed_and_index_only():
     assert np.array_equal(a, chunk_rng(3, 5).random(4))
     assert not np.array_equal(a, chunk_rng(3, 6).random(4))
     assert not np.array_equal(a, chunk_rng(4, 5).random(4))
+
+
+def _scrub(x):
+    """The certificate without wall-clock values (timings, elapsed seconds)."""
+    if isinstance(x, dict):
+        return {k: _scrub(v) for k, v in x.items()
+                if k not in ("timings", "bounds_timings", "elapsed_s", "time_s", "estimate_time_s")}
+    if isinstance(x, list):
+        return [_scrub(v) for v in x]
+    return x
+
+
+def test_check_identical_on_every_executor_falsifier_included(pool, request):
+    """`stlc check` serially, on 2 worker processes and on Dask: the same certificate JSON apart
+    from wall-clock times, the falsification block included (its budget is in simulations)."""
+    import stlc
+    from stlc.model.schema import model_from_text
+
+    model = model_from_text("name: decay\nstates:\n  - {name: x, min: -5, max: 5}\ndynamics:\n  x: -x\n")
+    spec = "predicate mu = 1 - x >= 0\ninitial x in [0, 0.5]\nspec = G[0,1] mu\n"
+    kw = dict(trials=40, falsify_evaluations=1500, cells=8, resolution=11)
+    ref = stlc.check(spec, model, **kw).to_json()
+    assert ref["falsification"]["delta_upper"] is not None and ref["falsification"]["stopped"] == "converged"
+    runs = [pool] + ([request.getfixturevalue("dask_local")] if HAVE_DASK else [])
+    for ex in runs:
+        got = stlc.check(spec, model, executor=ex, **kw).to_json()
+        assert json.dumps(_scrub(got), sort_keys=True) == json.dumps(_scrub(ref), sort_keys=True)
