@@ -16,8 +16,8 @@ are the global trial indices ``trials``.  Two rules make Monte Carlo reproducibl
 
   with ``K = SeedSequence(entropy, spawn_key=(*prefix, tag)).generate_state(2, uint64)``
   computed once per family (``tag`` a fixed integer per family, :data:`FAMILY_TAGS`).
-  Uniforms are ``(word >> 11)·2⁻⁵³ ∈ [0, 1)``; normals are Box–Muller on the uniform pair
-  ``(2m, 2m + 1)`` of the same stream.  So trial ``i`` depends only on ``(seed, i)`` (and on
+  Uniforms are ``(word >> 11)·2⁻⁵³ ∈ [0, 1)``; normals 2m and 2m + 1 are the two Box–Muller
+  outputs of the uniform pair ``(2m, 2m + 1)`` of the same stream.  So trial ``i`` depends only on ``(seed, i)`` (and on
   ``dim``, ``t0`` and the horizon where stated), drawn for a whole chunk in one vectorised
   call, never by building a generator per trial: simulating trials 0..N-1 in one batch or in
   chunks gives bit-identical disturbances.  The scheme is versioned: a change of any of these
@@ -256,10 +256,18 @@ def draw_uniforms(key: NDArray[np.uint64], trials: NDArray[np.int64], stream: in
 
 def draw_normals(key: NDArray[np.uint64], trials: NDArray[np.int64], stream: int,
                  count: int) -> NDArray[np.float64]:
-    """``(N, count)`` standard normals: Box–Muller ``√(−2 ln(1 − u₁))·cos(2π u₂)`` on the
-    uniform pair ``(2m, 2m + 1)`` of ``stream`` for normal m."""
-    U = draw_uniforms(key, trials, stream, 2 * int(count))
-    return np.sqrt(-2.0 * np.log1p(-U[:, 0::2])) * np.cos(2.0 * np.pi * U[:, 1::2])
+    """``(N, count)`` standard normals by Box–Muller on the uniform pairs of ``stream``: with
+    ``r = √(−2 ln(1 − u_{2m}))`` and ``θ = 2π u_{2m+1}``, normal 2m is ``r cos θ`` and normal
+    2m + 1 is ``r sin θ`` (both outputs of a pair are used)."""
+    count = int(count)
+    pairs = -(-count // 2)
+    U = draw_uniforms(key, trials, stream, 2 * pairs)
+    r = np.sqrt(-2.0 * np.log1p(-U[:, 0::2]))
+    th = 2.0 * np.pi * U[:, 1::2]
+    Z = np.empty((U.shape[0], 2 * pairs))
+    Z[:, 0::2] = r * np.cos(th)
+    Z[:, 1::2] = r * np.sin(th)
+    return Z[:, :count]
 
 
 def _check_delta(delta: float) -> float:

@@ -407,9 +407,15 @@ def simulate(f_cl: FCl, x0: FArray, t_final: float, dt: float, *, disturbance: A
     def check(k: int, Xk: FArray, Xprev: FArray | None) -> FArray:
         """Flag and freeze blow-ups at sample k, update exits; return the state to carry on.
 
-        Fast path: one reduction over the batch; a finite sum (and, with ``max_abs``, a small
-        enough max) proves every entry finite, and the per-trial test runs only otherwise.
+        Fast path: with a domain, one elementwise test ``lo ≤ X ≤ hi`` (false for NaN and ±inf)
+        that holds everywhere proves every entry finite and no exit; without one, a finite sum
+        over the batch does.  The per-trial tests run only otherwise.
         """
+        if box is not None and max_abs is None:
+            inside = np.greater_equal(Xk, box[0])
+            inside &= np.less_equal(Xk, box[1])
+            if inside.all():
+                return Xk
         suspicious = not math.isfinite(float(np.add.reduce(Xk, axis=None)))
         if max_abs is not None and not suspicious:
             suspicious = float(np.max(np.abs(Xk))) > max_abs

@@ -160,7 +160,8 @@ class Scorer:
         """``(ρ, sat)`` of every top-level conjunct, each ``(B, C)``, with the conventions of
         :meth:`score`; ``min_c ρ_c`` and ``all_c sat_c`` are the formula's own (ρ of an ∧ is the
         min of its arguments, and the negation normal form keeps ρ exactly)."""
-        cols = [self._score(f, times, signals) for _, f in self.conjuncts]
+        bad, sig = self._prepare(signals)
+        cols = [self._score(f, times, signals, bad, sig) for _, f in self.conjuncts]
         return np.stack([c[0] for c in cols], axis=1), np.stack([c[1] for c in cols], axis=1)
 
     def record(self) -> dict[int, Callable[[FArray], FArray]]:
@@ -173,15 +174,26 @@ class Scorer:
         """
         return self._score(self.formula, times, signals)
 
-    def _score(self, formula: ir.Formula, times: FArray,
-               signals: dict[int, FArray]) -> tuple[FArray, NDArray[np.bool_]]:
-        from ..numerics.robustness import robustness_at_start
-
+    def _prepare(self, signals: dict[int, FArray]) -> tuple[NDArray[np.bool_], dict]:
+        """Rows with a NaN sample, and the signals by predicate with those rows zeroed."""
         B = next(iter(signals.values())).shape[0] if signals else 1
         bad = np.zeros(B, dtype=bool)
         for s in signals.values():
             bad |= np.isnan(s).any(axis=1)
-        sig = {p: np.where(bad[:, None], 0.0, signals[j]) for j, p in enumerate(self.preds)}
+        if bad.any():
+            sig = {p: np.where(bad[:, None], 0.0, signals[j]) for j, p in enumerate(self.preds)}
+        else:
+            sig = {p: signals[j] for j, p in enumerate(self.preds)}
+        return bad, sig
+
+    def _score(self, formula: ir.Formula, times: FArray, signals: dict[int, FArray],
+               bad: NDArray[np.bool_] | None = None,
+               sig: dict | None = None) -> tuple[FArray, NDArray[np.bool_]]:
+        from ..numerics.robustness import robustness_at_start
+
+        if bad is None or sig is None:
+            bad, sig = self._prepare(signals)
+        B = bad.size
         rho = np.array(robustness_at_start(formula, times, sig, batch=B), dtype=np.float64)
         sat = rho > 0
         zero = (rho == 0) & ~bad

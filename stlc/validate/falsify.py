@@ -24,18 +24,22 @@ window is ever empty; where that is impossible the search refuses with a clear m
 2. ``optimal_control``: the Pontryagin adversary of :mod:`stlc.validate.adversary`.  The starts
    are the vertices and face centres of X₀ (64 seeded vertices above 6 states), the centre, the
    four worst nominal states and the caller's ``hints``; the targets are the adversary's choices
-   (which conjunct fails, at which time of its G window, through which literal).  One sweep at
-   d = 0 screens every (start, target) pair by the linear prediction of its critical radius; the
-   best rows (each target's best start first) are iterated with δ updated by Newton's rule
-   ``δ ← δ + v/∫‖λ‖`` and x₀ moved to the vertex that −λ(0) points to, until δ settles.  Then
-   the best rows are refined along their ray (x₀ and the direction table fixed, δ by bracketing
-   on ρ), and the best target's time is refined between its grid neighbours (twice).
+   (which conjunct fails, at which time of its G window, through which literal; for an ∨, the
+   soft mix and each disjunct alone).  One sweep at d = 0 screens every (start, target) pair by
+   the linear prediction of its critical radius; the best rows (each target's best start first)
+   are iterated with δ updated by Newton's rule ``δ ← δ + v/∫‖λ‖`` and x₀ moved to the vertex
+   that −λ(0) points to, until δ settles.  The time of each conjunct's best target is then
+   refined between its grid neighbours (twice, on finer grids), the three best rows are refined
+   along their ray (x₀ and the direction table fixed, δ by bracketing on ρ), and every screened
+   row restarts at fixed radii ``δ_best·(1 − s)`` (s = 4 %, doubled after a success, halved
+   after a failure, down to 1 %): Newton's continuation follows one basin of a nonconvex
+   problem, a restart at a smaller δ may fall into a better one.
 3. ``greedy``: the state feedback ``d = −δ ∇h_{j*}/‖∇h_{j*}‖``,
    ``j* = argmin_j h_j(x)`` (:class:`~stlc.numerics.disturbances.AdversarialDisturbance`), from
-   the same starts, by bracketing and bisection on δ: a cheap baseline.
+   the same starts, by bracketing (from the best δ so far) and bisection to 1 %: a baseline.
 4. ``piecewise``: a seeded differential evolution (DE/rand/1/bin, counter-based draws) over
    x₀ and K = 10 constant pieces of d together (``x₀ = lo + u ⊙ (hi − lo)``, ``d_j = δ·v_j /
-   max(1, ‖v_j‖)``), each attack a fixed population and number of generations; it line-searches
+   max(1, ‖v_j‖)``), each attack a fixed population (≤ 48) and 20 generations; it line-searches
    ``δ = δ_best·(1 − s)`` below the best δ so far (s = 2 %, doubled after a success, quartered
    after a failure, at most :data:`_DE_ATTACKS` attacks), its first population seeded with the
    best counterexample so far.
@@ -78,7 +82,7 @@ FArray = NDArray[np.float64]
 METHODS = ("nominal", "optimal_control", "greedy", "piecewise")
 STOP_REASONS = ("converged", "evaluations", "budget")
 #: simulations the search may run (the reproducible budget); enough for every stage on the
-#: shipped examples, e.g. the Segway's 0.3632 in about 4,000
+#: shipped examples (the Segway's 0.3632 takes about 2,200)
 DEFAULT_EVALUATIONS = 30_000
 #: wall-clock cap in seconds (only a cap: hitting it is reported as stopped: "budget")
 DEFAULT_TIME_CAP = 120.0

@@ -16,7 +16,8 @@ that experiment, reproducible and chunked:
   (:func:`stlc.spec.ir.horizon`), disturbance held per step, on a grid whose step puts a sample
   on every window end of the spec (:func:`._common.grid_dt`; ``dt`` is the step used,
   ``dt_requested`` the one asked for): a window is never empty, so never scored ±∞ silently.
-  Only the predicate signals are recorded, so memory is ``O(chunk · T · P)``.
+  The states of a chunk are recorded (memory ``O(chunk · T · n)``, 6.4 MB for 1,024 Segway
+  trials over 2 s at dt = 0.01) and the predicates evaluated on all of them at once.
 * **Scoring**: ``ρ(φ, 0)`` by :func:`stlc.numerics.robustness.robustness_at_start`, and ``ρ`` of
   every top-level conjunct (the split of :func:`stlc.spec.fragments.classify`, the certificate's
   order), so that a conjunct's margin is not hidden behind another's.  A trial *satisfies* the
@@ -165,36 +166,29 @@ def _simulate_chunk(ctx: _Context, start: int, X0c: np.ndarray) -> _Part:
     """
     scorer, f_cl = ctx.scorer, ctx.f_cl
     idx = np.arange(start, start + X0c.shape[0], dtype=np.int64)
-    stats = {"g": 0.0, "f": 0.0}
-    from ..numerics.simulate import n_steps
-
     P = len(scorer.kernels)
-    T = n_steps(ctx.H, ctx.dt)
-    sig = np.empty((P, X0c.shape[0], T + 1))
-
-    def observe(k, t, X):
-        if P:
-            sig[:, :, k] = scorer.h_all(X).T
-        # the sampled maxima of ‖f_cl‖ and ‖∇h‖ only feed the reported inter-sample margin (an
-        # estimate); every STATS_STRIDE-th sample and the last one are plenty for that
-        if k % STATS_STRIDE and k < T:
-            return
-        ok = np.isfinite(X).all(axis=1)
-        if ok.any():
-            Xo = X[ok]
-            with np.errstate(all="ignore"):
-                F = np.asarray(f_cl(Xo), dtype=np.float64)
-            fn = np.sqrt(np.sum(F * F, axis=1))
-            fn = fn[np.isfinite(fn)]
-            if fn.size:
-                stats["f"] = max(stats["f"], float(fn.max()))
-            stats["g"] = max(stats["g"], float(grad_norms(scorer.kernels, Xo).max()))
-
     res = ctx.sim(f_cl, X0c, ctx.H, ctx.dt, disturbance=ctx.fam, domain=ctx.domain,
-                  record=observe, trials=idx)
-    B = idx.size
+                  record="full", trials=idx)
+    # the predicate signals in one kernel call per predicate on every sample of the chunk
+    # (states time-major, (T+1, B, n): no per-sample Python work during the integration)
+    S = res.states.transpose(1, 0, 2)
+    T1, B, n = S.shape
+    flat = S.reshape(T1 * B, n)
+    H_ = scorer.h_all(flat).reshape(T1, B, P) if P else np.empty((T1, B, 0))
+    # the sampled maxima of ‖f_cl‖ and ‖∇h‖ only feed the reported inter-sample margin (an
+    # estimate): every STATS_STRIDE-th sample and the last one are plenty for that
+    sub = S[np.unique(np.r_[np.arange(0, T1, STATS_STRIDE), T1 - 1])].reshape(-1, n)
+    sub = sub[np.isfinite(sub).all(axis=1)]
+    gmax = fmax = 0.0
+    if sub.shape[0]:
+        with np.errstate(all="ignore"):
+            F = np.asarray(f_cl(sub), dtype=np.float64)
+        fn = np.sqrt(np.sum(F * F, axis=1))
+        fn = fn[np.isfinite(fn)]
+        fmax = float(fn.max()) if fn.size else 0.0
+        gmax = float(grad_norms(scorer.kernels, sub).max()) if P else 0.0
     if P:
-        signals = {j: sig[j, :, :res.times.size] for j in range(P)}
+        signals = {j: np.ascontiguousarray(H_[:, :, j].T) for j in range(P)}
         rho_c, sat_c = scorer.score_conjuncts(res.times, signals)
     else:
         C = max(1, len(scorer.conjuncts))
@@ -205,7 +199,7 @@ def _simulate_chunk(ctx: _Context, start: int, X0c: np.ndarray) -> _Part:
     return _Part(int(start), np.asarray(rho, dtype=np.float64), np.asarray(sat, dtype=bool),
                  np.asarray(rho_c, dtype=np.float64), np.asarray(sat_c, dtype=bool),
                  np.asarray(res.left_domain, dtype=bool), np.asarray(res.blew_up, dtype=bool),
-                 stats["g"], stats["f"])
+                 gmax, fmax)
 
 
 _CONTEXTS = WorkerCache()

@@ -33,6 +33,12 @@ def uniforms(key, trial: int, stream: int, count: int) -> np.ndarray:
 
 
 def normals(key, trial: int, stream: int, count: int) -> np.ndarray:
-    u = uniforms(key, trial, stream, 2 * count)
-    return np.array([math.sqrt(-2.0 * math.log1p(-u[2 * m])) * math.cos(2.0 * math.pi * u[2 * m + 1])
-                     for m in range(count)])
+    """Normal j: the cosine (j even) or sine (j odd) output of Box–Muller on the pair j // 2."""
+    u = uniforms(key, trial, stream, 2 * ((count + 1) // 2))
+    out = []
+    for j in range(count):
+        m = j // 2
+        r = math.sqrt(-2.0 * math.log1p(-u[2 * m]))
+        th = 2.0 * math.pi * u[2 * m + 1]
+        out.append(r * (math.cos(th) if j % 2 == 0 else math.sin(th)))
+    return np.array(out)
