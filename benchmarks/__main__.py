@@ -12,7 +12,8 @@ to the full size, the table says "extrapolated".
 
 Rows (issue 8): δ⁰ grid (Segway 41⁴ and 61⁴, generated kernels vs hand-written numpy vs a naive
 Python loop, points/s, peak RSS of a child process per grid size); Δ_d nominal simulation (21⁴
-initial states); Monte Carlo (1,000 trials, 2 s, dt 1e-3) vs per-trial solve_ivp; monitor
+initial states); Monte Carlo (1,000 trials, 2 s, the task's dt 0.01) vs per-trial solve_ivp at
+matched robustness error and vs a hand-written batched RK4; monitor
 (10⁶ samples, a 1000 × 2000 batch) vs the naive reference and RTAMT; ``stlc check`` end to end
 (per-stage wall time from the certificate's ``timings``); scaling in grid points and trials
 (log-log slope); workers (serial, 2 processes, Dask LocalCluster with 2 workers).
@@ -73,9 +74,14 @@ def check_e2e(trials: int, budget: float) -> dict:
         if p.returncode not in (0, 1) or not out.exists():
             return {"error": f"exit {p.returncode}: {p.stderr.strip()[-500:]}", "wall_s": wall}
         cert = json.loads(out.read_text())
+    from benchmarks import hand_rk4
+    from stlc.task import load_task
+
+    K = np.asarray(load_task(str(ROOT / "examples" / "segway.stl")).model.controller.K).reshape(-1)
     return {"command": " ".join(["stlc"] + cmd[3:-3]), "exit": p.returncode, "wall_s": wall,
             "timings": cert.get("timings", {}), "verdict": cert.get("verdict"),
-            "delta": cert.get("delta")}
+            "delta": cert.get("delta"), "yardstick_s": hand_rk4.yardstick(K),
+            "stopped": (cert.get("falsification") or {}).get("stopped")}
 
 
 def _fmt_t(s: float | None) -> str:
@@ -116,10 +122,17 @@ def table(res: dict) -> str:
              f"{_fmt_t(nm['t_solve_ivp_s_extrapolated'])} (extrapolated from {nm['ref_states']}) | "
              f"{_x(nm['ratio'])} | max \\|Δρ\\| {nm['max_abs_drho']:.1e} |")
     for r in res["monte_carlo"]:
-        L.append(f"| Monte Carlo {r['trials']:,} Segway trials, 2 s, dt {r['dt']:g}, {r['family']} | "
-                 f"{_fmt_t(r['t_stlc_s'])} | per-trial solve_ivp (RK45) "
-                 f"{_fmt_t(r['t_solve_ivp_s_extrapolated'])} (extrapolated from {r['ref_trials']}) | "
-                 f"{_x(r['ratio'])} (aim ≥ 30×) | max \\|Δρ\\| {r['max_abs_drho']:.1e} |")
+        sc, kn = r["rk45_scalar"], r["rk45_kernel"]
+        L.append(f"| Monte Carlo {r['trials']:,} Segway trials, 2 s, dt {r['dt']:g} (the task's default), "
+                 f"{r['family']} d, matched accuracy | {_fmt_t(r['t_stlc_s'])} (robustness error "
+                 f"{r['err_stlc']:.1e}) | per-trial solve_ivp RK45 at rtol {sc['rtol']:g} (error "
+                 f"{sc['err']:.1e}), scalar-math RHS {_fmt_t(sc['t_s_extrapolated'])} (extrapolated from "
+                 f"{r['ref_trials']}) | {_x(sc['ratio'])} (aim ≥ 30×) | kernel RHS (rtol {kn['rtol']:g}, "
+                 f"error {kn['err']:.1e}): {_fmt_t(kn['t_s_extrapolated'])}, {_x(kn['ratio'])}; errors "
+                 f"against DOP853 at rtol 1e-12 |")
+        L.append(f"| ↳ same trials vs a hand-written numpy batched RK4 (benchmarks/hand_rk4.py) | "
+                 f"{_fmt_t(r['t_stlc_s'])} | {_fmt_t(r['t_hand_s'])} (tables given, not drawn) | "
+                 f"{r['ratio_hand']:.2f} (stlc/hand; aim ≤ 1.3) | max \\|Δρ\\| {r['max_abs_drho_hand']:.0e} |")
     for r in res.get("integrator", []):
         L.append(f"| ↳ raw batched RK4, hand-written f, {r['family']} | {_fmt_t(r['t_stlc_s'])} | "
                  f"solve_ivp loop, {r['rhs']} RHS {_fmt_t(r['t_ref_s'])} (extrapolated) | "
@@ -135,8 +148,11 @@ def table(res: dict) -> str:
     ch = res.get("check")
     if ch and "timings" in ch:
         stages = ", ".join(f"{k} {_fmt_t(v)}" for k, v in ch["timings"].items())
-        L.append(f"| `{ch['command']}` end to end | {_fmt_t(ch['wall_s'])} wall | none | – | "
-                 f"{stages}; verdict {ch['verdict']} |")
+        y = ch.get("yardstick_s")
+        ys = (f"machine yardstick {_fmt_t(y)} (hand-written RK4, 20 × 1,000 trials) | "
+              f"{ch['wall_s'] / y:.1f}× the yardstick") if y else "none | –"
+        L.append(f"| `{ch['command']}` end to end | {_fmt_t(ch['wall_s'])} wall | {ys} | "
+                 f"{stages}; verdict {ch['verdict']}; falsifier stopped: {ch.get('stopped')} |")
     elif ch:
         L.append(f"| `stlc check` end to end | – | – | – | {ch.get('error', 'skipped')} |")
     sc = res["scaling"]

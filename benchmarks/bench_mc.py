@@ -2,13 +2,18 @@
 
     python -m benchmarks.bench_mc [--quick]
 
-* **Monte Carlo** (``stlc.validate``: N trials from X₀, 2 s, dt = 1e-3, δ = 0.5, constant and
-  piecewise families, predicate signals recorded and scored with ρ(φ, 0) of the spec
-  ``F[0,2] mu1 & G[0,2] mu2``): batched RK4 against a per-trial ``solve_ivp`` loop (RK45,
-  rtol 1e-6, atol 1e-9, restarted at each breakpoint of the disturbance:
-  ``stlc.numerics.simulate.simulate_scipy``) on the *same* trials, draws, kernels and scoring.
-  The loop runs on the first ``ref`` trials, and its time is scaled by N/ref (per-trial cost does
-  not depend on the trial); the robustness of every compared trial is reported as max |Δρ|.
+* **Monte Carlo at matched accuracy** (``stlc.validate``'s chunk: N trials from X₀, 2 s, at the
+  task's default dt = 0.01, δ = 0.5, constant and piecewise families, scored with ρ(φ, 0) of
+  ``F[0,2] mu1 & G[0,2] mu2`` and of each conjunct).  The robustness error of every method is
+  measured against DOP853 at rtol 1e-12 on the first ``ref`` trials (same held disturbances:
+  the solve restarts at every piece boundary).  The baseline is a per-trial ``solve_ivp`` RK45
+  loop at the largest rtol (of 1e-3, 3e-4, …) whose robustness error is at most stlc's (atol =
+  rtol·1e-3), with two right-hand sides: a *scalar* one (the closed loop in ``math``, the fastest
+  fair per-trial RHS) and the *kernel* one (stlc's generated f_cl on a batch of one, what
+  ``simulate_scipy`` does).  Its time on the ``ref`` trials is extrapolated to N (per-trial cost
+  does not depend on the trial).  Also: a hand-written numpy batched RK4
+  (:mod:`benchmarks.hand_rk4`) on the same trials and held tables (given to it, not drawn),
+  whose robustness must agree with stlc's.
 * **Δ_d nominal**: the undisturbed runs from a 21⁴ grid of X₀ over the horizon at the
   certification's default dt, in chunks, scored the same way; the baseline is the same
   solve_ivp loop on an evenly spaced subsample, extrapolated (labelled).
@@ -24,6 +29,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 import statistics
 import sys
 import time
@@ -36,6 +42,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 SPEC = ROOT / "examples" / "segway.stl"
+RTOLS = (1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8)
 
 
 def _task():
@@ -44,51 +51,124 @@ def _task():
     return load_task(str(SPEC))
 
 
-def _contexts(task, family: str, delta: float, seed: int, dt: float):
-    from stlc.numerics.simulate import simulate, simulate_scipy
-    from stlc.validate._common import Scorer
-    from stlc.validate.montecarlo import _Context, _family
-
-    scorer = Scorer(task)
-    fam = _family(family, delta, seed, scorer) if family != "none" else None
-    dom = (task.domain.lo, task.domain.hi)
-    ivp = functools.partial(simulate_scipy, method="RK45", rtol=1e-6, atol=1e-9)
-    rk4 = _Context(scorer, task.kernels.f_cl, fam, dom, scorer.horizon, dt, simulate)
-    ref = _Context(scorer, task.kernels.f_cl, fam, dom, scorer.horizon, dt, ivp)
-    return rk4, ref
-
-
 def _med(ts):
     return float(statistics.median(ts))
 
 
-def monte_carlo(trials: int, ref: int, repeats: int, dt: float = 1e-3, delta: float = 0.5,
-                seed: int = 0, chunk: int = 1024) -> list[dict]:
-    from stlc.validate.montecarlo import _simulate_chunk
+def _scalar_rhs(K):
+    """The Segway closed loop (models/segway.yaml, u = −K x) in ``math``, plus a held ``d``."""
+    k0, k1, k2, k3 = (float(k) for k in K)
+    sin, cos = math.sin, math.cos
+
+    def rhs(t, y, d):
+        x, v, th, w = y
+        u = -(k0 * x + k1 * v + k2 * th + k3 * w)
+        s, c = sin(th), cos(th)
+        dv = (c * (-1.8 * u + 11.5 * v + 9.8 * s) - 10.9 * u + 68.4 * v - 1.2 * w * w * s) / (c - 24.7)
+        dw = ((9.3 * u - 58.8 * v) * c + 38.6 * u - 243.5 * v - s * (208.3 + w * w * c)) / (c * c - 24.7)
+        return [v + d[0], dv + d[1], w + d[2], dw + d[3]]
+
+    return rhs
+
+
+def _kernel_rhs(f_cl):
+    def rhs(t, y, d):
+        return f_cl(y[None, :])[0] + d
+
+    return rhs
+
+
+def _ivp_states(rhs, X0, values, cuts, times, method, rtol, atol):
+    """Per-trial solve_ivp with d constant on each ``[cuts[j], cuts[j+1]]``: ``(N, T+1, n)``."""
+    from scipy.integrate import solve_ivp
+
+    N, n = X0.shape
+    out = np.empty((N, times.size, n))
+    for i in range(N):
+        y = X0[i]
+        out[i, 0] = y
+        for j in range(len(cuts) - 1):
+            a, b = cuts[j], cuts[j + 1]
+            ks = np.flatnonzero((times > a + 1e-12) & (times <= b + 1e-12))
+            sol = solve_ivp(rhs, (a, b), y, method=method, rtol=rtol, atol=atol,
+                            t_eval=times[ks] if ks.size else None, args=(values[i, j],))
+            if ks.size:
+                out[i, ks] = sol.y.T[-ks.size:]
+            y = sol.y[:, -1]
+    return out
+
+
+def _rho(scorer, S, times):
+    N, T1, n = S.shape
+    Hh = scorer.h_all(S.reshape(N * T1, n)).reshape(N, T1, -1)
+    return scorer.score(times, {j: Hh[:, :, j] for j in range(Hh.shape[2])})[0]
+
+
+def monte_carlo(trials: int, ref: int, repeats: int, delta: float = 0.5, seed: int = 0,
+                chunk: int = 1024) -> list[dict]:
+    from benchmarks import hand_rk4
+    from stlc.numerics.simulate import simulate
+    from stlc.validate._common import Scorer, pick_dt
+    from stlc.validate.montecarlo import _Context, _family, _simulate_chunk
     from stlc.validate.sampling import sample_set
 
     task = _task()
+    scorer = Scorer(task)
+    dt, H = pick_dt(task, None), scorer.horizon
+    T = int(round(H / dt))
+    times = dt * np.arange(T + 1)
     X0 = sample_set((task.initial.box.lo, task.initial.box.hi), trials, seed=seed)
+    dom = (task.domain.lo, task.domain.hi)
+    K = np.asarray(task.model.controller.K, dtype=np.float64).reshape(-1)
+    f_hand = hand_rk4.segway_closed_loop(K)
+    probe = np.random.default_rng(1).uniform(-0.5, 0.5, (64, 4))
+    if not np.allclose(f_hand(probe), task.kernels.f_cl(probe), rtol=1e-13, atol=1e-13):
+        raise AssertionError("the hand-written closed loop differs from the model's")
     rows = []
     for family in ("constant", "piecewise"):
-        rk4, ivp = _contexts(task, family, delta, seed, dt)
-        t_rk4, t_ref, rho_rk4 = [], [], None
+        fam = _family(family, delta, seed, scorer)
+        ctx = _Context(scorer, task.kernels.f_cl, fam, dom, H, dt, simulate)
+        t_stlc, rho = [], None
         for _ in range(repeats):
             t0 = time.perf_counter()
-            parts = [_simulate_chunk(rk4, s, X0[s:s + chunk]) for s in range(0, trials, chunk)]
-            t_rk4.append(time.perf_counter() - t0)
-            rho_rk4 = np.concatenate([p.rho for p in parts])
-        for _ in range(max(1, repeats // 2)):
+            parts = [_simulate_chunk(ctx, s, X0[s:s + chunk]) for s in range(0, trials, chunk)]
+            t_stlc.append(time.perf_counter() - t0)
+            rho = np.concatenate([p.rho for p in parts])
+        # the held values, piece by piece, and the table the hand-written RK4 is given
+        b = fam.bind(np.arange(trials), 4, 0.0, float(times[-1]))
+        cuts = np.unique(np.r_[0.0, b.breakpoints(), times[-1]])
+        values = np.stack([b(0.5 * (cuts[j] + cuts[j + 1])) for j in range(len(cuts) - 1)], axis=1)
+        table = np.stack([b(float(t)) for t in times[:-1]], axis=1)
+        t_hand, rho_hand = [], None
+        for _ in range(repeats):
             t0 = time.perf_counter()
-            base = _simulate_chunk(ivp, 0, X0[:ref])
-            t_ref.append((time.perf_counter() - t0) * trials / ref)
-        drho = float(np.max(np.abs(rho_rk4[:ref] - base.rho)))
-        if not drho < 1e-4:
-            raise AssertionError(f"Monte Carlo {family}: RK4 and solve_ivp disagree, max |Δρ| {drho}")
-        rows.append({"family": family, "trials": trials, "dt": dt, "ref_trials": ref,
-                     "t_stlc_s": _med(t_rk4), "t_solve_ivp_s_extrapolated": _med(t_ref),
-                     "ratio": _med(t_ref) / _med(t_rk4), "max_abs_drho": drho,
-                     "min_rho": float(np.nanmin(rho_rk4)), "runs_stlc": t_rk4, "runs_ref": t_ref})
+            rho_hand = hand_rk4.monte_carlo(f_hand, X0, table, dt, *dom)[0]
+            t_hand.append(time.perf_counter() - t0)
+        d_hand = float(np.max(np.abs(rho_hand - rho)))
+        if not d_hand < 1e-9:
+            raise AssertionError(f"Monte Carlo {family}: hand-written RK4 and stlc disagree, {d_hand}")
+        # the truth on the first `ref` trials, and each RK45 tolerance's robustness error
+        truth = _rho(scorer, _ivp_states(_kernel_rhs(task.kernels.f_cl), X0[:ref], values[:ref], cuts,
+                                          times, "DOP853", 1e-12, 1e-14), times)
+        err_stlc = float(np.max(np.abs(rho[:ref] - truth)))
+        row = {"family": family, "trials": trials, "dt": dt, "ref_trials": ref, "delta": delta,
+               "t_stlc_s": _med(t_stlc), "runs_stlc": t_stlc, "err_stlc": err_stlc,
+               "t_hand_s": _med(t_hand), "runs_hand": t_hand, "ratio_hand": _med(t_stlc) / _med(t_hand),
+               "max_abs_drho_hand": d_hand, "min_rho": float(np.nanmin(rho))}
+        for name, rhs in (("scalar", _scalar_rhs(K)), ("kernel", _kernel_rhs(task.kernels.f_cl))):
+            chosen = None
+            for rtol in RTOLS:
+                t0 = time.perf_counter()
+                S = _ivp_states(rhs, X0[:ref], values[:ref], cuts, times, "RK45", rtol, rtol * 1e-3)
+                t_ref = (time.perf_counter() - t0) * trials / ref
+                err = float(np.max(np.abs(_rho(scorer, S, times) - truth)))
+                chosen = (rtol, err, t_ref)
+                if err <= err_stlc:
+                    break
+            rtol, err, t_ref = chosen
+            row[f"rk45_{name}"] = {"rtol": rtol, "err": err, "t_s_extrapolated": t_ref,
+                                   "ratio": t_ref / _med(t_stlc), "matched": err <= err_stlc}
+        rows.append(row)
     return rows
 
 

@@ -3,16 +3,20 @@
 validation at a disturbance radius.
 
 Runs N seeded trials from X₀ with ``‖d(t)‖₂ ≤ δ`` (:func:`stlc.validate.validate`), prints the
-summary (satisfied trials, minimum robustness, the Clopper–Pearson 95 % bound on the violation
-probability, the fraction that left the domain) and, with ``--json``, writes
-``{"spec", "model", "validation": {...}}``.  Progress goes to stderr when it is a terminal.
+summary (trials satisfied — met the spec and stayed in the model's domain —, trials that left the
+domain, violations inside it, the minimum robustness overall and per conjunct, the
+Clopper–Pearson 95 % bound on the failure probability) and, with ``--json``, writes
+``{"spec", "model", "validation": {...}}``.  Without ``--delta`` it certifies first (the bounds
+stage of ``stlc check``) and simulates at the certified δ, and says so on stderr.  Progress goes
+to stderr when it is a terminal.
 
 ``--workers N`` simulates the chunks of trials in N worker processes, ``--scheduler
 tcp://host:port`` on a Dask cluster (``--scheduler local``: a LocalCluster of ``--workers``
 workers, at least 2; ``--scheduler`` needs ``pip install "stlc[dask]"``).  The results are the same, bit
 for bit, as the serial run's (:mod:`stlc.parallel`).
 
-Exit code 0 if every trial satisfies the spec, 1 if any violates it, 2 for an input error.
+Exit code 0 if every trial satisfies the spec (and stays in the domain), 1 otherwise, 2 for an
+input error.
 """
 
 from __future__ import annotations
@@ -63,14 +67,15 @@ def run(args) -> int:
         import numpy as np
 
         from ..certify import certify_task
+        sys.stderr.write("stlc simulate: no --delta: certifying first, to simulate at the certified δ\n")
+        sys.stderr.flush()
         with np.errstate(all="ignore"):
             cres = certify_task(task)
         if cres.delta is None and not cres.unbounded:
             raise UsageError("no certified δ to simulate at: " + (cres.reason or "not certified"),
                              hint="pass --delta D to test a radius of your choice")
         args.delta = cres.delta if cres.delta is not None else 1.0
-        if sys.stderr.isatty():
-            sys.stderr.write(f"stlc simulate: at the certified δ = {args.delta:.6g}\n")
+        sys.stderr.write(f"stlc simulate: at the certified δ = {args.delta:.6g}\n")
     progress = None
     if sys.stderr.isatty():
         def progress(done: int, total: int) -> None:
@@ -90,14 +95,20 @@ def run(args) -> int:
         n, k = res["trials"], res["satisfied"]
         print(f"{args.spec}: δ = {res['delta']:g}, {n} trials ({res['family']}), dt = {res['dt']:g}, "
               f"horizon {res['horizon']:g} s, {res['integrator']}")
-        print(f"  satisfied        {k}/{n}")
+        print(f"  satisfied        {k}/{n}  (met the spec and stayed in the domain)")
+        print(f"  left the domain  {res['left_domain_count']} ({100.0 * res['left_domain']:.3g} %; the model "
+              "is not trusted there: neither satisfied nor a counterexample)")
+        print(f"  violated inside  {res['in_domain_violations']}")
         print(f"  min robustness   {_fmt(res['min_robustness'])}")
-        print(f"  violation ≤      {res['violation_upper95']:.4g}  (one-sided Clopper–Pearson 95 %)")
-        print(f"  left the domain  {100.0 * res['left_domain']:.3g} %")
+        if len(res["conjuncts"]) > 1:
+            for c in res["conjuncts"]:
+                print(f"    {c['formula']:<24} min ρ {_fmt(c['min_robustness'])}, {c['satisfied']}/{n} satisfied")
+        print(f"  failure ≤        {res['violation_upper95']:.4g}  (one-sided Clopper–Pearson 95 %)")
         if res["blew_up"]:
             print(f"  blew up          {res['blew_up']} (counted as violations)")
         print(f"  inter-sample margin {res['intersample_margin']:.3g} (sampled estimate)")
         for v in res["violations"][:3]:
             x0 = ", ".join(f"{a}={b:.4g}" for a, b in v["x0"].items())
-            print(f"  violation: trial {v['trial']} ({v['family']}) ρ = {_fmt(v['robustness'])} from {x0}")
+            where = "left the domain" if v["left_domain"] else "violation"
+            print(f"  {where}: trial {v['trial']} ({v['family']}) ρ = {_fmt(v['robustness'])} from {x0}")
     return EXIT_OK if res["satisfied"] == res["trials"] else EXIT_FAIL

@@ -391,10 +391,10 @@ class Sweeper:
         return simulate(self.f_cl, X0, self.H, self.dt, disturbance=dist, domain=self.domain,
                         record="full")
 
-    def along(self, S: FArray) -> tuple[FArray, FArray, FArray]:
+    def along(self, S: FArray, derivatives: bool = True) -> tuple[FArray, FArray | None, FArray | None]:
         """``H`` ``(N, P, T+1)``, ``G`` ``(N, P, T+1, n)`` and ``A`` ``(N, T+1, n, n)`` along states
         ``S`` ``(N, T+1, n)``; non-finite entries (blown-up runs, ∇‖x‖ at 0) become 0 in G and A
-        and NaN in H."""
+        and NaN in H.  ``derivatives=False``: H only (G and A are None)."""
         N, T1, n = S.shape
         flat = S.reshape(N * T1, n)
         fin = np.isfinite(flat).all(axis=1)
@@ -406,8 +406,12 @@ class Sweeper:
             for j, k in enumerate(self.kernels):
                 h = np.asarray(k.h(safe), dtype=np.float64).reshape(N * T1)
                 H[:, j, :] = np.where(fin, h, np.nan).reshape(N, T1)
+                if not derivatives:
+                    continue
                 g = np.asarray(k.grad_h(safe), dtype=np.float64).reshape(N * T1, n)
                 G[:, j] = np.where(fin[:, None] & np.isfinite(g), g, 0.0).reshape(N, T1, n)
+            if not derivatives:
+                return H, None, None
             A = np.asarray(self.jac(safe), dtype=np.float64).reshape(N, T1, n, n)
         A = np.where(np.isfinite(A), A, 0.0)
         return H, G, A
@@ -483,8 +487,9 @@ def update_tables(D: FArray, Lam: FArray, delta: FArray, alpha: float) -> FArray
     Dstar = np.where(ok[..., None], Dstar, Dold)
     mix, mok = unit_rows(Dold + alpha * (Dstar - Dold))
     out = np.where(mok[..., None], delta[:, None, None] * mix, Dstar)
-    for r in range(out.shape[0]):
-        out[r] = project_to_ball(out[r], float(delta[r]))
+    for d in np.unique(delta):  # one projection per distinct radius (MC: a single one)
+        rows = delta == d
+        out[rows] = project_to_ball(out[rows], float(d))
     return out
 
 
@@ -570,7 +575,8 @@ class OptimalControlFamily(DisturbanceFamily):
         Wbar = None
         for sweep in range(1, self.sweeps):
             res = sw.simulate(X0, D, None)
-            H, G, A = sw.along(res.states)
+            last = sweep == self.sweeps - 1
+            H, G, A = sw.along(res.states, derivatives=not last)
             _, vals = sw.score(H, [])
             v = np.empty(N)
             W = np.zeros((N, len(sw.kernels), T + 1))
@@ -581,7 +587,7 @@ class OptimalControlFamily(DisturbanceFamily):
             better = v < keep_v
             keep[better] = D[better]
             keep_v[better] = v[better]
-            if sweep == self.sweeps - 1:
+            if last:
                 break
             Wbar = W if Wbar is None else Wbar + average_step(sweep) * (W - Wbar)
             Lam, _ = sw.costate(A, G, Wbar)
@@ -592,7 +598,7 @@ class OptimalControlFamily(DisturbanceFamily):
         Xs = np.repeat(X0, _SCALES, axis=0)
         Ds = (keep[:, None] * s[None, :, None, None]).reshape(N * _SCALES, T, n)
         res = sw.simulate(Xs, Ds, None)
-        H, _, _ = sw.along(res.states)
+        H, _, _ = sw.along(res.states, derivatives=False)
         rho, _ = sw.score(H, [])
         viol = (np.isfinite(rho) & (rho < 0)).reshape(N, _SCALES)
         j = np.where(viol.any(axis=1), np.argmax(viol, axis=1), _SCALES - 1)

@@ -62,7 +62,7 @@ FAMILIES = ("mixed", "constant", "piecewise", "smooth", "adversarial")
 _HIST_BINS = 30
 _MAX_VIOLATIONS = 10
 #: sweeps of the optimal-control adversary per adversarial trial
-ADVERSARY_SWEEPS = 8
+ADVERSARY_SWEEPS = 6
 
 
 def _sweeper(task_like, scorer: Scorer, dt: float, H: float):
