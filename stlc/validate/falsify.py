@@ -111,7 +111,7 @@ class _Cand:
 
 
 class _Problem:
-    """Everything the stages need: kernels, grid, sets, the budget and the verified finds."""
+    """Everything the stages need: kernels, grid, sets, the budget and the candidates found."""
 
     def __init__(self, task, dt: float, initial: Any, budget: Budget) -> None:
         from ..numerics.simulate import n_steps
@@ -283,7 +283,8 @@ def _iterate(P: _Problem, X0: FArray, delta: FArray, D: FArray, targets: list[Ta
     (``fixed``: δ kept, the sweeps only push the target down).
 
     Returns per row ``(δ, x₀, D, target, v)`` of its last sweep (``fixed``: of its sweep with
-    the lowest v); verified violations met on the way are recorded by :meth:`_Problem.accept`."""
+    the lowest v); violations met on the way are recorded by :meth:`_Problem.accept` (and
+    verified at the end of the search)."""
     sw = P.sweeper
     N = X0.shape[0]
     active = np.ones(N, dtype=bool)
@@ -309,7 +310,7 @@ def _iterate(P: _Problem, X0: FArray, delta: FArray, D: FArray, targets: list[Ta
             if not fixed or out[i] is None or v[r] < out[i][4]:
                 out[i] = (float(delta[i]), X0[i].copy(), D[i].copy(), targets[i], float(v[r]))
         viol = np.flatnonzero(np.isfinite(rho) & (rho < 0) & ~res.blew_up)
-        if viol.size:  # verify the smallest violating radius of the sweep
+        if viol.size:  # record the smallest violating radius of the sweep
             r = int(viol[np.argmin(delta[idx][viol])])
             P.accept(X0[idx[r]], D[idx[r]], float(delta[idx[r]]), "optimal_control")
         # fictitious play on the weights of the max nodes (F, ∨): the running mean of the soft
@@ -342,14 +343,15 @@ def _ray(P: _Problem, x0: FArray, U: FArray, guess: float, cap: float, rounds: i
          points: int = 8) -> _Cand | None:
     """The smallest violating δ along the ray ``δ·U`` from x₀ (U a unit table), near ``guess``:
     a batch of ``points`` radii in a bracket around the guess, then ``rounds − 1`` batches inside
-    the first bracketing pair.  Verified finds are recorded."""
+    the first bracketing pair.  Violations found are recorded (and verified at the end)."""
+    from ..numerics.disturbances import project_to_ball
+
     lo, hi = guess * 0.97, min(cap, guess * 1.05)
     best: _Cand | None = None
     for _ in range(rounds):
         ds = np.linspace(lo, hi, points)
         X = np.repeat(x0[None], points, axis=0)
         D = ds[:, None, None] * U[None]
-        from ..numerics.disturbances import project_to_ball
         for r in range(points):
             D[r] = project_to_ball(D[r], float(ds[r]))
         rho, sat, res = P.simulate(X, D)
