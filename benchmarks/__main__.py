@@ -247,7 +247,7 @@ def main(argv=None) -> int:
     res["integrator"] = _integrator_rows(quick)
     stage("workers")
     res["workers"] = bench_mc.workers(100 if quick else 1000, 1 if quick else 3,
-                                      dt=None if quick else 1e-3)
+                                      dt=None)
     stage("scaling: trials")
     tl = [100, 1000] if quick else [100, 1000, 10000]
     if full:

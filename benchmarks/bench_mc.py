@@ -275,13 +275,25 @@ def scaling(trial_list: list[int], repeats: int = 2) -> list[dict]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--part", choices=("all", "monte_carlo", "nominal", "workers", "scaling"), default="all",
+                    help="run one part only (default: all)")
     args = ap.parse_args(argv)
-    q = args.quick
-    for r in monte_carlo(200 if q else 1000, 10 if q else 40, 2 if q else 3):
-        print(r)
-    print(nominal(9 if q else 21, 10 if q else 40, 1 if q else 3))
-    print(workers(100 if q else 1000, 1 if q else 3))
-    print(scaling([100, 1000] if q else [100, 1000, 10000]))
+    q, part = args.quick, args.part
+    if part in ("all", "monte_carlo"):
+        for r in monte_carlo(200 if q else 1000, 10 if q else 40, 2 if q else 3):
+            sc, kn = r["rk45_scalar"], r["rk45_kernel"]
+            print(f"Monte Carlo {r['trials']} trials, {r['family']}, dt {r['dt']:g}: stlc {r['t_stlc_s']:.3f} s "
+                  f"(robustness error {r['err_stlc']:.1e}); RK45 rtol {sc['rtol']:g} (error {sc['err']:.1e}) "
+                  f"scalar RHS {sc['t_s_extrapolated']:.2f} s = {sc['ratio']:.1f}x, kernel RHS "
+                  f"{kn['t_s_extrapolated']:.2f} s = {kn['ratio']:.1f}x; hand-written RK4 {r['t_hand_s']:.3f} s, "
+                  f"stlc/hand = {r['ratio_hand']:.2f}")
+            print(json.dumps({k: v for k, v in r.items() if not k.startswith("runs")}))
+    if part in ("all", "nominal"):
+        print(nominal(9 if q else 21, 10 if q else 40, 1 if q else 3))
+    if part in ("all", "workers"):
+        print(workers(100 if q else 1000, 1 if q else 3))
+    if part in ("all", "scaling"):
+        print(scaling([100, 1000] if q else [100, 1000, 10000]))
     return 0
 
 
