@@ -242,7 +242,7 @@ def main(argv=None) -> int:
     res["nominal"] = bench_mc.nominal(9 if quick else 21, 10 if quick else 40, 1 if quick else 3)
     stage("Monte Carlo")
     res["monte_carlo"] = bench_mc.monte_carlo(200 if quick else 1000, 10 if quick else 40,
-                                              2 if quick else 3)
+                                              2 if quick else 7)
     stage("raw integrator")
     res["integrator"] = _integrator_rows(quick)
     stage("workers")

@@ -128,19 +128,18 @@ def monte_carlo(trials: int, ref: int, repeats: int, delta: float = 0.5, seed: i
     for family in ("constant", "piecewise"):
         fam = _family(family, delta, seed, scorer)
         ctx = _Context(scorer, task.kernels.f_cl, fam, dom, H, dt, simulate)
-        t_stlc, rho = [], None
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            parts = [_simulate_chunk(ctx, s, X0[s:s + chunk]) for s in range(0, trials, chunk)]
-            t_stlc.append(time.perf_counter() - t0)
-            rho = np.concatenate([p.rho for p in parts])
         # the held values, piece by piece, and the table the hand-written RK4 is given
         b = fam.bind(np.arange(trials), 4, 0.0, float(times[-1]))
         cuts = np.unique(np.r_[0.0, b.breakpoints(), times[-1]])
         values = np.stack([b(0.5 * (cuts[j] + cuts[j + 1])) for j in range(len(cuts) - 1)], axis=1)
         table = np.stack([b(float(t)) for t in times[:-1]], axis=1)
-        t_hand, rho_hand = [], None
+        # stlc and the hand-written RK4 alternate, so that a change of the machine's load hits both
+        t_stlc, t_hand, rho, rho_hand = [], [], None, None
         for _ in range(repeats):
+            t0 = time.perf_counter()
+            parts = [_simulate_chunk(ctx, s, X0[s:s + chunk]) for s in range(0, trials, chunk)]
+            t_stlc.append(time.perf_counter() - t0)
+            rho = np.concatenate([p.rho for p in parts])
             t0 = time.perf_counter()
             rho_hand = hand_rk4.monte_carlo(f_hand, X0, table, dt, *dom)[0]
             t_hand.append(time.perf_counter() - t0)
@@ -280,7 +279,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     q, part = args.quick, args.part
     if part in ("all", "monte_carlo"):
-        for r in monte_carlo(200 if q else 1000, 10 if q else 40, 2 if q else 3):
+        for r in monte_carlo(200 if q else 1000, 10 if q else 40, 2 if q else 7):
             sc, kn = r["rk45_scalar"], r["rk45_kernel"]
             print(f"Monte Carlo {r['trials']} trials, {r['family']}, dt {r['dt']:g}: stlc {r['t_stlc_s']:.3f} s "
                   f"(robustness error {r['err_stlc']:.1e}); RK45 rtol {sc['rtol']:g} (error {sc['err']:.1e}) "

@@ -91,8 +91,16 @@ def falsify_reference(f, rho: Callable[[Array], Array], lo, hi, horizon: float, 
     """``{method: smallest violating δ found (or None)}`` for a 2-state task.
 
     ``f(X) -> (N, 2)``; ``rho(S) -> (N,)`` the robustness of trajectories ``S`` (N, T+1, 2);
-    ``hs``/``grads``: predicate values and gradients for the feedback attack.
+    ``hs``/``grads``: predicate values and gradients for the feedback attack.  Runs that blow up
+    (NaN robustness) never count as violations.
     """
+    with np.errstate(all="ignore"):
+        return _falsify_reference(f, rho, lo, hi, horizon, dt, hi_delta, grads, hs, seed, pieces,
+                                  generations, offspring)
+
+
+def _falsify_reference(f, rho, lo, hi, horizon, dt, hi_delta, grads, hs, seed, pieces, generations,
+                       offspring) -> dict:
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     T = int(round(horizon / dt))
     starts = _starts(lo, hi)
