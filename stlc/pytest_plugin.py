@@ -6,7 +6,9 @@ or a YAML path relative to the spec file, e.g. ``model ./pendulum.yaml``; never 
 and passes when the certificate is certified and meets the requirement; a failure names what
 failed (``BELOW REQUIREMENT (certified 0.2045 < 0.5)``, ``NOT CERTIFIED``, ``UNSOUND``) and
 shows the certificate summary.  The options
-``stlc_trials`` and ``stlc_falsify_budget`` (ini) trade thoroughness for speed.
+``stlc_trials``, ``stlc_falsify_evaluations`` and ``stlc_falsify_budget`` (ini) trade
+thoroughness for speed; the falsifier's evaluation budget makes the result the same on any
+machine, its time cap (``stlc_falsify_budget``, seconds, empty for the default) only stops it early.
 """
 
 from __future__ import annotations
@@ -24,7 +26,10 @@ def pytest_addoption(parser) -> None:
                     help="collect *.stl specs with a `require` line as tests")
     parser.addini("stlc", "collect *.stl specs with a `require` line as tests", type="bool", default=False)
     parser.addini("stlc_trials", "Monte Carlo trials per spec (default 1000)", default="1000")
-    parser.addini("stlc_falsify_budget", "falsification budget in seconds (default 10)", default="10")
+    parser.addini("stlc_falsify_evaluations", "falsification budget in simulations (default: stlc's, 30,000)",
+                  default="")
+    parser.addini("stlc_falsify_budget", "a wall-clock cap on falsification in seconds (default: stlc's)",
+                  default="")
 
 
 def _enabled(config) -> bool:
@@ -56,8 +61,10 @@ class StlcItem(pytest.Item):
         from .api import check
 
         cfg = self.config
+        evals, cap = str(cfg.getini("stlc_falsify_evaluations")).strip(), str(cfg.getini("stlc_falsify_budget")).strip()
         cert = check(str(self.path), trials=int(cfg.getini("stlc_trials")),
-                     falsify_budget=float(cfg.getini("stlc_falsify_budget")))
+                     falsify_evaluations=int(evals) if evals else None,
+                     falsify_budget=float(cap) if cap else None)
         self.user_properties.append(("verdict", cert.verdict))
         self.user_properties.append(("delta", cert.delta))
         if not cert.passed:

@@ -201,7 +201,7 @@ def test_check_logs_a_line_per_stage_and_quiet_silences_it(decay_spec, capsys):
     assert lines[:3] == ["stlc check: parse and compile — T", "stlc check: bounds: conjunct 1/1: G[0, 1] near — T",
                          "stlc check: bounds — T"]
     assert re.fullmatch(r"stlc check: Monte Carlo: 20 trials at δ = [0-9.]+ — T", lines[3])
-    assert lines[4] == "stlc check: falsification (budget 0.5 s) — T"
+    assert lines[4] == "stlc check: falsification (30,000 simulations at most, time cap 0.5 s) — T"
     assert re.fullmatch(r"stlc check: done in [0-9.]+ s", lines[5]) and len(lines) == 6
     assert "CERTIFIED" in out                  # the summary still goes to stdout
     assert main(["check", decay_spec, "--trials", "20", "--falsify-budget", "0.5", "--quiet"]) == 0
@@ -214,7 +214,8 @@ def test_certify_and_falsify_report_progress(decay_spec, capsys):
     assert main(["falsify", decay_spec, "--falsify-budget", "1"]) == 0
     lines = _stage_lines(capsys.readouterr().err, "stlc falsify")
     assert lines[:2] == ["stlc falsify: parse and compile — T", "stlc falsify: nominal runs — T"]
-    assert any(l.startswith("stlc falsify: greedy adversary — T; last: greedy: δ = ") for l in lines)
+    assert any(l.startswith("stlc falsify: optimal-control adversary") for l in lines)
+    assert any(l.startswith("stlc falsify: greedy adversary — T") for l in lines)
     assert main(["falsify", decay_spec, "--falsify-budget", "1", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
 

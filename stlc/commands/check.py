@@ -36,8 +36,12 @@ def add_arguments(p) -> None:
     p.add_argument("--falsify", dest="falsify", action="store_true", default=True,
                    help="search for counterexamples (default)")
     p.add_argument("--no-falsify", dest="falsify", action="store_false", help="skip falsification")
-    p.add_argument("--falsify-budget", metavar="SECONDS", type=positive, default=10.0,
-                   help="time budget of the falsifier (default 10 s)")
+    p.add_argument("--falsify-evaluations", metavar="N", type=count, default=None,
+                   help="the falsifier's budget in simulations (default 30,000: the same result on any "
+                        "machine)")
+    p.add_argument("--falsify-budget", metavar="SECONDS", type=positive, default=None,
+                   help="a wall-clock cap on the falsifier (default 120 s); hitting it is reported as "
+                        "'stopped early', and the result then depends on the machine")
     p.add_argument("--time-budget", metavar="SECONDS", type=positive, default=TIME_BUDGET,
                    help="refuse, before it starts, a stage estimated to take longer "
                         f"(default {TIME_BUDGET:g} s)")
@@ -155,7 +159,8 @@ def run(args) -> int:
         opts = CheckOptions(require=args.require, trials=args.trials, delta=args.delta, seed=args.seed,
                             resolution=args.resolution, cells=args.cells, dt=args.dt, falsify=args.falsify,
                             metric=args.metric, time_budget=args.time_budget,
-                            falsify_budget=args.falsify_budget, command=command_line(), executor=executor)
+                            falsify_budget=args.falsify_budget, falsify_evaluations=args.falsify_evaluations,
+                            command=command_line(), executor=executor)
         cert = run_check(task, None, opts, progress=progress)
     doc = cert.to_json()
     plan.commit(render_outputs(doc, args, plan))

@@ -50,6 +50,7 @@ __all__ = [
     "simulate_scipy",
     "n_steps",
     "default_dt",
+    "aligned_step",
     "intersample_margin",
 ]
 
@@ -185,6 +186,35 @@ def default_dt(eigenvalues: Sequence[complex] | NDArray, *, fraction: float = 0.
     return dt
 
 
+def aligned_step(points: Sequence[float], dt0: float, *, max_refine: int = 100) -> float | None:
+    """The largest step ``dt ≤ dt0`` of which every time in ``points`` is an integer multiple
+    (relative 1e-9), or None if there is none with ``dt ≥ dt0/max_refine``.
+
+    The candidates are ``dt = p_max/m`` for ``m = ⌈p_max/dt0⌉, …`` (``p_max`` the largest
+    point): a grid ``t_k = k·dt`` then has a sample on every point, so an STL window
+    ``[t_k + a, t_k + b]`` whose ends are such points always holds its end samples and is never
+    empty (a window narrower than dt between two samples would otherwise be scored +∞ or −∞).
+    Points ≤ 0 are ignored; with no positive point the answer is ``dt0``.
+    """
+    dt0 = float(dt0)
+    if not (math.isfinite(dt0) and dt0 > 0.0):
+        raise UsageError(f"the time step dt must be positive and finite, got {dt0!r}")
+    P = np.array([float(p) for p in points if float(p) > 0.0], dtype=np.float64)
+    if P.size == 0:
+        return dt0
+    if not np.all(np.isfinite(P)):
+        raise UsageError("window ends must be finite")
+    pmax = float(P.max())
+    m0 = max(1, math.ceil(pmax / dt0 - 1e-9))
+    for start in range(m0, max_refine * m0 + 1, 4096):
+        m = np.arange(start, min(start + 4096, max_refine * m0 + 1), dtype=np.float64)
+        K = P[None, :] * m[:, None] / pmax          # p / dt for dt = pmax / m
+        ok = np.all(np.abs(K - np.round(K)) <= 1e-9 * np.maximum(1.0, K), axis=1)
+        if ok.any():
+            return pmax / float(m[int(np.argmax(ok))])
+    return None
+
+
 def intersample_margin(grad_norm_max: float, speed_max: float, dt: float) -> float:
     """How far a predicate can dip between samples:  ``m = sup‖∇h‖ · sup‖ẋ‖ · dt/2``.
 
@@ -307,10 +337,12 @@ class _Recorder:
             self.push(k, np.ascontiguousarray(Y[:, k, :]))
 
 
-def _bind(disturbance, trials, n, t0, t_end):
+def _bind(disturbance, trials, n, t0, t_end, X0=None):
     if disturbance is None:
         return None
     if hasattr(disturbance, "bind"):
+        if getattr(disturbance, "needs_x0", False):
+            return disturbance.bind(trials, n, t0, t_end, x0=X0)
         return disturbance.bind(trials, n, t0, t_end)
     if callable(disturbance):
         return disturbance
@@ -367,7 +399,7 @@ def simulate(f_cl: FCl, x0: FArray, t_final: float, dt: float, *, disturbance: A
         raise UsageError("f_cl must be a callable mapping (N, n) -> (N, n)")
     X, N, n, T, times, tr, box, max_abs = _prepare(x0, t_final, dt, t0, trials, domain, max_abs)
     dt = float(dt)
-    d = _bind(disturbance, tr, n, float(times[0]), float(times[-1]))
+    d = _bind(disturbance, tr, n, float(times[0]), float(times[-1]), X)
     rec = _Recorder(record, N, n, T, times)
     exit_index = np.full(N, -1, dtype=np.int64)
     blowup = np.full(N, -1, dtype=np.int64)
@@ -375,9 +407,15 @@ def simulate(f_cl: FCl, x0: FArray, t_final: float, dt: float, *, disturbance: A
     def check(k: int, Xk: FArray, Xprev: FArray | None) -> FArray:
         """Flag and freeze blow-ups at sample k, update exits; return the state to carry on.
 
-        Fast path: one reduction over the batch; a finite sum (and, with ``max_abs``, a small
-        enough max) proves every entry finite, and the per-trial test runs only otherwise.
+        Fast path: with a domain, one elementwise test ``lo ≤ X ≤ hi`` (false for NaN and ±inf)
+        that holds everywhere proves every entry finite and no exit; without one, a finite sum
+        over the batch does.  The per-trial tests run only otherwise.
         """
+        if box is not None and max_abs is None:
+            inside = np.greater_equal(Xk, box[0])
+            inside &= np.less_equal(Xk, box[1])
+            if inside.all():
+                return Xk
         suspicious = not math.isfinite(float(np.add.reduce(Xk, axis=None)))
         if max_abs is not None and not suspicious:
             suspicious = float(np.max(np.abs(Xk))) > max_abs
@@ -490,7 +528,7 @@ def simulate_scipy(f_cl: FCl, x0: FArray, t_final: float, dt: float, *, disturba
     for r in range(N):
         x = X0[r]
         if hasattr(disturbance, "bind"):
-            d = disturbance.bind(tr[r:r + 1], n, float(times[0]), float(times[-1]))
+            d = _bind(disturbance, tr[r:r + 1], n, float(times[0]), float(times[-1]), X0[r:r + 1])
             held = hold == "sample" or bool(d.state_feedback)
         elif disturbance is None:
             d, held = None, False
