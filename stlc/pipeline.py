@@ -62,7 +62,35 @@ def options_from(kwargs: dict) -> CheckOptions:
         from .errors import did_you_mean
         raise UsageError(f"unknown option{'s' if len(bad) > 1 else ''}: {', '.join(bad)}",
                          hint=did_you_mean(bad[0], known, what="options"))
-    return CheckOptions(**kwargs)
+    opts = CheckOptions(**kwargs)
+    check_options(opts)
+    return opts
+
+
+def check_options(opts: CheckOptions) -> None:
+    """The API's options, checked as the command line checks its arguments (a UsageError)."""
+    import math
+
+    def finite(name, v, *, lo=None, strict=False, allow_none=True):
+        if v is None and allow_none:
+            return
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+            raise UsageError(f"option {name} must be a finite number, got {v!r}")
+        if lo is not None and (float(v) <= lo if strict else float(v) < lo):
+            raise UsageError(f"option {name} must be {'>' if strict else '>='} {lo:g}, got {v!r}")
+
+    finite("require", opts.require, lo=0.0)
+    finite("delta", opts.delta, lo=0.0)
+    finite("dt", opts.dt, lo=1e-9)
+    finite("falsify_budget", opts.falsify_budget, lo=0.0, strict=True)
+    finite("time_budget", opts.time_budget, lo=0.0, strict=True)
+    for name in ("trials", "resolution", "cells", "seed"):
+        v = getattr(opts, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise UsageError(f"option {name} must be a whole number >= 0, got {v!r}")
+    if opts.falsify_evaluations is not None and (not isinstance(opts.falsify_evaluations, int)
+                                                 or opts.falsify_evaluations < 1):
+        raise UsageError(f"option falsify_evaluations must be a whole number >= 1, got {opts.falsify_evaluations!r}")
 
 
 def _versions() -> dict[str, str]:

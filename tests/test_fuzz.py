@@ -201,8 +201,9 @@ case_kinds = st.one_of(
     st.tuples(st.just("model"), yaml_mutations),
     st.tuples(st.just("trace"), csv_mutations),
     st.tuples(st.just("options"), st.lists(st.tuples(
+        # not --time-budget: a huge budget is a licence for long work, which the case's timeout would call a hang
         st.sampled_from(["--dt", "--trials", "--delta", "--require", "--seed", "--resolution", "--cells",
-                         "--falsify-budget", "--time-budget", "--workers"]),
+                         "--falsify-budget", "--falsify-evaluations", "--workers"]),
         st.sampled_from(HOSTILE_NUMBERS)), min_size=1, max_size=3)),
 )
 
@@ -229,8 +230,9 @@ def _random_case(server, tmp_path_factory, kind, draws):
         argv = ["monitor", str(case / "t.stl"), str(case / "tr.csv")]
     else:
         opts = [a for pair in draws for a in pair]
+        # the work a hostile option asks for is refused by the budgets, not done: 20 s at most
         argv = ["check", str(case / "t.stl"), "--model", str(case / "m.yaml"), "--trials", "8", "--no-falsify",
-                "--resolution", "7", "--cells", "2", *opts]
+                "--resolution", "7", "--cells", "2", "--time-budget", "20", *opts]
     _check(server, argv, case, base=base)
 
 

@@ -42,6 +42,21 @@ def positive(text: str) -> float:
     return v
 
 
+#: the smallest time step a command line may ask for: below it, any horizon is more steps than
+#: the budgets allow, and the arithmetic of step counts overflows
+MIN_STEP = 1e-9
+
+
+def step(text: str) -> float:
+    """A time step in seconds: finite, ≥ 1e-9."""
+    v = _float(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"'{text}' must be > 0")
+    if v < MIN_STEP:
+        raise argparse.ArgumentTypeError(f"'{text}' is below the smallest time step, {MIN_STEP:g} s")
+    return v
+
+
 def count(text: str) -> int:
     """An integer in [0, MAX_COUNT]."""
     try:

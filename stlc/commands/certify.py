@@ -7,7 +7,7 @@ HELP = "compute the paper's and the certified disturbance bounds only"
 
 
 def add_arguments(p) -> None:
-    from ._options import count, nonnegative, positive, workers
+    from ._options import count, nonnegative, positive, step, workers
     from .check import TIME_BUDGET
 
     p.add_argument("spec", metavar="SPEC", help="the spec file (.stl)")
@@ -15,7 +15,7 @@ def add_arguments(p) -> None:
     p.add_argument("--json", metavar="FILE", help="write the certificate as JSON to FILE, or - for stdout")
     p.add_argument("--resolution", metavar="N", type=count, default=0, help="δ⁰ grid points per dimension")
     p.add_argument("--cells", metavar="N", type=count, default=0, help="δ¹ cells per dimension over X₀")
-    p.add_argument("--dt", metavar="DT", type=positive, help="time step of the certification")
+    p.add_argument("--dt", metavar="DT", type=step, help="time step of the certification")
     p.add_argument("--require", metavar="DELTA", type=nonnegative, help="the bar (overrides `require`)")
     p.add_argument("--time-budget", metavar="SECONDS", type=positive, default=TIME_BUDGET,
                    help=f"refuse, before it starts, a stage estimated to take longer (default {TIME_BUDGET:g} s)")

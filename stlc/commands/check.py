@@ -13,7 +13,7 @@ HELP = "certify a spec end to end and write the certificate (JSON/HTML/PDF/JUnit
 
 
 def add_arguments(p) -> None:
-    from ._options import count, nonnegative, positive, seed, workers
+    from ._options import count, nonnegative, positive, seed, step, workers
 
     p.add_argument("spec", metavar="SPEC", help="the spec file (.stl)")
     p.add_argument("--model", metavar="NAME|PATH", help="model name or path (default: the spec's `model` line)")
@@ -32,7 +32,7 @@ def add_arguments(p) -> None:
                    help="δ⁰ grid points per dimension (default: automatic)")
     p.add_argument("--cells", metavar="N", type=count, default=0,
                    help="δ¹ cells per dimension over the initial set (default: automatic)")
-    p.add_argument("--dt", metavar="DT", type=positive, help="time step of the certification (default automatic)")
+    p.add_argument("--dt", metavar="DT", type=step, help="time step of the certification (default automatic)")
     p.add_argument("--falsify", dest="falsify", action="store_true", default=True,
                    help="search for counterexamples (default)")
     p.add_argument("--no-falsify", dest="falsify", action="store_false", help="skip falsification")

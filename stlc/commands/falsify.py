@@ -25,20 +25,22 @@ HELP = "search the smallest disturbance radius that violates the spec (an empiri
 
 
 def add_arguments(p) -> None:
+    from . import _options as _o
+
     p.add_argument("spec", metavar="SPEC", help="the spec file (.stl)")
     p.add_argument("--model", metavar="M", help="model name or path (default: the spec's `model` line)")
-    p.add_argument("--seed", metavar="S", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--evaluations", metavar="N", type=int, default=None,
+    p.add_argument("--seed", metavar="S", type=_o.seed, default=0, help="random seed (default 0)")
+    p.add_argument("--evaluations", metavar="N", type=_o.count, default=None,
                    help="simulations the search may run: the reproducible budget (default: the "
                         "same as stlc check, stlc.validate.falsify.DEFAULT_EVALUATIONS)")
-    p.add_argument("--falsify-budget", metavar="SECONDS", type=float, default=None, dest="budget",
+    p.add_argument("--falsify-budget", metavar="SECONDS", type=_o.positive, default=None, dest="budget",
                    help="wall-clock cap of the search (default: DEFAULT_TIME_CAP, as in stlc check); "
                         "hitting it stops the search early and says so")
-    p.add_argument("--cap", metavar="DELTA", type=float,
+    p.add_argument("--cap", metavar="DELTA", type=_o.positive,
                    help="largest δ tried (default 10 × max ‖f_cl‖ over the domain)")
-    p.add_argument("--certified", metavar="DELTA", type=float,
+    p.add_argument("--certified", metavar="DELTA", type=_o.nonnegative,
                    help="a claimed radius: exit 1 if a violation is found at or below it")
-    p.add_argument("--dt", metavar="DT", type=float,
+    p.add_argument("--dt", metavar="DT", type=_o.step,
                    help="time step (default: from the fastest closed-loop eigenvalue, else 0.01)")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE, or - for stdout")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")

@@ -29,19 +29,21 @@ FAMILIES = ("mixed", "constant", "piecewise", "smooth", "adversarial")
 
 
 def add_arguments(p) -> None:
+    from . import _options as _o
+
     p.add_argument("spec", metavar="SPEC", help="the spec file (.stl)")
     p.add_argument("--model", metavar="M", help="model name or path (default: the spec's `model` line)")
-    p.add_argument("--delta", metavar="D", type=float,
+    p.add_argument("--delta", metavar="D", type=_o.nonnegative,
                    help="disturbance radius: every run has ‖d(t)‖₂ ≤ D (default: the certified δ)")
-    p.add_argument("--trials", metavar="N", type=int, default=1000, help="number of runs (default 1000)")
-    p.add_argument("--seed", metavar="S", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--trials", metavar="N", type=_o.count, default=1000, help="number of runs (default 1000)")
+    p.add_argument("--seed", metavar="S", type=_o.seed, default=0, help="random seed (default 0)")
     p.add_argument("--family", choices=FAMILIES, default="mixed",
                    help="disturbance family (default mixed: constant, piecewise, smooth, adversarial in turn)")
-    p.add_argument("--dt", metavar="DT", type=float,
+    p.add_argument("--dt", metavar="DT", type=_o.step,
                    help="time step (default: from the fastest closed-loop eigenvalue, else 0.01)")
     p.add_argument("--integrator", choices=("rk4", "scipy"), default="rk4",
                    help="batched RK4 (default) or per-trial solve_ivp")
-    p.add_argument("--workers", metavar="N", type=int, default=1,
+    p.add_argument("--workers", metavar="N", type=_o.workers, default=1,
                    help="worker processes for the trials (default 1: this process); same results")
     p.add_argument("--scheduler", metavar="ADDR",
                    help="run the trials on a Dask cluster at ADDR (tcp://host:port), or `local` "
