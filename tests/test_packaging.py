@@ -46,12 +46,15 @@ def installed(tmp_path_factory):
     py = env_dir / ("Scripts" if os.name == "nt" else "bin") / "python"
     inner_site = Path(subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
                                      capture_output=True, text=True, check=True).stdout.strip())
+    # the outer pip installs into the inner interpreter (which has no pip of its own); before the
+    # .pth below exists, so an stlc installed in the outer environment (CI installs one, not
+    # editable) cannot make pip call the wheel "already satisfied" and skip it
+    r = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "--quiet",
+                        "--ignore-installed", str(wheel)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (py.parent / ("stlc.exe" if os.name == "nt" else "stlc")).exists(), "the wheel's console script"
     # the dependencies: the site-packages of the interpreter running the tests (a venv in CI)
     (inner_site / "_stlc_test_deps.pth").write_text("\n".join(outer_site_dirs()) + "\n")
-    # the outer pip installs into the inner interpreter (which has no pip of its own)
-    r = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "--quiet",
-                        str(wheel)], capture_output=True, text=True)
-    assert r.returncode == 0, r.stdout + r.stderr
     run_dir = work / "elsewhere"
     run_dir.mkdir()
     return {"wheel": wheel, "python": py, "bin": py.parent, "cwd": run_dir, "site": inner_site}
