@@ -349,44 +349,6 @@ def grid_estimate(barriers: Sequence[Barrier], members: Sequence[Callable], f_cl
     return st
 
 
-def _q_point(b: Barrier, f_cl, gamma: float):
-    def q(x):
-        X = x[None, :]
-        hv = b.h(X)
-        gv = b.grad(X)
-        nrm = float(np.sqrt(np.sum(gv * gv)))
-        if not nrm > 0:
-            return 1e6
-        num = float(np.sum(gv * f_cl(X)))
-        num += float(b.alpha_fn(hv)[0]) if b.alpha_fn is not None else gamma * float(hv[0])
-        return num / nrm
-    return q
-
-
-def refine(b: Barrier, gamma: float, members: Sequence[Callable], f_cl, lo, hi, starts: NDArray) -> tuple[float, NDArray]:
-    """SLSQP from the given start points, with box bounds and every membership ≥ 0."""
-    from scipy.optimize import minimize
-
-    q = _q_point(b, f_cl, gamma)
-    cons = [{"type": "ineq", "fun": (lambda x, m=m: float(m(x[None, :])[0]))} for m in members]
-    best_v, best_x = np.inf, None
-    for x0 in starts:
-        v0 = q(x0)
-        if v0 < best_v:
-            best_v, best_x = v0, x0.copy()
-        try:
-            with np.errstate(all="ignore"):
-                r = minimize(q, x0, method="SLSQP", bounds=list(zip(lo, hi)), constraints=cons,
-                             options={"maxiter": 100, "ftol": 1e-10})
-        except (ValueError, FloatingPointError):
-            continue
-        x = np.clip(r.x, lo, hi)
-        feasible = all(float(m(x[None, :])[0]) >= -1e-12 for m in members)
-        if feasible and np.isfinite(r.fun) and q(x) < best_v:
-            best_v, best_x = q(x), x
-    return best_v, best_x
-
-
 # --------------------------------------------------------------------------- certification
 
 
@@ -414,7 +376,9 @@ def _member_fns(barriers: Sequence[Barrier]) -> list[Callable]:
 
 
 def _best_gamma_curve(st: GridStats, nb: int, barriers: Sequence[Barrier]) -> list[tuple[float, float]]:
-    """δ⁰(γ) with one γ for every barrier (the paper's sweep)."""
+    """The raw grid minimum of δ⁰(γ) with one γ for every barrier (the paper's sweep): an
+    overestimate of the true δ⁰(γ), kept as the evidence's ``grid_minimum`` only; the curve the
+    certificate reports is refined (:func:`stlc.certify.quotient.estimate`)."""
     curve = []
     for gi, g in enumerate(st.gammas):
         vals = []
@@ -472,13 +436,50 @@ def _lyapunov_ellipsoid(task, c: float, P: NDArray | None = None) -> Ellipsoid |
 
 
 def paper_delta0(ctx, conj: Conjunct) -> dict:
-    """The paper's δ⁰ of one ``G[0,b] ω`` conjunct (Theorem 1's min-max, estimated as the paper
-    does: a grid of C_ω over the domain, refined by SLSQP from the best grid points; with
-    ``alpha auto`` the best linear γ of the sweep).  An estimate, cached per conjunct."""
+    """The paper's δ⁰ of one ``G[0,b] ω`` conjunct: Theorem 1's min-max taken at face value,
+    its global minimum found to a stated tolerance (:mod:`stlc.certify.quotient`), with ``alpha
+    auto`` the best linear γ of the sweep.  An estimate (never certified), cached per conjunct."""
     return ctx.cached(("delta0_paper", conj.formula), lambda: _paper_delta0(ctx, conj))
 
 
+def _symbolic_form(lits: Sequence[Barrier], task) -> "quotient.Symbolic | None":
+    """The IR the interval bracket needs, or None (a Python model, or a barrier without IR)."""
+    from . import quotient
+
+    f = task.kernels.f_cl_expr
+    if f is None or any(b.h_expr is None or b.grad_expr is None for b in lits):
+        return None
+    region = sound.Region(task.state_names, np.asarray(task.domain.lo, float), np.asarray(task.domain.hi, float),
+                          tuple(b.h_expr for b in lits), "C_ω")
+    forms = tuple(quotient.SoundForm(tuple(b.grad_expr), b.h_expr, _g_gradient(b, task),
+                                     _subst_h(b.alpha_expr, b.h_expr) if b.alpha_expr is not None else None,
+                                     _linear_gain(b.alpha_expr))
+                  for b in lits)
+    return quotient.Symbolic(tuple(f), region, forms)
+
+
+def _linear_gain(alpha: ir.Expr | None) -> float | None:
+    """c when α(h) is literally c·h, h·c, h/c or h (c a positive number), else None."""
+    if alpha is None:
+        return None
+    is_h = lambda e: isinstance(e, ir.Var) and e.name == "h"  # noqa: E731
+    num = lambda e: isinstance(e, ir.Num) and np.isfinite(e.value) and e.value > 0  # noqa: E731
+    if is_h(alpha):
+        return 1.0
+    if isinstance(alpha, ir.BinOp):
+        a, b = alpha.left, alpha.right
+        if alpha.op == "*" and num(a) and is_h(b):
+            return float(a.value)
+        if alpha.op == "*" and is_h(a) and num(b):
+            return float(b.value)
+        if alpha.op == "/" and is_h(a) and num(b):
+            return 1.0 / float(b.value)
+    return None
+
+
 def _paper_delta0(ctx, conj: Conjunct) -> dict:
+    from . import quotient
+
     t0 = time.perf_counter()
     task, opts = ctx.task, ctx.delta0
     K = task.kernels
@@ -495,44 +496,63 @@ def _paper_delta0(ctx, conj: Conjunct) -> dict:
                        executor=opts.executor, source=grid_source(conj, task, lits, executor=opts.executor),
                        time_budget_s=opts.time_budget_s)
     details["points_in_safe_set"] = st.points_in_set
-    curve = _best_gamma_curve(st, len(lits), lits)
+    grid_curve = _best_gamma_curve(st, len(lits), lits)
     if st.points_in_set == 0:
         return {"paper": None, "details": details, "alpha": "auto" if auto else lits[0].alpha,
                 "curve": None, "argmin": None, "landscape": [], "gamma": None,
                 "reason": "the safe set C_ω has no grid point: it is empty or thinner than the grid",
                 "assumptions": [Assumption("nonempty safe set", "violated",
                                            f"no point of the {r}^{n} grid satisfies every h >= 0")]}
-    gi_best = int(np.argmax([v for _, v in curve])) if auto else 0
-    gamma_best = st.gammas[gi_best]
-    # refine each barrier at the chosen γ from its best grid points
-    paper_vals = []
-    argmin = None
-    for bi, b in enumerate(lits):
-        key = (bi, 0 if b.alpha_fn is not None else gi_best)
-        v, flat = st.best.get(key, (np.inf, -1))
-        if flat < 0 or not np.isfinite(v):
-            paper_vals.append(v)
-            continue
-        start = G.points(ax, flat, flat + 1)
-        rv, rx = refine(b, gamma_best, members, K.f_cl, dom.lo, dom.hi, start)
-        paper_vals.append(min(v, rv))
-        if argmin is None or min(v, rv) <= min(paper_vals):
-            argmin = rx if rx is not None else start[0]
-    paper = float(min(paper_vals))
-    details["grid_minimum"] = float(curve[gi_best][1]) if auto else float(
-        min(st.best.get((bi, 0), (np.inf, -1))[0] for bi in range(len(lits))))
+    flats = sorted({flat for (_, _), (v, flat) in st.best.items() if flat >= 0})
+    seeds = np.concatenate([G.points(ax, f, f + 1) for f in flats]) if flats else np.empty((0, n))
+    sym = _symbolic_form(lits, task)
+    est = quotient.estimate(lits, K.f_cl, dom.lo, dom.hi, opts.gammas, grid_points=seeds,
+                            rng=ctx.rng("delta0_paper"), symbolic=sym, tol=opts.tol, max_boxes=opts.max_boxes)
+    gi_best = est.gamma_index
+    gamma_best = float(opts.gammas[gi_best])
+    paper = est.value if np.isfinite(est.value) else None
+    argmin = est.argmin
+    point = (lambda x: None if x is None else {nm: float(v) for nm, v in zip(names, x)})
+    bvs = [dict(e, point=point(e["point"])) for e in est.boundary]
+    finite = [e for e in bvs if e["value"] is not None]
+    top = min(finite, key=lambda e: e["value"]) if finite else None
+    details["grid_minimum"] = float(grid_curve[gi_best][1])
     details["refined_minimum"] = paper
     details["alpha_gamma"] = gamma_best if auto else None
     details["zero_gradient_points"] = {"inside": st.zero_grad_inside, "boundary": st.zero_grad_boundary}
+    details["boundary_value"] = None if top is None else top["value"]
+    details["boundary_point"] = None if top is None else top["point"]
+    details["boundary_barrier"] = None if top is None else top["barrier"]
+    details["boundary_values"] = bvs
+    details["lower_bound"] = est.lower
+    details["tolerance"] = est.tolerance
+    details["tolerance_target"] = est.tolerance_target
+    details["tolerance_method"] = _tolerance_method(est, sym is not None, opts)
+    details["search"] = est.search
     details["estimate_time_s"] = time.perf_counter() - t0
     alpha_text = (f"auto (linear α(h) = γh, best γ = {gamma_best:.4g} over "
                   f"{len(opts.gammas)} gains in [{opts.gammas[0]:g}, {opts.gammas[-1]:g}])"
                   if auto else lits[0].alpha)
     return {"paper": paper, "details": details, "alpha": alpha_text, "gamma": gamma_best if auto else None,
-            "curve": tuple((g, v) for g, v in curve),
-            "argmin": None if argmin is None else {nm: float(x) for nm, x in zip(names, argmin)},
+            "curve": tuple((float(g), None if not np.isfinite(v) else float(v))
+                           for g, v in zip(opts.gammas, est.curve)),
+            "argmin": point(argmin),
             "landscape": landscape(lits, task, argmin, gamma_best, opts.landscape),
             "reason": None, "assumptions": []}
+
+
+def _tolerance_method(est, symbolic: bool, opts: "Delta0Options") -> str:
+    """How the estimate's tolerance was obtained, in words."""
+    if not symbolic:
+        return ("none: the model has no symbolic form (a Python model), so no interval bound "
+                "brackets the sampled estimate (grid, face screening and local searches)")
+    if est.lower is None:
+        return "none: the estimate is not finite"
+    s = est.search
+    state = "converged" if s.get("converged") else "budget reached"
+    return (f"interval branch and bound ({s.get('boxes', 0)} boxes, {state}; target "
+            f"{opts.tol:g} x max(1, |δ⁰|)): the global minimum lies in [lower_bound, value], the value "
+            f"attained at argmin")
 
 
 def region_delta0(ctx, conj: Conjunct) -> dict:
