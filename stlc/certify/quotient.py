@@ -31,16 +31,24 @@ every h_μ ≥ −:data:`ON_TOL` count as in S.
 
 **Bracket.**  With a symbolic model, interval branch and bound
 (:func:`stlc.certify.sound.min_quotient`) gives a rigorous L_b(γ) ≤ δ⁰_b(γ); the pool's value is
-its incumbent, so it stops once L_b(γ) ≥ U(γ) − tol.  Hence
+its incumbent, so it stops once L_b(γ) ≥ U(γ) − tol.  At the chosen γ*,
 
-    δ⁰(γ) = min_b δ⁰_b(γ) ∈ [min_b L_b(γ), min_b U_b(γ)],   tolerance = U − L.
+    δ⁰(γ*) = min_b δ⁰_b(γ*) ∈ [L, U],   L = min_b L_b(γ*),  U = min_b U_b(γ*),  tolerance = U − L.
 
-The boundary value is bracketed the same way: L_b(Γ) ≤ δ⁰_b(Γ) ≤ β_b for any Γ, and at
-Γ = :data:`GAMMA_BOUNDARY` only boxes within ~tol/Γ of h_b = 0 survive, so L_b(Γ) tends to β_b.
-The branch and bound doubles as a global search: its box centres are evaluated (for the boundary
-value, after a Newton projection onto h_b = 0), and a centre that beats the pool by more than the
-tolerance is polished and added to it, and the bracket is run again.  A Python model has no
-symbolic form: its estimate is the pool's, with no bracket.
+With ``alpha auto`` the reported value is the sweep's best, max_γ δ⁰(γ); that lies in [L, U] too,
+since L ≤ δ⁰(γ*) ≤ max_γ δ⁰(γ) ≤ max_γ U(γ) = U (so a bound found at any γ of the sweep serves).
+The boundary value: L_b(γ) ≤ δ⁰_b(γ) ≤ β_b at every γ, so the bounds of the γ rounds bracket
+β_b already when they come within the tolerance of β̂_b (as when the minimum at γ* lies on
+h_b = 0); otherwise a branch and bound at Γ = :data:`GAMMA_BOUNDARY` does, where only boxes
+within ~tol/Γ of h_b = 0 survive, so that L_b(Γ) tends to β_b.  The branch and bound doubles as
+a global search: its box centres are evaluated (for the boundary value after a Newton projection
+onto h_b = 0), and a centre that beats the pool by more than the tolerance is polished, added to
+the pool, and the bracket run again (at most :data:`BRACKET_ROUNDS` times).  A Python model has
+no symbolic form: its estimate is the pool's, with no bracket.
+
+Cost: one grid pass (shared with the raw grid minimum), 3ⁿ·(a few hundred) screening points,
+about 2 local searches per barrier and γ, and one or two branch and bounds with a good
+incumbent (on the paper's Segway domain about 1 s in all).
 """
 
 from __future__ import annotations
@@ -68,6 +76,7 @@ STARTS_PER_GAMMA = 2
 STARTS_BOUNDARY = 4
 #: rounds of (bracket, polish what the branch and bound found)
 BRACKET_ROUNDS = 3
+_TABLE_CHUNK = 16_384
 
 
 @dataclass(frozen=True)
@@ -226,12 +235,18 @@ class Pool:
     def table(self, gammas: Sequence[float]) -> tuple[NDArray, NDArray]:
         """U[b, g] = min over the pool of q_b(·; γ_g), and the index of the point attaining it."""
         g = np.asarray(gammas, float)
-        Q = self.D[:, None, :] + g[None, :, None] * self.H[:, None, :] + self.Aterm[:, None, :]
-        if Q.shape[2] == 0:
-            nb = len(self.barriers)
-            return np.full((nb, g.size), np.inf), np.full((nb, g.size), -1)
-        idx = np.argmin(Q, axis=2)
-        return np.take_along_axis(Q, idx[:, :, None], axis=2)[:, :, 0], idx
+        nb, m = self.D.shape
+        U, idx = np.full((nb, g.size), np.inf), np.full((nb, g.size), -1)
+        for b in range(nb):
+            for s in range(0, m, _TABLE_CHUNK):          # memory: γ × chunk, not γ × pool
+                Q = self.D[b, None, s:s + _TABLE_CHUNK] + g[:, None] * self.H[b, None, s:s + _TABLE_CHUNK] \
+                    + self.Aterm[b, None, s:s + _TABLE_CHUNK]
+                j = np.argmin(Q, axis=1)
+                v = Q[np.arange(g.size), j]
+                better = v < U[b]                          # strict: the first point wins a tie
+                U[b] = np.where(better, v, U[b])
+                idx[b] = np.where(better, s + j, idx[b])
+        return U, idx
 
     def boundary(self, b: int) -> tuple[float, int]:
         """β̂_b = min of D_b over the pool points on h_b = 0, and its index (inf, −1 if none)."""
