@@ -312,3 +312,46 @@ def _sliced(pool, k):
     p = Q.Pool([], pool.f_cl, pool.lo, pool.hi)
     p.D, p.H, p.Aterm = pool.D[:, :k], pool.H[:, :k], pool.Aterm[:, :k]
     return p
+
+
+# --------------------------------------------------------------------------- the δ⁰(γ) figure
+
+
+def test_delta0_gamma_figure_data_is_the_refined_curve_and_its_best_is_the_tables(segway_auto):
+    """The δ⁰(γ) figure of the Segway conjunct ``G[0,2] mu2`` (alpha auto) from the report's own
+    figure request: its values are the certificate's refined curve (the old figure plotted grid
+    minima, up to +11 at γ = 10⁴), non-decreasing in γ and at most the boundary value (its
+    asymptote); the legend's largest value is the table's δ⁰, printed as the table prints it,
+    and marks the γ used."""
+    from stlc.report import explain, figdata, figures, view
+
+    paper, ev, res = segway_auto
+    conj = [c.to_json() for c in res.conjuncts]
+    (i,) = [k for k, c in enumerate(conj) if c["fragment"] == "delta0"]
+    c = conj[i]
+    reqs = {f["key"]: f for f in view.figure_requests({"conjuncts": conj})}
+    req = reqs[f"delta0-gamma-{i}"]
+    assert not req["why"], req["why"]
+    data = req["data"]
+    assert data["gamma"] == [g for g, _ in ev["delta0_by_gamma"]] == [g for g, _ in c["delta0_by_gamma"]]
+    assert data["value"] == [v for _, v in ev["delta0_by_gamma"]] == [v for _, v in c["delta0_by_gamma"]]
+    val = data["value"]
+    assert all(b >= a for a, b in zip(val, val[1:]))
+    assert data["boundary_value"] == ev["boundary_value"]
+    assert max(val) <= data["boundary_value"]
+    assert data["ylim"][0] <= min(val) and data["ylim"][1] >= max(0.0, data["boundary_value"])
+    assert data["consistent"] and data["paper"] == c["paper"] == paper
+    assert data["largest"]["value"] == c["paper"]
+    assert data["largest"]["gamma"] == data["gamma_used"] == ev["gamma"]
+    assert "Note" not in figdata.delta0_gamma_caption(data)
+
+    with figures.style("test"):
+        ax = figures.delta0_gamma_plot(data)
+    curve = ax.get_lines()[0]
+    np.testing.assert_array_equal(curve.get_ydata(), val)
+    labels = [t.get_text() for lg in ax.figure.legends for t in lg.get_texts()]
+    (best,) = [t for t in labels if t.startswith("largest")]
+    table = explain.paper_text(c)
+    assert f"δ⁰ = {table} at" in best and best.endswith("the table's δ⁰"), (best, table)
+    import matplotlib.pyplot as plt
+    plt.close(ax.figure)

@@ -481,8 +481,16 @@ def delta0_gamma_data(conjunct: Mapping) -> dict:
     shown = [v for v in value if v is not None] + ([boundary] if boundary is not None else []) + [0.0]
     lo, hi = min(shown), max(shown)
     pad = 0.06 * (hi - lo if hi > lo else 1.0)
+    largest = None
+    if top:
+        # the marker's label prints the value as the table does (num), and names it the table's
+        # δ⁰ only when it is (a refined curve's maximum is the paper δ⁰; a grid curve's is not)
+        label = f"largest: δ⁰ = {fmt(top[1])} at γ = {fmt(top[0], 3)}"
+        if _isnum(paper) and consistent:
+            label += ", the table's δ⁰"
+        largest = {"gamma": top[0], "value": top[1], "label": label}
     return {"gamma": gamma, "value": value, "boundary_value": boundary, "gamma_used": used,
-            "largest": {"gamma": top[0], "value": top[1]} if top else None, "paper": paper if _isnum(paper) else None,
+            "largest": largest, "paper": paper if _isnum(paper) else None,
             "consistent": consistent, "ylim": [lo - pad, hi + pad], "xlabel": "γ in α(h) = γh", "ylabel": "δ⁰(γ)"}
 
 

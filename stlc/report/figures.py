@@ -330,7 +330,7 @@ def delta0_gamma_plot(data: Mapping, ax=None):
     if top:
         handles.append(ax.plot([top["gamma"]], [top["value"]], marker="*", markersize=11, color="#ffb000",
                                markeredgecolor="black", linestyle="none",
-                               label=f"largest plotted: δ⁰ = {top['value']:.4g} at γ = {top['gamma']:.3g}")[0])
+                               label=top.get("label") or f"largest: δ⁰ = {top['value']:.4g}")[0])
     if data.get("gamma_used") is not None:
         handles.append(ax.axvline(data["gamma_used"], color=C_PAPER, linestyle="-.", linewidth=1.0,
                                   label=f"γ used = {data['gamma_used']:.3g}"))
