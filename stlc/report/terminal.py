@@ -2,11 +2,11 @@
 
 ::
 
-    stlc: CERTIFIED  δᵀ = 0.2057  (paper -0.7544)
+    stlc: CERTIFIED  δᵀ = 0.2057  (paper -1.305)
       certified set: all of X₀ = {x ∈ [-0.025, 0.025], v ∈ [-0.025, 0.025], θ ∈ [...], dθ ∈ [...]}
       #  conjunct     fragment  paper                               certified            method                 ...
       0  F[0, 2] mu1  delta1    2.764e-35 ≈ 0 (e^{L_f b} = e^{77})  unbounded (every δ)  contraction tube, ...
-      1  G[0, 2] mu2  delta0    -0.7544                             0.2057               linearised tube (Thm 2)
+      1  G[0, 2] mu2  delta0    -1.305                              0.2057               linearised tube (Thm 2)
       δᵀ from conjunct 1: limited by the task's margin: ...; try: a smaller X₀ ...
     validation:    1000/1000 trials satisfied at δ = 0.2057; ...
     falsification: a violating disturbance exists at ‖d‖ = 0.3632 (robustness -6.341e-04; ...)
