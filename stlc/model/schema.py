@@ -374,18 +374,44 @@ def _expression(ctx: _Ctx, path: KeyPath, v: Any, names: Sequence[str]) -> ir.Ex
                          where=f"{ctx.source}: {format_path(path)}") from None
 
 
-def _matrix(ctx: _Ctx, path: KeyPath, v: Any, rows: int, cols: int, *, diag_ok: bool) -> np.ndarray:
-    """A rows×cols matrix from a full nested list, or a diagonal list / scalar when ``diag_ok``."""
+def _entry(ctx: _Ctx, path: KeyPath, v: Any, params: Mapping[str, float] | None) -> float:
+    """A gain or weight: a number, or (with ``params``) the name of a model parameter, which
+    stands for its value (``Q: [q, 1]`` with ``parameters: {q: 10}``), so that a sweep over the
+    parameter (``stlc sweep --param q=...``) sweeps the weight."""
+    if params is None:
+        return _number(ctx, path, v)
+    if isinstance(v, str) and _NAME_RE.match(v.strip()):
+        name = v.strip()
+        if name in params:
+            return float(params[name])
+        raise ctx.error(path, f"'{name}' is not a parameter of the model",
+                        hint=did_you_mean(name, params, what="parameters")
+                        + "; a gain or weight is a number or the name of a parameter "
+                          "(e.g. parameters: {q: 10} and Q: [q, 1])")
+    if isinstance(v, bool):
+        raise ctx.error(path, f"expected a number or the name of a parameter, got {_show(v)}",
+                        hint="YAML 1.1 reads on, off, yes, no, true and false as booleans: rename the parameter")
+    if isinstance(v, str) and not _NUMBER_RE.match(v.strip()):
+        raise ctx.error(path, f"expected a number or the name of a parameter, got {_show(v)}",
+                        hint="an entry is a plain number or one parameter's name; for a derived value, "
+                             "declare it as a parameter of its own")
+    return _number(ctx, path, v, "a number or the name of a parameter")
+
+
+def _matrix(ctx: _Ctx, path: KeyPath, v: Any, rows: int, cols: int, *, diag_ok: bool,
+            params: Mapping[str, float] | None = None) -> np.ndarray:
+    """A rows×cols matrix from a full nested list, or a diagonal list / scalar when ``diag_ok``.
+    With ``params``, an entry may name a parameter (:func:`_entry`)."""
     if diag_ok and not isinstance(v, list):
         if rows != cols:
             raise ctx.error(path, f"expected a {rows}×{cols} matrix")
-        return _number(ctx, path, v) * np.eye(rows)
+        return _entry(ctx, path, v, params) * np.eye(rows)
     lst = _list(ctx, path, v)
     if diag_ok and all(not isinstance(r, list) for r in lst):
         if rows != cols or len(lst) != rows:
             raise ctx.error(path, f"expected {rows} diagonal entries (one per "
                             f"{'state' if path[-1] == 'Q' else 'input'}), got {len(lst)}")
-        return np.diag([_number(ctx, path + (i,), r) for i, r in enumerate(lst)])
+        return np.diag([_entry(ctx, path + (i,), r, params) for i, r in enumerate(lst)])
     if len(lst) != rows:
         raise ctx.error(path, f"expected {rows} rows, got {len(lst)}")
     out = np.zeros((rows, cols))
@@ -394,15 +420,17 @@ def _matrix(ctx: _Ctx, path: KeyPath, v: Any, rows: int, cols: int, *, diag_ok: 
         if len(row) != cols:
             raise ctx.error(path + (i,), f"expected {cols} columns, got {len(row)}")
         for j, x in enumerate(row):
-            out[i, j] = _number(ctx, path + (i, j), x)
+            out[i, j] = _entry(ctx, path + (i, j), x, params)
     return out
 
 
 # --------------------------------------------------------------------------- loading
 
 
-def load_yaml_model(path: str | Path, *, origin: str | None = None, text: str | None = None) -> Model:
-    """Read and validate a YAML model file.  Every problem is a :class:`ModelError`."""
+def load_yaml_model(path: str | Path, *, origin: str | None = None, text: str | None = None,
+                    parameters: Mapping[str, float] | None = None) -> Model:
+    """Read and validate a YAML model file.  Every problem is a :class:`ModelError`.
+    ``parameters`` replace values of the file's parameters (see :func:`model_from_text`)."""
     source = str(path)
     if text is None:
         from .yaml_safe import MAX_BYTES
@@ -426,11 +454,17 @@ def load_yaml_model(path: str | Path, *, origin: str | None = None, text: str | 
             raise ModelError(f"model file '{source}' does not exist", where=source) from None
         except (OSError, UnicodeDecodeError) as exc:
             raise ModelError(f"cannot read model file '{source}': {exc}", where=source) from None
-    return model_from_text(text, source=source, origin=origin or source)
+    return model_from_text(text, source=source, origin=origin or source, parameters=parameters)
 
 
-def model_from_text(text: str, *, source: str = "<string>", origin: str | None = None) -> Model:
-    """Validate the YAML text of a model (see the module docstring for the schema)."""
+def model_from_text(text: str, *, source: str = "<string>", origin: str | None = None,
+                    parameters: Mapping[str, float] | None = None) -> Model:
+    """Validate the YAML text of a model (see the module docstring for the schema).
+
+    ``parameters`` (name → finite number) replace the values the file gives its parameters
+    before anything is built from them, dynamics and controller alike (the LQR gain of
+    ``Q: [q, 1]`` is solved for the new ``q``): one point of ``stlc sweep``.  Each name must
+    be a parameter of the file."""
     from . import yaml_safe
 
     try:
@@ -506,6 +540,15 @@ def model_from_text(text: str, *, source: str = "<string>", origin: str | None =
         n = _name(ctx, p, k, taken) if isinstance(k, str) else _name(ctx, p, str(k), taken)
         params.append((n, _number(ctx, p, v)))
         taken[n] = "parameter"
+    if parameters:
+        declared = [n for n, _ in params]
+        for k, v in parameters.items():
+            if k not in declared:
+                raise ctx.error(("parameters",), f"'{k}' is not a parameter of model '{name}'",
+                                hint=did_you_mean(str(k), declared, what="parameters"))
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+                raise ctx.error(("parameters", k), f"the value of '{k}' must be a finite number, got {v!r}")
+        params = [(n, float(parameters.get(n, v))) for n, v in params]
 
     state_names = [s.name for s in states]
     input_names = [u.name for u in inputs]
@@ -618,8 +661,8 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
             if req not in raw:
                 raise ctx.error(("controller", req), f"missing required key '{req}'",
                                 hint=f"{req} is a diagonal list or a full matrix")
-        Q = _matrix(ctx, ("controller", "Q"), raw["Q"], n, n, diag_ok=True)
-        R = _matrix(ctx, ("controller", "R"), raw["R"], m, m, diag_ok=True)
+        Q = _matrix(ctx, ("controller", "Q"), raw["Q"], n, n, diag_ok=True, params=params)
+        R = _matrix(ctx, ("controller", "R"), raw["R"], m, m, diag_ok=True, params=params)
         K, P, _ = C.lqr(A, B, Q, R, where=where)
         P_kind = "riccati"
         law_t = C.linear_law(K, state_names, x_eq, u_eq)
@@ -628,10 +671,10 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
             raise ctx.error(("controller", "K"), "missing required key 'K'",
                             hint=f"K is a {m}×{n} matrix (one row per input): u = u_eq - K (x - x_eq)")
         K = _matrix(ctx, ("controller", "K"), raw["K"] if m > 1 or _nested(raw["K"]) else [raw["K"]],
-                    m, n, diag_ok=False)
+                    m, n, diag_ok=False, params=params)
         law_t = C.linear_law(K, state_names, x_eq, u_eq)
     elif ctype == "pd":
-        position, velocity, Kp, Kd, K = _pd(ctx, raw, state_names, m)
+        position, velocity, Kp, Kd, K = _pd(ctx, raw, state_names, m, params)
         pd_note = _pd_rate_note(dynamics, position, velocity)
         if pd_note:
             note = (note + " " if note else "") + pd_note
@@ -677,7 +720,7 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
     )
 
 
-def _pd(ctx: _Ctx, raw: Mapping, state_names: list[str], m: int):
+def _pd(ctx: _Ctx, raw: Mapping, state_names: list[str], m: int, params: Mapping[str, float]):
     """Read a ``pd`` controller: the position and velocity states and the gains Kp, Kd (m×k).
 
     The law ``u = u_eq - Kp (x_p - x_p,eq) - Kd (x_v - x_v,eq)`` is the linear law with
@@ -732,7 +775,7 @@ def _pd(ctx: _Ctx, raw: Mapping, state_names: list[str], m: int):
                                 hint=f"{key}[j] multiplies the error of "
                                      + ("velocity[j]" if key == "Kd" else "position[j]"))
             v = [v]
-        return _matrix(ctx, ("controller", key), v, m, k, diag_ok=False)
+        return _matrix(ctx, ("controller", key), v, m, k, diag_ok=False, params=params)
 
     Kp, Kd = gains("Kp"), gains("Kd")
     K = np.zeros((m, n))
