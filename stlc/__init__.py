@@ -2,7 +2,7 @@
 
 Public API (imported lazily so that ``import stlc`` and ``stlc --help`` stay light):
 ``parse_spec``, ``Signature``, ``load_model``, ``monitor``, ``OnlineMonitor``, ``check``,
-``certify``, ``validate``, ``falsify``, ``Certificate``.
+``certify``, ``validate``, ``falsify``, ``Certificate``, ``compare``, ``sweep``.
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ _LAZY = {
     "validate": ("stlc.api", "validate"),
     "falsify": ("stlc.api", "falsify"),
     "Certificate": ("stlc.results", "Certificate"),
+    "compare": ("stlc.comparison", "compare"),
+    "sweep": ("stlc.comparison", "sweep"),
 }
 
 __all__ = ["__version__", *_LAZY]

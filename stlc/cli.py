@@ -24,7 +24,8 @@ DEPENDENCIES = {"lark": "lark", "numpy": "numpy", "scipy": "scipy", "sympy": "sy
                 "matplotlib": "matplotlib", "yaml": "pyyaml", "markupsafe": "jinja2"}
 
 #: subcommand modules, in the order ``stlc --help`` lists them
-COMMANDS = ("parse", "models", "compile", "monitor", "simulate", "falsify", "certify", "check", "report")
+COMMANDS = ("parse", "models", "compile", "monitor", "simulate", "falsify", "certify", "check", "report",
+            "compare", "sweep", "diff")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -14,7 +14,8 @@ layer  name          units                                              what
                                                                         plugin, the lazy public
                                                                         API of ``import stlc``
 10     commands      ``commands/``                                      one module per subcommand
-9      api           ``api.py``                                         ``stlc.check(...)`` & co.
+9      api           ``api.py``, ``comparison.py``                      ``stlc.check(...)`` & co.;
+                                                                        ``stlc.compare``/``sweep``
 8      pipeline      ``pipeline.py``                                    the ordered stages
 7      report        ``report/``                                        results → JSON/HTML/PDF/…
 6      stages        ``certify/``, ``validate/``, ``monitor.py``        bounds, Monte Carlo and
@@ -74,7 +75,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("entry", ("__main__.py",)),
     ("front ends", ("cli.py", "pytest_plugin.py", "__init__.py")),
     ("commands", ("commands/",)),
-    ("api", ("api.py",)),
+    ("api", ("api.py", "comparison.py")),
     ("pipeline", ("pipeline.py",)),
     ("report", ("report/",)),
     ("stages", ("certify/", "validate/", "monitor.py", "online.py")),

@@ -87,3 +87,16 @@ def seed(text: str) -> int:
     if not 0 <= v < 2 ** 64:
         raise argparse.ArgumentTypeError(f"'{text}' must be in [0, 2^64)")
     return v
+
+
+def fraction(text: str) -> float:
+    """A fraction in [0, 1], written ``10%`` or ``0.1``."""
+    t = text.strip()
+    pct = t.endswith("%")
+    v = _float(t[:-1].strip() if pct else t)
+    if pct:
+        v /= 100.0
+    if not 0 <= v <= 1:
+        raise argparse.ArgumentTypeError(f"'{text}' must be between 0 and 1 (or 0% and 100%)"
+                                         + ("; write 10% for ten percent" if not pct and 1 < v <= 100 else ""))
+    return v

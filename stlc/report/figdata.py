@@ -642,7 +642,181 @@ def counterexample_data(doc: Mapping) -> dict:
             "robustness": float(rho) if _isnum(rho) else None}
 
 
+# ---------------------------------------------------------------------------------------------
+# comparisons and sweeps (documents of stlc.report.comparison)
+
+
+def _row_certified(r: Mapping) -> float | None:
+    """A row's certified δ: a number only when the row is certified with a finite value."""
+    return float(r["delta"]) if r.get("verdict") == "certified" and _isnum(r.get("delta")) else None
+
+
+def _row_every(r: Mapping) -> bool:
+    return r.get("verdict") == "certified" and bool(r.get("unbounded"))
+
+
+def _row_upper(r: Mapping) -> float | None:
+    return float(r["delta_upper"]) if _isnum(r.get("delta_upper")) else None
+
+
+def _delta_axis(values: Sequence[float], *, from_zero: bool) -> tuple[list[float], bool, list[float]]:
+    """``(xlim, log, ticks)`` for δ values > 0: linear from 0 (``from_zero``) or with padding,
+    log when the values span more than a factor 50."""
+    pos = [v for v in values if v > 0]
+    if not pos:
+        raise ValueError("no positive δ to show")
+    lo, hi = min(pos), max(pos)
+    if hi / lo > 50.0:
+        xlim = [lo / 1.6, hi * 1.6]
+        return xlim, True, log_ticks(*xlim)
+    xlim = [0.0, hi * 1.15] if from_zero else [max(0.0, lo - 0.15 * (hi - lo or hi)), hi + 0.15 * (hi - lo or hi)]
+    return xlim, False, [t for t in nice_ticks(*xlim) if xlim[0] <= t <= xlim[1]]
+
+
+def bracket_data(doc: Mapping) -> dict:
+    """The comparison's bracket chart: one row per model (or spec), top to bottom in the table's
+    order, each the interval from the certified δ to the smallest violating ‖d‖ the falsifier
+    found, on one shared δ axis (linear from 0, log when the values span more than 50×).
+
+    Each row's ``kind``: ``bracket`` (certified ≤ violated: the true bound lies inside),
+    ``contradiction`` (violated below the certified δ, or an unsound verdict), ``open``
+    (certified, and no violation found: the bar runs to the right edge), ``every`` (certified
+    for every δ), ``upper`` (a violation but nothing certified), ``certified`` (falsifier not
+    run) or ``none``.  Returns ``{rows, xlim, log, ticks, tick_labels, xlabel, ylim}``; each row
+    ``{label, y, certified, upper, kind, text}``."""
+    rows = [_map(r) for r in _list(doc.get("rows"))]
+    if not rows:
+        raise ValueError("no rows")
+    values = [v for r in rows for v in (_row_certified(r), _row_upper(r)) if v is not None]
+    if not values:
+        raise ValueError("no row has a certified δ or a violation to show")
+    xlim, log, ticks = _delta_axis(values, from_zero=True)
+    out = []
+    n = len(rows)
+    for i, r in enumerate(rows):
+        c, u = _row_certified(r), _row_upper(r)
+        ran = bool(r.get("falsifier"))
+        if _row_every(r):
+            kind, text = "every", "certified for every δ"
+        elif c is not None and u is not None:
+            kind = "contradiction" if u < c or r.get("verdict") == "unsound" else "bracket"
+            text = f"{fmt(c)} … {fmt(u)}" + (" (contradiction)" if kind == "contradiction" else "")
+        elif c is not None:
+            kind = "open" if ran else "certified"
+            text = f"{fmt(c)} … no violation found" if ran else f"{fmt(c)} (falsifier not run)"
+        elif u is not None:
+            kind, text = "upper", f"not certified … {fmt(u)}"
+        else:
+            kind, text = "none", "error" if r.get("error") else "not certified, no violation found"
+        out.append({"label": str(r.get("label")), "y": float(n - 1 - i), "certified": c, "upper": u, "kind": kind,
+                    "text": text})
+    return {"rows": out, "xlim": xlim, "log": log, "ticks": ticks, "tick_labels": [fmt(t, 3) for t in ticks],
+            "xlabel": "disturbance bound δ = sup ‖d(t)‖₂", "ylim": [-0.6, n - 0.4]}
+
+
+def _edges(values: Sequence[float], log: bool) -> list[float]:
+    """Cell edges around sorted centres: midpoints (geometric on a log axis), the ends mirrored."""
+    v = [math.log(x) for x in values] if log else list(values)
+    if len(v) == 1:
+        w = abs(v[0]) * 0.1 or 0.5
+        e = [v[0] - w, v[0] + w]
+    else:
+        mids = [(a + b) / 2 for a, b in zip(v, v[1:])]
+        e = [v[0] - (mids[0] - v[0])] + mids + [v[-1] + (v[-1] - mids[-1])]
+    return [math.exp(x) for x in e] if log else e
+
+
+def _sweep_axes(doc: Mapping, n: int) -> list[dict]:
+    axes = [_map(a) for a in _list(doc.get("axes"))]
+    if len(axes) != n:
+        raise ValueError(f"this figure shows {n} parameter{'s' if n > 1 else ''}, the sweep has {len(axes)}")
+    out = []
+    for a in axes:
+        vals = [float(v) for v in _series(a.get("values"))]
+        log = a.get("scale") == "log"
+        if not vals or (log and min(vals) <= 0):
+            raise ValueError(f"bad values for parameter {a.get('name')!r}")
+        out.append({"name": str(a.get("name")), "values": vals, "log": log})
+    size = 1
+    for a in out:
+        size *= len(a["values"])
+    if len(_list(doc.get("points"))) != size:
+        raise ValueError(f"{len(_list(doc.get('points')))} points for a grid of {size}")
+    return out
+
+
+def _param_xlim(vals: Sequence[float], log: bool) -> list[float]:
+    lo, hi = min(vals), max(vals)
+    if log:
+        return [lo / 1.15, hi * 1.15] if hi > lo else [lo / 2, hi * 2]
+    pad = 0.04 * (hi - lo) if hi > lo else (abs(lo) * 0.1 or 0.5)
+    return [lo - pad, hi + pad]
+
+
+def sweep_data(doc: Mapping) -> dict:
+    """A one-parameter sweep: certified δ (a proof) and the falsifier's δ_upper (a
+    counterexample) against the parameter, one curve each (gaps where a point has no value),
+    the bracket between them shaded where both exist, and the best point.  Points certified for
+    every δ sit at the top edge (``every``), points not certified on the axis (``failed``),
+    points whose model does not build are listed in ``errors``.  Returns ``{x, certified,
+    upper, band_lo, band_hi, every, failed, errors, best, xlim, ylim, log, xlabel, ylabel}``."""
+    (ax,) = _sweep_axes(doc, 1)
+    points = [_map(p) for p in _list(doc.get("points"))]
+    x = ax["values"]
+    cert = [_row_certified(p) for p in points]
+    upper = [_row_upper(p) for p in points]
+    both = [c is not None and u is not None for c, u in zip(cert, upper)]
+    finite = [v for v in cert + upper if v is not None]
+    top = max(finite) * 1.12 if finite and max(finite) > 0 else 1.0
+    best = _map(doc.get("best"))
+    best_xy = None
+    if best and isinstance(best.get("index"), int) and 0 <= best["index"] < len(points):
+        k = best["index"]
+        best_xy = {"x": x[k], "y": top if _row_every(points[k]) else cert[k],
+                   "label": f"best: δ = {'every δ' if _row_every(points[k]) else fmt(cert[k])} at "
+                            f"{ax['name']} = {fmt(x[k])}"}
+    return {"x": x, "certified": cert, "upper": upper,
+            "band_lo": [c if b else None for c, b in zip(cert, both)],
+            "band_hi": [u if b else None for u, b in zip(upper, both)],
+            "every": [x[k] for k, p in enumerate(points) if _row_every(p)],
+            "failed": [x[k] for k, p in enumerate(points) if not p.get("error") and p.get("verdict") != "certified"],
+            "errors": [x[k] for k, p in enumerate(points) if p.get("error")],
+            "best": best_xy, "xlim": _param_xlim(x, ax["log"]), "ylim": [0.0, top], "log": ax["log"],
+            "xlabel": display_name(ax["name"]), "ylabel": "δ = sup ‖d(t)‖₂"}
+
+
+def sweep_map_data(doc: Mapping) -> dict:
+    """A two-parameter sweep: the certified δ as a heat map over the grid (the first parameter
+    along x, the second along y; ``values[j][i]`` at ``(x[i], y[j])``; null where nothing is
+    certified), cell edges (geometric midpoints on a log axis), contour levels at round values
+    strictly inside the certified range, and the best point.  Returns ``{x, y, x_edges,
+    y_edges, values, vmin, vmax, levels, best, every, log_x, log_y, xlabel, ylabel,
+    cbar_label}``."""
+    ax, ay = _sweep_axes(doc, 2)
+    points = [_map(p) for p in _list(doc.get("points"))]
+    nx, ny = len(ax["values"]), len(ay["values"])
+    values = [[_row_certified(points[i * ny + j]) for i in range(nx)] for j in range(ny)]
+    finite = [v for row in values for v in row if v is not None]
+    if not finite:
+        raise ValueError("no point of the sweep has a certified δ")
+    vmin, vmax = min(finite), max(finite)
+    levels = [t for t in nice_ticks(vmin, vmax, 6) if vmin < t < vmax] if vmax > vmin and nx > 1 and ny > 1 else []
+    best = _map(doc.get("best"))
+    best_xy = None
+    if best and isinstance(best.get("index"), int) and 0 <= best["index"] < len(points):
+        i, j = divmod(best["index"], ny)
+        best_xy = {"x": ax["values"][i], "y": ay["values"][j],
+                   "label": f"best: δ = {'every δ' if _row_every(points[best['index']]) else fmt(values[j][i])} at "
+                            f"{ax['name']} = {fmt(ax['values'][i])}, {ay['name']} = {fmt(ay['values'][j])}"}
+    every = [[ax["values"][i], ay["values"][j]] for i in range(nx) for j in range(ny) if _row_every(points[i * ny + j])]
+    return {"x": ax["values"], "y": ay["values"], "x_edges": _edges(ax["values"], ax["log"]),
+            "y_edges": _edges(ay["values"], ay["log"]), "values": values, "vmin": vmin, "vmax": vmax,
+            "levels": levels, "best": best_xy, "every": every, "log_x": ax["log"], "log_y": ay["log"],
+            "xlabel": display_name(ax["name"]), "ylabel": display_name(ay["name"]), "cbar_label": "certified δ"}
+
+
 __all__ = ["interval_data", "histogram_data", "trajectories_data", "landscape_data", "landscape_caption",
            "robustness_map_data", "robustness_map_caption", "delta0_gamma_data", "delta0_gamma_caption",
            "tube_data", "counterexample_data", "state_label", "state_labels", "display_name", "quantile",
-           "nice_ticks", "log_ticks", "fmt", "MIN_SPAN_FRACTION"]
+           "nice_ticks", "log_ticks", "fmt", "MIN_SPAN_FRACTION", "bracket_data", "sweep_data",
+           "sweep_map_data"]

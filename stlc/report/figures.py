@@ -426,6 +426,136 @@ def interval_plot(data: Mapping, ax=None):
 
 
 
+def bracket_plot(data: Mapping, ax=None):
+    """The comparison's bracket chart from :func:`~stlc.report.figdata.bracket_data`: per row
+    the bar from the certified δ (◆) to the smallest violating ‖d‖ found (✕), on one shared
+    axis; an open bar (no violation found) runs to the right edge, a contradiction is red."""
+    rows = data["rows"]
+    fig, ax = _new_axes(ax, figsize=(10.0, 0.5 * len(rows) + 1.6))
+    x0, x1 = data["xlim"]
+    colors = {"bracket": "#9fd4ab", "open": "#dddddd", "every": "#9fd4ab", "contradiction": "#f5b7b1"}
+    handles: dict[str, Any] = {}
+    for r in rows:
+        y, c, u, kind = r["y"], r["certified"], r["upper"], r["kind"]
+        if kind in ("bracket", "contradiction"):
+            lo, hi = sorted((c, u))
+        elif kind == "open":
+            lo, hi = c, x1
+        elif kind == "every":
+            lo, hi = x0, x1
+        else:
+            lo = hi = None
+        if lo is not None:
+            label = {"bracket": "the true largest safe δ lies here", "open": "no violation found",
+                     "every": "certified for every δ", "contradiction": "contradiction: violated below δ"}[kind]
+            handles[label] = ax.barh([y], [hi - lo], left=[lo], height=0.42, color=colors[kind], edgecolor="none")
+        if c is not None:
+            handles["certified δ (proof)"], = ax.plot([c], [y], marker="D", markersize=8, color=C_OK,
+                                                      linestyle="none")
+        if u is not None:
+            handles["violation found at ‖d‖ (attack)"], = ax.plot([u], [y], marker="X", markersize=9,
+                                                                  color=C_BAD, linestyle="none")
+        if kind == "none":
+            ax.text(x0, y, "  " + _label(r["text"]), va="center", ha="left", color=C_PAPER, fontsize=8)
+    if data["log"]:
+        ax.set_xscale("log")
+    ax.set_xlim(x0, x1)
+    ax.set_xticks(data["ticks"], data["tick_labels"])
+    ax.minorticks_off()
+    ax.set_ylim(*data["ylim"])
+    ax.set_yticks([r["y"] for r in rows], [_label(r["label"]) for r in rows])
+    ax.set_xlabel(data["xlabel"])
+    ax.grid(True, axis="x")
+    ax.grid(False, axis="y")
+    _legend_below(fig, list(handles.values()), list(handles.keys()), ncols=2)
+    return ax
+
+
+def sweep_plot(data: Mapping, ax=None):
+    """A one-parameter sweep from :func:`~stlc.report.figdata.sweep_data`: certified δ and
+    δ_upper against the parameter, the bracket between them shaded, the best point (★),
+    points certified for every δ (▲ at the top), not certified (○ on the axis) and model
+    errors (grey ×)."""
+    fig, ax = _new_axes(ax, figsize=(8.0, 4.4))
+    x = _nan(data["x"])
+    cert, upper = _nan(data["certified"]), _nan(data["upper"])
+    lo, hi = _nan(data["band_lo"]), _nan(data["band_hi"])
+    handles = []
+    if np.isfinite(lo).any():
+        handles.append(ax.fill_between(x, lo, hi, where=np.isfinite(lo) & np.isfinite(hi), color="#cfe8d4",
+                                       linewidth=0, interpolate=False, label="bracket: the true largest safe δ"))
+    handles.append(ax.plot(x, cert, marker="D", markersize=4, color=C_OK, linewidth=1.6,
+                           label="certified δ (proof)")[0])
+    if np.isfinite(upper).any():
+        handles.append(ax.plot(x, upper, marker="X", markersize=5, color=C_BAD, linewidth=1.3, linestyle="--",
+                               label="falsified δ_upper (attack)")[0])
+    y0, y1 = data["ylim"]
+    if data["every"]:
+        handles.append(ax.plot(data["every"], [y1] * len(data["every"]), marker="^", color=C_OK, linestyle="none",
+                               clip_on=False, label="certified for every δ")[0])
+    if data["failed"]:
+        handles.append(ax.plot(data["failed"], [0.0] * len(data["failed"]), marker="o", markerfacecolor="none",
+                               color=C_BAD, linestyle="none", clip_on=False, label="not certified")[0])
+    if data["errors"]:
+        handles.append(ax.plot(data["errors"], [0.0] * len(data["errors"]), marker="x", color=C_PAPER,
+                               linestyle="none", clip_on=False, label="model error at this value")[0])
+    b = data.get("best")
+    if b:
+        handles.append(ax.plot([b["x"]], [b["y"]], marker="*", markersize=15, color="#ffb000",
+                               markeredgecolor="black", linestyle="none", clip_on=False, zorder=5,
+                               label=_label(b["label"]))[0])
+    if data["log"]:
+        ax.set_xscale("log")
+    ax.set_xlim(*data["xlim"])
+    ax.set_ylim(y0, y1)
+    ax.set_xlabel(_label(data["xlabel"]))
+    ax.set_ylabel(data["ylabel"])
+    _legend_below(fig, handles, [h.get_label() for h in handles], ncols=2)
+    return ax
+
+
+def sweep_map_plot(data: Mapping, ax=None):
+    """A two-parameter sweep from :func:`~stlc.report.figdata.sweep_map_data`: the certified δ
+    as a heat map (grey where nothing is certified), contour lines at the data object's levels,
+    and the best point (★)."""
+    fig, ax = _new_axes(ax, figsize=(6.4, 4.8))
+    v = _grid_arr(data["values"])
+    xe, ye = _nan(data["x_edges"]), _nan(data["y_edges"])
+    if v.shape != (len(ye) - 1, len(xe) - 1):
+        raise ValueError("sweep map values must be len(y) × len(x)")
+    ax.set_facecolor("#d9d9d9")
+    mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(v), shading="flat", cmap="viridis", vmin=data["vmin"],
+                         vmax=data["vmax"] if data["vmax"] > data["vmin"] else data["vmin"] + 1e-12,
+                         rasterized=True)
+    handles = []
+    if data["levels"]:
+        cs = ax.contour(_nan(data["x"]), _nan(data["y"]), np.ma.masked_invalid(v), levels=data["levels"],
+                        colors="white", linewidths=0.9)
+        ax.clabel(cs, fmt=lambda t: f"{t:.3g}", fontsize=7)
+        handles.append(Line2D([], [], color="white", linewidth=0.9, label="contours of certified δ"))
+    if data["every"]:
+        pts = np.array(data["every"], dtype=float)
+        handles.append(ax.plot(pts[:, 0], pts[:, 1], marker="^", color="white", markeredgecolor="black",
+                               linestyle="none", label="certified for every δ")[0])
+    b = data.get("best")
+    if b:
+        handles.append(ax.plot([b["x"]], [b["y"]], marker="*", markersize=15, color="#ffb000",
+                               markeredgecolor="black", linestyle="none", clip_on=False, zorder=5,
+                               label=_label(b["label"]))[0])
+    if data["log_x"]:
+        ax.set_xscale("log")
+    if data["log_y"]:
+        ax.set_yscale("log")
+    ax.set_xlim(xe[0], xe[-1])
+    ax.set_ylim(ye[0], ye[-1])
+    ax.set_xlabel(_label(data["xlabel"]))
+    ax.set_ylabel(_label(data["ylabel"]))
+    ax.grid(False)
+    fig.colorbar(mesh, ax=ax, label=data["cbar_label"])
+    _legend_below(fig, handles, [h.get_label() for h in handles], ncols=1)
+    return ax
+
+
 PLOTS = {
     "histogram_plot": histogram_plot,
     "trajectories_plot": trajectories_plot,
@@ -435,6 +565,9 @@ PLOTS = {
     "counterexample_plot": counterexample_plot,
     "tube_plot": tube_plot,
     "interval_plot": interval_plot,
+    "bracket_plot": bracket_plot,
+    "sweep_plot": sweep_plot,
+    "sweep_map_plot": sweep_map_plot,
 }
 
 
@@ -501,4 +634,5 @@ def inline_svg(svg: str, prefix: str) -> str:
 
 __all__ = ["histogram_plot", "trajectories_plot", "landscape_plot", "robustness_map_plot",
            "delta0_gamma_plot", "counterexample_plot", "interval_plot", "PLOTS", "style",
-           "figure_svg", "render_svg", "render_file", "inline_svg", "tube_plot"]
+           "figure_svg", "render_svg", "render_file", "inline_svg", "tube_plot", "bracket_plot", "sweep_plot",
+           "sweep_map_plot"]

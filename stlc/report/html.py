@@ -170,4 +170,45 @@ def render_html(cert: Any, path: str | os.PathLike | None = None, *, source_name
     return text
 
 
-__all__ = ["render_html", "html_text", "render_view", "save_figures", "figure_files", "environment", "TEMPLATE"]
+# ---------------------------------------------------------------------------------------------
+# comparison and sweep pages (views: stlc.report.comparison)
+
+COMPARISON_TEMPLATE = "comparison.html.j2"
+SWEEP_TEMPLATE = "sweep.html.j2"
+
+
+def _page(view: dict, template: str) -> str:
+    _draw(view["chart"])
+    return environment().get_template(template).render(v=view, stlc_version=view["stlc_version"])
+
+
+def comparison_html(doc: Any) -> str:
+    """A comparison (``stlc.comparison/1``) as one self-contained HTML page: the table, the
+    bracket chart and the rankings.  A pure function of the document."""
+    from .comparison import comparison_view
+
+    return _page(comparison_view(doc), COMPARISON_TEMPLATE)
+
+
+def sweep_html(doc: Any) -> str:
+    """A sweep (``stlc.sweep/1``) as one self-contained HTML page: the plot, the best point and
+    why, the table of points.  A pure function of the document."""
+    from .comparison import sweep_view
+
+    return _page(sweep_view(doc), SWEEP_TEMPLATE)
+
+
+def sweep_plot_file(doc: Any, *, fmt: str = "svg") -> bytes:
+    """The sweep's plot as file bytes (``svg``, ``png`` or ``pdf``); a :class:`UsageError`
+    when the sweep cannot be plotted (three parameters or more, nothing to show)."""
+    from . import figures
+    from .comparison import sweep_view
+
+    fig = sweep_view(doc)["chart"]
+    if fig["why"]:
+        raise UsageError(f"--plot: {fig['why']}")
+    return figures.render_file(fig["plot"], fig["data"], salt=fig["key"], fmt=fmt)
+
+
+__all__ = ["render_html", "html_text", "render_view", "save_figures", "figure_files", "environment", "TEMPLATE",
+           "comparison_html", "sweep_html", "sweep_plot_file"]
