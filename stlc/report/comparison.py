@@ -345,8 +345,15 @@ def bracket_text(doc: Mapping, width: int = 44) -> list[str]:
             a, b = sorted((col(c), col(u)))
             for j in range(a, b + 1):
                 cells[j] = "="
-            cells[col(c)] = "["
-            cells[col(u)] = "]" if u >= c else "X"
+            cc, cu = col(c), col(u)
+            if cc == cu:
+                # a tight bracket: both ends in one character cell; keep both visible
+                cc, cu = (cc, cc + 1) if cc + 1 < width else (cc - 1, cc)
+                cc, cu = (cc, cu) if u >= c else (cu, cc)
+            cells[cc] = "["
+            cells[cu] = "]" if u >= c else "X"
+        elif c is not None and r["kind"] == "unsound":
+            cells[col(c)] = "X"
         elif c is not None:
             for j in range(col(c), width):
                 cells[j] = "="

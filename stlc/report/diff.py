@@ -13,6 +13,7 @@ Besides the gate it lists what changed per conjunct (matched by their canonical 
 certified value, the method whose value was kept, and every assumption whose status changed
 (or that appears in one certificate only); and the falsifier's δ_upper and whether the spec or
 the model changed.  ``/1`` and ``/2`` certificates compare alike (``method`` is in both).
+Certificates of different tasks are refused (exit 2): a δ of another task is no regression.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import math
 import xml.etree.ElementTree as ET
 from typing import Any, Mapping
 
+from ..errors import UsageError
 from . import explain
 from .junit import suite_stem
 from .notation import is_number, num
@@ -132,12 +134,32 @@ def _summary(doc: Mapping, name: str) -> dict:
             "kernel": str(_map(doc.get("kernel")).get("sha256") or "")}
 
 
+def task_text(spec: Any) -> str:
+    """The part of a canonical spec text that defines the task: every line but ``model`` (the
+    model is compared on its own) and ``require`` (a changed bar is a verdict change)."""
+    lines = str(spec or "").splitlines()
+    return "\n".join(ln for ln in lines if not ln.startswith(("model ", "require ")))
+
+
 def diff_certificates(old: Mapping, new: Mapping, *, max_drop: float = 0.0, old_name: str = "OLD",
                       new_name: str = "NEW") -> dict:
     """The comparison of two certificate documents (see the module docstring) as a
-    ``stlc.diff/1`` document; ``failed`` is the gate's decision and ``reasons`` say why."""
+    ``stlc.diff/1`` document; ``failed`` is the gate's decision and ``reasons`` say why.
+
+    Two certificates of different tasks (predicates, initial set, domain or formula differ:
+    :func:`task_text`) do not compare: a :class:`~stlc.errors.UsageError` (exit 2) naming the
+    first line that differs."""
     if not (isinstance(max_drop, (int, float)) and not isinstance(max_drop, bool) and 0 <= max_drop <= 1):
         raise ValueError(f"max_drop must be a fraction in [0, 1], got {max_drop!r}")
+    t_old, t_new = task_text(old.get("spec")), task_text(new.get("spec"))
+    if t_old != t_new:
+        a, b = t_old.splitlines(), t_new.splitlines()
+        k = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+        la = a[k] if k < len(a) else "(nothing)"
+        lb = b[k] if k < len(b) else "(nothing)"
+        raise UsageError(f"the two certificates are of different specs: `{la}` in {old_name}, `{lb}` here",
+                         where=new_name, hint="stlc diff compares two certificates of one spec (same predicates, "
+                                              "initial set and formula); certify both with the same spec file")
     d_old, d_new = certified_delta(old), certified_delta(new)
     drop = relative_drop(d_old, d_new)
     delta_fails = drop > max_drop
@@ -218,7 +240,7 @@ def format_diff(d: Mapping) -> str:
     o, n = d["old"], d["new"]
     out = [f"stlc diff: {o['file']} → {n['file']}"]
     if d["spec_changed"]:
-        out.append("  note: the spec differs between the two certificates; conjuncts are matched by formula")
+        out.append("  note: the spec's model or require line differs between the two certificates")
     if d["model_changed"]:
         out.append("  note: the model differs (" + (f"{o['model']} → {n['model']}" if o["model"] != n["model"]
                                                     else "same name, other kernels") + ")")
@@ -268,4 +290,4 @@ def diff_junit(d: Mapping, new_doc: Mapping | None = None) -> str:
 
 
 __all__ = ["DIFF_SCHEMA", "VERDICT_RANK", "certified_delta", "relative_drop", "diff_certificates", "format_diff",
-           "diff_junit"]
+           "diff_junit", "task_text"]

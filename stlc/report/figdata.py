@@ -651,6 +651,14 @@ def _row_certified(r: Mapping) -> float | None:
     return float(r["delta"]) if r.get("verdict") == "certified" and _isnum(r.get("delta")) else None
 
 
+def _row_claimed(r: Mapping) -> float | None:
+    """The δ a row claims: the certified δ, or the δ an unsound certificate claimed (the
+    bracket chart shows it, contradicted)."""
+    if r.get("verdict") == "unsound" and _isnum(r.get("delta")):
+        return float(r["delta"])
+    return _row_certified(r)
+
+
 def _row_every(r: Mapping) -> bool:
     return r.get("verdict") == "certified" and bool(r.get("unbounded"))
 
@@ -682,25 +690,28 @@ def bracket_data(doc: Mapping) -> dict:
     ``contradiction`` (violated below the certified δ, or an unsound verdict), ``open``
     (certified, and no violation found: the bar runs to the right edge), ``every`` (certified
     for every δ), ``upper`` (a violation but nothing certified), ``certified`` (falsifier not
-    run) or ``none``.  Returns ``{rows, xlim, log, ticks, tick_labels, xlabel, ylim}``; each row
+    run), ``unsound`` (an unsound verdict without a violation found: the claim alone, no bar) or
+    ``none``.  Returns ``{rows, xlim, log, ticks, tick_labels, xlabel, ylim}``; each row
     ``{label, y, certified, upper, kind, text}``."""
     rows = [_map(r) for r in _list(doc.get("rows"))]
     if not rows:
         raise ValueError("no rows")
-    values = [v for r in rows for v in (_row_certified(r), _row_upper(r)) if v is not None]
+    values = [v for r in rows for v in (_row_claimed(r), _row_upper(r)) if v is not None]
     if not values:
         raise ValueError("no row has a certified δ or a violation to show")
     xlim, log, ticks = _delta_axis(values, from_zero=True)
     out = []
     n = len(rows)
     for i, r in enumerate(rows):
-        c, u = _row_certified(r), _row_upper(r)
+        c, u = _row_claimed(r), _row_upper(r)
         ran = bool(r.get("falsifier"))
         if _row_every(r):
             kind, text = "every", "certified for every δ"
         elif c is not None and u is not None:
             kind = "contradiction" if u < c or r.get("verdict") == "unsound" else "bracket"
             text = f"{fmt(c)} … {fmt(u)}" + (" (contradiction)" if kind == "contradiction" else "")
+        elif c is not None and r.get("verdict") == "unsound":
+            kind, text = "unsound", f"{fmt(c)} claimed, contradicted by Monte Carlo"
         elif c is not None:
             kind = "open" if ran else "certified"
             text = f"{fmt(c)} … no violation found" if ran else f"{fmt(c)} (falsifier not run)"

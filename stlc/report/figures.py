@@ -449,7 +449,10 @@ def bracket_plot(data: Mapping, ax=None):
             label = {"bracket": "the true largest safe δ lies here", "open": "no violation found",
                      "every": "certified for every δ", "contradiction": "contradiction: violated below δ"}[kind]
             handles[label] = ax.barh([y], [hi - lo], left=[lo], height=0.42, color=colors[kind], edgecolor="none")
-        if c is not None:
+        if c is not None and kind in ("contradiction", "unsound"):
+            handles["claimed δ, contradicted"], = ax.plot([c], [y], marker="D", markersize=8, color=C_BAD,
+                                                          markerfacecolor="none", linestyle="none")
+        elif c is not None:
             handles["certified δ (proof)"], = ax.plot([c], [y], marker="D", markersize=8, color=C_OK,
                                                       linestyle="none")
         if u is not None:

@@ -19,7 +19,7 @@ import os
 import re
 from typing import Any, Mapping, Sequence
 
-from ..errors import UsageError
+from ..errors import Span, UsageError
 from ..results import READABLE_SCHEMAS, SCHEMA, STATUSES, VERDICTS
 from . import evidence as _evidence
 from . import explain, figdata
@@ -54,28 +54,31 @@ def load_certificate(path: str | os.PathLike) -> dict:
     name = os.fspath(path)
     try:
         if os.path.exists(name) and not os.path.isfile(name):
-            raise UsageError(f"'{name}' is not a regular file", hint="pass the JSON written by `stlc check --json`")
+            raise UsageError("this is not a regular file", where=name,
+                             hint="pass the JSON written by `stlc check --json`")
         size = os.path.getsize(name)
         if size > MAX_CERTIFICATE_BYTES:
-            raise UsageError(f"the certificate file has {size:,} bytes, more than {MAX_CERTIFICATE_BYTES:,}",
+            raise UsageError(f"the certificate file has {size:,} bytes, more than {MAX_CERTIFICATE_BYTES:,}", where=name,
                              hint="is this really a certificate written by `stlc check --json`?")
         with open(name, encoding="utf-8") as fh:
             text = fh.read()
     except FileNotFoundError:
-        raise UsageError(f"certificate file '{name}' does not exist",
+        raise UsageError("the certificate file does not exist", where=name,
                          hint="pass the JSON written by `stlc check SPEC --json FILE`") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"cannot read certificate file '{name}': {exc}") from None
+        raise UsageError(f"cannot read the certificate file: {exc}", where=name) from None
     try:
         doc = json.loads(text.removeprefix("\ufeff"), parse_int=_json_int, parse_constant=_json_constant)
     except json.JSONDecodeError as exc:
-        raise UsageError(f"'{name}' is not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})",
+        # located: file:line:col, the line and a caret (what `stlc diff` in CI shows)
+        raise UsageError(f"the file is not valid JSON: {exc.msg}",
+                         span=Span(exc.lineno, exc.colno, source=name, text=text.removeprefix("\ufeff")),
                          hint="pass the JSON written by `stlc check SPEC --json FILE`") from None
     except RecursionError:
-        raise UsageError(f"'{name}' is nested too deeply to be a certificate",
+        raise UsageError("the file is nested too deeply to be a certificate", where=name,
                          hint="pass the JSON written by `stlc check SPEC --json FILE`") from None
     except ValueError as exc:
-        raise UsageError(f"'{name}' holds a value a certificate cannot: {exc}",
+        raise UsageError(f"the file holds a value a certificate cannot: {exc}", where=name,
                          hint="pass the JSON written by `stlc check SPEC --json FILE`") from None
     _count_values(doc, name)
     check_certificate(doc, source=name)
