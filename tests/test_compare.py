@@ -83,7 +83,8 @@ def compared(files):
     """``stlc compare`` of the two gains on one spec (JSON), and ``stlc check`` of each alone."""
     d = files
     rc = main(["compare", str(d / "task.stl"), "--model", str(d / "slow.yaml"), "--model", str(d / "fast.yaml"),
-               "--json", str(d / "cmp.json"), "--report", str(d / "cmp.html"), "--quiet", *FAST])
+               "--json", str(d / "cmp.json"), "--report", str(d / "cmp.html"), "--plot", str(d / "cmp.svg"), "--quiet",
+               *FAST])
     assert rc == 0
     cmp = json.loads((d / "cmp.json").read_text())
     checks = [_check_json(d, "task.stl", m, FAST, f"check_{m}.json") for m in ("slow.yaml", "fast.yaml")]
@@ -134,6 +135,16 @@ def test_compare_gains_column_shows_each_controller(compared):
     assert [r["controller"]["K"] for r in cmp["rows"]] == [[[2.0]], [[5.0]]]
     text = format_comparison(cmp)
     assert "K = [2]" in text and "K = [5]" in text
+
+
+def test_compare_plot_file_is_the_bracket_chart(compared, files):
+    svg = (files / "cmp.svg").read_text(encoding="utf-8")
+    assert "<svg" in svg
+    for r in compared[0]["rows"]:
+        assert r["label"] in svg
+    from stlc.report.html import comparison_plot_file
+
+    assert comparison_plot_file(compared[0], fmt="svg").decode("utf-8") == svg
 
 
 def test_compare_specs_on_one_model_equal_the_individual_checks(files):

@@ -68,6 +68,8 @@ def add_arguments(p) -> None:
                    help="a row's name in the table (repeat, one per row; default: the model names or spec files)")
     p.add_argument("--json", metavar="FILE", help="write the comparison as JSON (stlc.comparison/1), or - for stdout")
     p.add_argument("--report", metavar="FILE.html", help="write the comparison as a self-contained HTML page")
+    p.add_argument("--plot", metavar="FILE.svg|png|pdf",
+                   help="write the bracket chart (certified … falsified per row; the format from the suffix)")
     add_check_options(p, trials=1000, evaluations=None, what="row")
 
 
@@ -106,11 +108,15 @@ def run(args) -> int:
     from ..pipeline import command_line
     from ..progress import reporter
 
+    from .sweep import plot_format
+
     rows = rows_from(args)
     # the model files join the inputs once loaded (CompareJob.input_files)
     plan = OutputPlan(rows.get("specs") or [rows["spec"]], announce=announcer(args))
     plan.add("json", args.json)
     plan.add("report", args.report)
+    fmt = plot_format(args.plot) if args.plot else None
+    plan.add("plot", args.plot)
     progress = reporter("stlc compare", quiet=args.quiet)
     with progress or nullcontext(), get_executor(args.workers, args.scheduler) as executor:
         job = compare_job(**rows, labels=args.labels, progress=progress, command=command_line(),
@@ -125,6 +131,10 @@ def run(args) -> int:
         from ..report.html import comparison_html
 
         out["report"] = comparison_html(doc)
+    if args.plot:
+        from ..report.html import comparison_plot_file
+
+        out["plot"] = comparison_plot_file(doc, fmt=fmt)
     plan.commit(out)
     if not args.quiet and not plan.to_stdout:
         sys.stdout.write(result.table() + "\n")

@@ -198,6 +198,18 @@ def sweep_html(doc: Any) -> str:
     return _page(sweep_view(doc), SWEEP_TEMPLATE)
 
 
+def comparison_plot_file(doc: Any, *, fmt: str = "svg") -> bytes:
+    """The comparison's bracket chart as file bytes (``svg``, ``png`` or ``pdf``); a
+    :class:`UsageError` when no row has a value to show."""
+    from . import figures
+    from .comparison import comparison_view
+
+    fig = comparison_view(doc)["chart"]
+    if fig["why"]:
+        raise UsageError(f"--plot: {fig['why']}")
+    return figures.render_file(fig["plot"], fig["data"], salt=fig["key"], fmt=fmt)
+
+
 def sweep_plot_file(doc: Any, *, fmt: str = "svg") -> bytes:
     """The sweep's plot as file bytes (``svg``, ``png`` or ``pdf``); a :class:`UsageError`
     when the sweep cannot be plotted (three parameters or more, nothing to show)."""
@@ -211,4 +223,4 @@ def sweep_plot_file(doc: Any, *, fmt: str = "svg") -> bytes:
 
 
 __all__ = ["render_html", "html_text", "render_view", "save_figures", "figure_files", "environment", "TEMPLATE",
-           "comparison_html", "sweep_html", "sweep_plot_file"]
+           "comparison_html", "sweep_html", "sweep_plot_file", "comparison_plot_file"]
