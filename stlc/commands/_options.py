@@ -100,3 +100,18 @@ def fraction(text: str) -> float:
         raise argparse.ArgumentTypeError(f"'{text}' must be between 0 and 1 (or 0% and 100%)"
                                          + ("; write 10% for ten percent" if not pct and 1 < v <= 100 else ""))
     return v
+
+
+def plot_format(path: str) -> str:
+    """The figure format of ``--plot PATH`` from its suffix (``-`` is SVG on stdout); a
+    :class:`~stlc.errors.UsageError` for another suffix."""
+    from pathlib import Path
+
+    from ..errors import UsageError
+    from ..report.html import FIGURE_FORMATS
+
+    fmt = Path(path).suffix.lower().lstrip(".")
+    if path != "-" and fmt not in FIGURE_FORMATS:
+        raise UsageError(f"--plot {path}: unknown format '{fmt}'",
+                         hint=f"give a file name ending in {', '.join('.' + f for f in FIGURE_FORMATS)}")
+    return fmt or "svg"

@@ -108,7 +108,7 @@ def run(args) -> int:
     from ..pipeline import command_line
     from ..progress import reporter
 
-    from .sweep import plot_format
+    from ._options import plot_format
 
     rows = rows_from(args)
     # the model files join the inputs once loaded (CompareJob.input_files)

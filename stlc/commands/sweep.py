@@ -50,19 +50,6 @@ def parse_params(texts: list[str]) -> dict[str, str]:
     return out
 
 
-def plot_format(path: str) -> str:
-    from pathlib import Path
-
-    from ..errors import UsageError
-    from ..report.html import FIGURE_FORMATS
-
-    fmt = Path(path).suffix.lower().lstrip(".")
-    if path != "-" and fmt not in FIGURE_FORMATS:
-        raise UsageError(f"--plot {path}: unknown format '{fmt}'",
-                         hint=f"give a file name ending in {', '.join('.' + f for f in FIGURE_FORMATS)}")
-    return fmt or "svg"
-
-
 def run(args) -> int:
     from contextlib import nullcontext
 
@@ -72,6 +59,7 @@ def run(args) -> int:
     from ..parallel import get_executor
     from ..pipeline import command_line
     from ..progress import reporter
+    from ._options import plot_format
     from .compare import announcer, check_options
 
     params = parse_params(args.params)
