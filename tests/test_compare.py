@@ -277,8 +277,8 @@ def test_sweep_api_matches_the_cli_and_plots(files, swept):
 
 
 def test_sweep_a_model_that_does_not_build_at_a_point_is_a_row_with_its_error(files):
-    """``K = k`` with k = 0 leaves the integrator unstable... and still builds (a linear law need
-    not stabilise); an LQR weight R = 0 does not build: that point is an error row, the rest run."""
+    """An LQR weight R = 0 is refused by the model loader: that point is a row with its error,
+    the other points run, and the best point is among them."""
     d = files
     lqr = d / "lqr_r.yaml"
     lqr.write_text("""name: lqr_r

@@ -174,3 +174,17 @@ def test_relative_drop():
         diff_certificates({}, {}, max_drop=2.0)
     with pytest.raises(UsageError):
         diff_certificates({"spec": "spec = G[0, 1] p"}, {"spec": "spec = G[0, 2] p"})
+
+
+def test_compare_exits_1_when_a_row_is_not_certified(certs):
+    """The comparison's own exit code, with a row that is not certified: it equals its check."""
+    out = certs / "cmp_unstable.json"
+    rc = main(["compare", str(certs / "task.stl"), "--model", str(certs / "k2.yaml"), "--model",
+               str(certs / "unstable.yaml"), "--json", str(out), "--quiet", *FAST])
+    assert rc == 1
+    rows = json.loads(out.read_text())["rows"]
+    for row, name in zip(rows, ("k2", "unstable")):
+        cert = _doc(certs, name)
+        assert (row["verdict"], row["delta"], row["passed"]) == (cert["verdict"], cert["delta"],
+                                                                 cert["verdict"] == "certified")
+    assert rows[1]["binding"]["kind"] == "blocked"
