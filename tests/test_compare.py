@@ -490,3 +490,31 @@ def test_pages_render_in_chromium_without_console_errors(compared, swept, files,
     from PIL import Image, ImageStat
 
     assert ImageStat.Stat(Image.open(png).convert("L")).stddev[0] > 20, "the screenshot is blank"
+
+
+@pytest.mark.slow
+def test_a_two_parameter_sweep_maps_the_grid(files):
+    """Gain k × actuator gain a (``x' = a u``): the heat map's cells are the points' certified δ,
+    (x, y) = (k, a), and the best point is the largest."""
+    import matplotlib.figure
+
+    d = files
+    model = d / "gain_a.yaml"
+    model.write_text(plant("gain_ka", "k", parameters="parameters: {k: 2, a: 1}\n").replace("  x: u\n", "  x: a*u\n"))
+    res = stlc.sweep(d / "task.stl", model, params={"k": [1.0, 3.0], "a": [0.5, 1.0, 2.0]}, falsify=False,
+                     cells=8, resolution=11)
+    assert [p.parameters for p in res.points] == [{"k": k, "a": a} for k in (1.0, 3.0) for a in (0.5, 1.0, 2.0)]
+    doc = res.to_json()
+    data = figdata.sweep_map_data(doc)
+    for i, k in enumerate((1.0, 3.0)):
+        for j, a in enumerate((0.5, 1.0, 2.0)):
+            assert data["values"][j][i] == res.grid("delta")[i][j]
+            assert res.grid("delta")[i][j] == next(p.delta for p in res.points if p.parameters == {"k": k, "a": a})
+    best = max(res.points, key=lambda p: p.delta)
+    assert (data["best"]["x"], data["best"]["y"]) == (best.parameters["k"], best.parameters["a"])
+    # more loop gain a·k certifies more
+    assert res.grid("delta")[1][2] > res.grid("delta")[0][0]
+    assert isinstance(res.plot(), matplotlib.figure.Figure)
+    from stlc.report.html import sweep_html
+
+    assert "<svg" in sweep_html(doc)
