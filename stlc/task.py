@@ -152,11 +152,11 @@ def resolve_spec(text_or_path: str | os.PathLike, model: Any = None, *,
     return parse_spec(text, model_obj.signature(), source=source), model_obj
 
 
-def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None) -> Task:
+def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None, *, cache: bool = False) -> Task:
     """Parse ``spec`` (path, text or IR) against ``model`` (name, path, Model, or the spec's
-    own ``model`` line), compile the kernels and build the sets."""
+    own ``model`` line), compile the kernels and build the sets.  With ``cache=True`` the
+    kernels come from the cache on disk when it has them (:func:`cached_kernels`)."""
     from .errors import UsageError
-    from .symbolic import compile_kernels
 
     if isinstance(spec, ir.Spec):
         if model is None and spec.model is None:
@@ -171,10 +171,40 @@ def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None) -> Task:
         if model_obj is None:
             raise UsageError("no model: the spec has no `model` line and none was given",
                              where=source, hint="pass --model NAME or add `model NAME` to the spec")
-    kernels = compile_kernels(model_obj, spec_ir)
+    kernels = cached_kernels(model_obj, spec_ir, cache=cache)
     domain, initial = build_sets(spec_ir, model_obj, kernels)
     probe_definitions(kernels, domain, model_obj)
     return Task(spec_ir, model_obj, kernels, domain, initial, source)
+
+
+def cached_kernels(model, spec: ir.Spec | None, *, cache: bool = True):
+    """:func:`stlc.symbolic.compile_kernels` of ``(model, spec)``, through the cache on disk
+    (:mod:`stlc.cache`) when ``cache`` is True: the entry is keyed by everything the compiler
+    reads (:func:`~stlc.symbolic.emit.kernel_inputs`, never a file name) and stlc's code, holds
+    the generated numpy source and the IR forms, and is rebuilt by compiling that source
+    (:func:`~stlc.symbolic.emit.kernels_from_record`; its SHA-256 is checked).  An entry that
+    does not fit is recompiled and rewritten."""
+    from .symbolic import emit
+
+    store = None
+    if cache:
+        from . import cache as disk
+
+        store = disk.open_store()
+    if store is None:
+        return emit.compile_kernels(model, spec)
+    from . import cache as disk
+
+    k = disk.key("kernels", emit.kernel_inputs(model, spec))
+    rec = store.get_json("kernels", k)
+    if rec is not None:
+        try:
+            return emit.kernels_from_record(rec, model, spec)
+        except emit.StaleRecord:
+            pass
+    kernels = emit.compile_kernels(model, spec)
+    store.put_json("kernels", k, emit.kernels_record(kernels))
+    return kernels
 
 
 def probe_points(domain: Box) -> NDArray[np.float64]:
@@ -243,10 +273,13 @@ _REBUILT = None   # WorkerCache of tasks rebuilt in worker processes (made on fi
 
 
 def task_recipe(task: Task) -> bytes:
-    """The task as worker processes rebuild it: ``pickle((spec IR, model reference))``.
+    """The task as worker processes rebuild it: ``pickle((spec IR, model reference, kernel
+    record))``.
 
-    Compiled kernels are code objects made at run time and do not pickle; every worker
-    recompiles them (:func:`task_from_recipe`), identically, so workers compute exactly what
+    Compiled kernels are code objects made at run time and do not pickle; what travels is their
+    generated numpy source and IR forms (:func:`stlc.symbolic.emit.kernels_record`), our own
+    text, which each worker compiles in a namespace holding only numpy, as this process did
+    (:func:`task_from_recipe`): no worker runs sympy, and every worker computes exactly what
     this process computes.  A YAML model travels as its (immutable) value; a Python model
     travels as where it came from (``file.py:NAME`` or an entry point), and each worker imports
     it again, since its functions live in a module only this process has loaded.
@@ -254,6 +287,7 @@ def task_recipe(task: Task) -> bytes:
     import pickle
 
     from .errors import UsageError
+    from .symbolic.emit import kernels_record
 
     model = task.model
     ref: Any = ("value", model)
@@ -265,7 +299,7 @@ def task_recipe(task: Task) -> bytes:
         elif origin.startswith("entry-point:"):
             ref = ("entry-point", origin.split(":", 1)[1])
     try:
-        return pickle.dumps((task.spec, ref), protocol=pickle.HIGHEST_PROTOCOL)
+        return pickle.dumps((task.spec, ref, kernels_record(task.kernels)), protocol=pickle.HIGHEST_PROTOCOL)
     except Exception as exc:  # noqa: BLE001 - any pickling failure means the same thing
         raise UsageError(f"this model cannot be sent to worker processes ({type(exc).__name__}: {exc})",
                          hint="run without --workers/--scheduler, or define the model in YAML "
@@ -288,7 +322,8 @@ def _model_from_ref(ref) -> Any:
 
 def task_from_recipe(recipe: bytes) -> Task:
     """The :class:`Task` of :func:`task_recipe`, rebuilt once per process and cached: kernels
-    recompiled with :func:`stlc.symbolic.compile_kernels`, domain and X₀ by :func:`build_sets`."""
+    compiled from the shipped source (:func:`stlc.symbolic.emit.kernels_from_record`), domain
+    and X₀ by :func:`build_sets`."""
     import hashlib
     import pickle
 
@@ -299,11 +334,11 @@ def task_from_recipe(recipe: bytes) -> Task:
         _REBUILT = WorkerCache()
 
     def build() -> Task:
-        from .symbolic import compile_kernels
+        from .symbolic.emit import kernels_from_record
 
-        spec, ref = pickle.loads(recipe)
+        spec, ref, record = pickle.loads(recipe)
         model = _model_from_ref(ref)
-        kernels = compile_kernels(model, spec)
+        kernels = kernels_from_record(record, model, spec)
         domain, initial = build_sets(spec, model, kernels)
         return Task(spec, model, kernels, domain, initial, spec.source)
 

@@ -25,8 +25,9 @@ layer  name          units                                              what
 3      kernels       ``numerics/``, ``symbolic/``                       numpy kernels; IR →
                                                                         sympy → numpy source
 2      inputs        ``spec/``, ``trace.py``                            text → formula; traces
-1      support       ``io.py``, ``parallel.py``, ``progress.py``        outputs, executors,
-                                                                        progress (on ``errors``)
+1      support       ``io.py``, ``parallel.py``, ``progress.py``,       outputs, executors,
+                     ``cache.py``                                       progress, the cache on
+                                                                        disk (on ``errors``)
 0      base          ``errors.py``, ``results.py``, ``_resources.py``,  import no stlc module
                      ``_version.py``
 =====  ============  =================================================  =========================
@@ -82,7 +83,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("model", ("model/",)),
     ("kernels", ("numerics/", "symbolic/")),
     ("inputs", ("spec/", "trace.py")),
-    ("support", ("io.py", "parallel.py", "progress.py")),
+    ("support", ("io.py", "parallel.py", "progress.py", "cache.py")),
     ("base", ("errors.py", "results.py", "_resources.py", "_version.py")),
 )
 

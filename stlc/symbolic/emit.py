@@ -842,3 +842,183 @@ def finite_difference_jacobian(f: ArrayFn) -> ArrayFn:
         return out
 
     return jac
+
+
+# --------------------------------------------------------------------------- the cache record
+#
+# A :class:`Kernels` holds compiled callables, which neither pickle nor travel.  What it needs
+# sympy for is the generated source and a few IR forms (the closed loop, its Jacobian and the
+# predicates' gradients); everything else is read from the model and the spec again, cheaply and
+# with the current file's spans.  :func:`kernels_record` keeps the former as JSON data and
+# :func:`kernels_from_record` rebuilds the bundle from it by compiling the source as
+# :func:`compile_kernels` does (:func:`_compile`: a namespace holding only numpy).
+
+RECORD_FORMAT = 1
+
+
+def kernel_inputs(model, spec: ir.Spec | None) -> dict[str, Any]:
+    """Everything :func:`compile_kernels` reads from ``model`` and ``spec``, as plain data (the
+    cache key of the kernels; never a file name).  Two (model, spec) pairs with equal inputs get
+    equal kernels."""
+    from ..spec.printer import print_expr
+
+    def ex(e):
+        # an alpha may be the word "auto": tagged, so that it never equals a printed expression
+        return None if e is None else ["word", e] if isinstance(e, str) else print_expr(e)
+
+    out: dict[str, Any] = {
+        "kind": model.kind,
+        "states": list(model.state_names),
+        "parameters": [[p, float(v)] for p, v in model.parameters],
+    }
+    if model.kind == "yaml":
+        out["inputs"] = [[u.name, u.lo, u.hi] for u in model.inputs]
+        out["dynamics"] = [[nm, ex(e)] for nm, e in model.dynamics]
+        out["law"] = [[nm, ex(e)] for nm, e in model.controller.law]
+    preds = []
+    for name, pred, generated in _spec_predicates(spec):
+        a = spec.alpha_for(name) if (spec is not None and not generated) else None
+        preds.append([name, ex(pred.expr), bool(pred.strict), bool(generated), ex(a)])
+    out["predicates"] = preds
+    out["initial"] = [[ex(c.expr), bool(c.strict)] for c in (spec.initial_constraints if spec else ())]
+    return out
+
+
+def kernels_record(K: Kernels) -> dict[str, Any]:
+    """The JSON data :func:`kernels_from_record` rebuilds ``K`` from (see above)."""
+    return {
+        "format": RECORD_FORMAT,
+        "source": K.source,
+        "sha256": K.sha256,
+        "jacobian_source": K.jacobian_source,
+        "f_cl_expr": None if K.f_cl_expr is None else [expr_to_json(e) for e in K.f_cl_expr],
+        "jac_f_cl_expr": None if K.jac_f_cl_expr is None else
+        [[expr_to_json(e) for e in row] for row in K.jac_f_cl_expr],
+        "saturation": [s.var for s in K.saturation],
+        "predicates": [[p.name, None if p.grad_h_expr is None else [expr_to_json(g) for g in p.grad_h_expr]]
+                       for p in K.predicates],
+        "initial": [k.name for k in K.initial],
+        "notes": list(K.notes),
+    }
+
+
+class StaleRecord(Exception):
+    """A cached kernel record that does not fit the model and spec it is asked to serve."""
+
+
+def kernels_from_record(rec: dict[str, Any], model, spec: ir.Spec | None) -> Kernels:
+    """The :class:`Kernels` of :func:`compile_kernels(model, spec) <compile_kernels>` rebuilt
+    from its :func:`kernels_record` without sympy: the source is checked against its SHA-256 and
+    compiled in a namespace holding only numpy (:func:`_compile`); the IR forms come from the
+    record, the predicates, α and initial constraints from ``spec`` and the saturation laws from
+    ``model``.  :class:`StaleRecord` if the record does not fit (the caller compiles instead)."""
+    try:
+        if rec.get("format") != RECORD_FORMAT:
+            raise StaleRecord("record format")
+        source = rec["source"]
+        digest = hashlib.sha256(source.encode("utf-8")).hexdigest()
+        if digest != rec["sha256"]:
+            raise StaleRecord("the source does not match its sha256")
+        symbolic = model.kind == "yaml"
+        values = model.parameter_values
+        spec_preds = _spec_predicates(spec)
+        fids = _function_ids([pn for pn, _, _ in spec_preds])
+        if [p[0] for p in rec["predicates"]] != [pn for pn, _, _ in spec_preds]:
+            raise StaleRecord("the predicates differ")
+        inits = list(spec.initial_constraints) if spec is not None else []
+        if rec["initial"] != [f"initial_{k}" for k in range(1, len(inits) + 1)]:
+            raise StaleRecord("the initial constraints differ")
+        filename = f"<stlc-kernels {digest[:12]}>"
+        namespace = _compile(source, filename)
+        saturation: list[SaturationSlope] = []
+        if symbolic:
+            f_cl, jac_f_cl, jsrc = namespace["f_cl"], namespace["jac_f_cl"], "symbolic"
+            law = dict(model.controller.law)
+            sat_inputs = [u for u in model.inputs if u.lo is not None or u.hi is not None]
+            if len(sat_inputs) != len(rec["saturation"]):
+                raise StaleRecord("the saturated inputs differ")
+            saturation = [SaturationSlope(var, u.name, u.lo, u.hi, law[u.name])
+                          for var, u in zip(rec["saturation"], sat_inputs)]
+        else:
+            f_cl, jac_f_cl, jsrc = _python_kernels(model)
+        preds = []
+        for (pname, pred, generated), fid, (_, g_rec) in zip(spec_preds, fids, rec["predicates"]):
+            a = spec.alpha_for(pname) if (spec is not None and not generated) else None
+            auto = isinstance(a, str)
+            a_ir = ir.Var("h") if (a is None or auto) else a
+            preds.append(PredicateKernel(
+                name=pname, pred=pred, generated=generated, h=namespace[f"h_{fid}"],
+                grad_h=namespace[f"grad_h_{fid}"], alpha=namespace[f"alpha_{fid}"],
+                h_expr=_closed_ir(pred.expr, model, values),
+                grad_h_expr=None if g_rec is None else tuple(expr_from_json(g) for g in g_rec),
+                alpha_expr=a_ir, alpha_auto=auto))
+        initial = tuple(InitialKernel(nm, c, namespace[nm]) for nm, c in zip(rec["initial"], inits))
+
+        def exprs(x):
+            return None if x is None else tuple(expr_from_json(e) for e in x)
+
+        jac = rec["jac_f_cl_expr"]
+        return Kernels(
+            model_name=model.name, state_names=tuple(model.state_names), f_cl=f_cl, jac_f_cl=jac_f_cl,
+            predicates=tuple(preds), initial=initial, f_cl_expr=exprs(rec["f_cl_expr"]),
+            jac_f_cl_expr=None if jac is None else tuple(exprs(row) for row in jac),
+            saturation=tuple(saturation), jacobian_source=jsrc,
+            source=source, sha256=digest, filename=filename, notes=tuple(rec["notes"]))
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise StaleRecord(f"malformed record ({type(exc).__name__}: {exc})") from None
+
+
+def expr_to_json(e: ir.Expr) -> Any:
+    """An IR expression as nested lists (spans dropped): ``["n", value]``, ``["v", name]``,
+    ``["-", arg]``, ``["b", op, left, right]``, ``["c", fn, [args]]``; numbers as
+    :meth:`float.hex` strings, exact.  Explicit stack (expressions may be thousands deep)."""
+    def one(n, kids):
+        if isinstance(n, ir.Num):
+            return ["n", float(n.value).hex()]
+        if isinstance(n, ir.Var):
+            return ["v", n.name]
+        if isinstance(n, ir.Neg):
+            return ["-", kids[0]]
+        if isinstance(n, ir.BinOp):
+            return ["b", n.op, kids[0], kids[1]]
+        if isinstance(n, ir.Call):
+            return ["c", n.fn, list(kids)]
+        raise TypeError(f"not an IR expression: {type(n).__name__}")
+
+    return ir.fold_expr(e, one)
+
+
+def expr_from_json(data: Any) -> ir.Expr:
+    """The inverse of :func:`expr_to_json` (a :class:`ValueError` on anything else)."""
+    out: list[ir.Expr] = []
+    stack: list[tuple[Any, bool]] = [(data, False)]
+    while stack:
+        node, done = stack.pop()
+        if not isinstance(node, list) or not node or not isinstance(node[0], str):
+            raise ValueError("not an encoded IR expression")
+        tag = node[0]
+        kids = {"-": node[1:2], "b": node[2:4], "c": node[2] if len(node) == 3 else None}.get(tag, [])
+        if tag == "c" and not isinstance(kids, list):
+            raise ValueError("bad call node")
+        if not done and kids:
+            stack.append((node, True))
+            stack.extend((k, False) for k in reversed(kids))
+            continue
+        if tag == "n" and len(node) == 2:
+            out.append(ir.Num(float.fromhex(node[1])))
+        elif tag == "v" and len(node) == 2 and isinstance(node[1], str):
+            out.append(ir.Var(node[1]))
+        elif tag == "-" and len(node) == 2:
+            out.append(ir.Neg(out.pop()))
+        elif tag == "b" and len(node) == 4 and node[1] in ir.BINOPS:
+            r, l_ = out.pop(), out.pop()
+            out.append(ir.BinOp(node[1], l_, r))
+        elif tag == "c" and len(node) == 3 and isinstance(node[1], str):
+            args = tuple(out[len(out) - len(kids):]) if kids else ()
+            del out[len(out) - len(kids):]
+            out.append(ir.Call(node[1], args))
+        else:
+            raise ValueError(f"bad IR node {tag!r}")
+    if len(out) != 1:
+        raise ValueError("not one IR expression")
+    return out[0]
