@@ -33,7 +33,9 @@ def check(spec, model: Any = None, **options: Any):
     ``trials``, ``delta``, ``seed``, ``resolution``, ``cells``, ``dt``, ``falsify``,
     ``falsify_budget``, ``family``, ``executor`` (an executor of
     :func:`stlc.parallel.get_executor`, for the δ⁰ grid, the Δ_d simulations and Monte Carlo; the
-    results are identical on any executor); an unknown option is a :class:`~stlc.errors.UsageError`.
+    results are identical on any executor), ``cache`` (default True: the kernels and the bounds'
+    shared results come from, and go to, the cache on disk of :mod:`stlc.cache`; False neither
+    reads nor writes it); an unknown option is a :class:`~stlc.errors.UsageError`.
     """
     from .pipeline import options_from, run_check
 
@@ -49,17 +51,27 @@ def certify(spec, model: Any = None, **options: Any):
     return check(spec, model, **options)
 
 
-def validate(spec, model: Any = None, **options: Any) -> dict:
-    """Monte Carlo validation (see :func:`stlc.validate.validate`) of a spec path/text."""
+def validate(spec, model: Any = None, *, cache: bool = True, **options: Any) -> dict:
+    """Monte Carlo validation (see :func:`stlc.validate.validate`) of a spec path/text
+    (``cache=False``: compile the kernels without the cache on disk)."""
     from .task import load_task
     from .validate import validate as _validate
 
-    return _validate(load_task(spec, model), **options)
+    return _validate(load_task(spec, model, cache=_flag(cache)), **options)
 
 
-def falsify(spec, model: Any = None, **options: Any) -> dict:
-    """Falsification (see :func:`stlc.validate.falsify`) of a spec path/text."""
+def falsify(spec, model: Any = None, *, cache: bool = True, **options: Any) -> dict:
+    """Falsification (see :func:`stlc.validate.falsify`) of a spec path/text
+    (``cache=False``: compile the kernels without the cache on disk)."""
     from .task import load_task
     from .validate import falsify as _falsify
 
-    return _falsify(load_task(spec, model), **options)
+    return _falsify(load_task(spec, model, cache=_flag(cache)), **options)
+
+
+def _flag(cache: Any) -> bool:
+    if not isinstance(cache, bool):
+        from .errors import UsageError
+
+        raise UsageError(f"option cache must be True or False, got {cache!r}")
+    return cache

@@ -5,8 +5,8 @@ What is cached (see the callers): the generated kernels of a (model, spec) pair
 the Δ_d nominal cells, tube contexts — through :meth:`stlc.certify.context.Context.cached`.
 A run with ``--no-cache`` (``cache=False`` in the Python API) neither reads nor writes it.
 
-**Where.**  ``$STLC_CACHE_DIR`` if set, else the user's cache folder as platformdirs would
-choose it: ``$XDG_CACHE_HOME/stlc`` (an absolute ``XDG_CACHE_HOME`` only, as the XDG spec
+**Where.**  ``$STLC_CACHE_DIR`` if set, else the user's cache folder: platformdirs'
+``user_cache_dir("stlc")`` when platformdirs is installed, else the same folder found here: ``$XDG_CACHE_HOME/stlc`` (an absolute ``XDG_CACHE_HOME`` only, as the XDG spec
 says) or ``~/.cache/stlc`` on Linux and the BSDs, ``~/Library/Caches/stlc`` on macOS,
 ``%LOCALAPPDATA%\\stlc\\Cache`` on Windows.  Entries live in a sub-folder per entry layout
 (``v1/``), one file each, named ``<kind>-<key>``.
@@ -70,6 +70,16 @@ def cache_dir() -> Path:
     env = os.environ.get(ENV_DIR)
     if env:
         return Path(env).expanduser()
+    try:
+        import platformdirs
+    except ImportError:
+        return default_cache_dir()
+    return Path(platformdirs.user_cache_dir("stlc", appauthor=False))
+
+
+def default_cache_dir() -> Path:
+    """The user's cache folder as platformdirs chooses it, for when platformdirs is not
+    installed (it is an optional import: one function of it is not worth a dependency)."""
     home = Path.home()
     if sys.platform == "win32":
         base = os.environ.get("LOCALAPPDATA") or str(home / "AppData" / "Local")

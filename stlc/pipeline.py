@@ -53,6 +53,7 @@ class CheckOptions:
     command: str | None = None
     executor: Any = None                # stlc.parallel executor: δ⁰ grid, Δ_d, Monte Carlo chunks
     time_budget: float | None = None    # refuse a stage estimated to take longer (seconds)
+    cache: bool = True                  # kernels and bounds from/to the cache on disk (stlc.cache)
 
 
 def options_from(kwargs: dict) -> CheckOptions:
@@ -88,6 +89,9 @@ def check_options(opts: CheckOptions) -> None:
         v = getattr(opts, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise UsageError(f"option {name} must be a whole number >= 0, got {v!r}")
+    for name in ("cache",):
+        if not isinstance(getattr(opts, name), bool):
+            raise UsageError(f"option {name} must be True or False, got {getattr(opts, name)!r}")
     if opts.falsify_evaluations is not None and (not isinstance(opts.falsify_evaluations, int)
                                                  or opts.falsify_evaluations < 1):
         raise UsageError(f"option falsify_evaluations must be a whole number >= 1, got {opts.falsify_evaluations!r}")
@@ -167,14 +171,14 @@ def _run_check(spec, model, opts, progress) -> Certificate:
         task = spec
     else:
         say("parse and compile")
-        task = load_task(spec, model)
+        task = load_task(spec, model, cache=opts.cache)
     timings["parse+compile"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     say("bounds")
     cres = certify_task(task, CertifyOptions(resolution=opts.resolution, dt=opts.dt, cells=opts.cells,
                                              metric=opts.metric, time_budget_s=opts.time_budget,
-                                             executor=opts.executor), progress=say)
+                                             executor=opts.executor, cache=opts.cache), progress=say)
     timings["bounds"] = time.perf_counter() - t0
     conjuncts = list(cres.conjuncts)
     require = opts.require if opts.require is not None else task.spec.require

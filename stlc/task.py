@@ -343,3 +343,53 @@ def task_from_recipe(recipe: bytes) -> Task:
         return Task(spec, model, kernels, domain, initial, spec.source)
 
     return _REBUILT.get(hashlib.sha256(recipe).digest(), build)
+
+
+def task_fingerprint(task: Task) -> dict[str, Any] | None:
+    """Everything a certification of ``task`` reads from it, as plain data (the task's part of a
+    cache key; never a file name): the kernels' SHA-256, the canonical spec text, the model's
+    content (:func:`model_content`), the domain and the initial set.  None for a Python model:
+    its ``f_cl`` is code whose behaviour no hash of ours can see."""
+    from .spec import print_spec
+
+    if getattr(task.model, "kind", "yaml") != "yaml":
+        return None
+    return {"kernels": task.kernels.sha256, "spec": print_spec(task.spec),
+            "model": model_content(task.model),
+            "domain": [task.domain.lo, task.domain.hi],
+            "initial": [task.initial.box.lo, task.initial.box.hi, list(task.initial.texts),
+                        list(task.initial.strict)]}
+
+
+#: Model fields that are description and provenance, not mathematics (a file name is never a key)
+_NOT_CONTENT = frozenset({"origin", "description", "source", "python"})
+
+
+def model_content(model) -> Any:
+    """A YAML model as plain data: every field of the model, its states, inputs and controller
+    (found by :func:`dataclasses.fields`, so a new field joins the key by itself), expressions
+    as canonical text, matrices and numbers exactly; provenance (origin, description, source)
+    left out."""
+    import dataclasses
+
+    from .spec import print_expr
+
+    def data(x):
+        if isinstance(x, ir.EXPR_TYPES):
+            return ["expr", print_expr(x)]
+        if isinstance(x, complex):
+            return ["complex", x.real, x.imag]
+        if isinstance(x, np.ndarray):
+            return x if x.dtype.kind != "c" else ["complex-array", x.real, x.imag]
+        if isinstance(x, (list, tuple)):
+            return [data(v) for v in x]
+        if isinstance(x, dict):
+            return {str(k): data(v) for k, v in x.items()}
+        if dataclasses.is_dataclass(x) and not isinstance(x, type):
+            return {f.name: data(getattr(x, f.name)) for f in dataclasses.fields(x)
+                    if f.name not in _NOT_CONTENT}
+        if x is None or isinstance(x, (bool, int, float, str, np.generic)):
+            return x
+        raise TypeError(f"model_content: a {type(x).__name__} field")
+
+    return data(model)

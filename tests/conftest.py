@@ -1,10 +1,26 @@
-"""Shared fixtures: the parallel executors of the equality tests (one per test module)."""
+"""Shared fixtures: the parallel executors of the equality tests (one per test module), and the
+cache folder of the session.
+
+The cache on disk (:mod:`stlc.cache`) is on by default in ``stlc check`` and ``stlc.check``.  A
+test run must never read or write the user's own cache, so the session points
+``STLC_CACHE_DIR`` at a fresh temporary folder before anything is imported (subprocesses inherit
+it) and deletes it at the end.  Tests whose point is to compute something twice (serial against
+parallel, run against run) pass ``cache=False`` / ``--no-cache``.
+"""
 
 from __future__ import annotations
 
+import atexit
 import importlib.util
+import os
+import shutil
+import tempfile
 
 import pytest
+
+SESSION_CACHE = tempfile.mkdtemp(prefix="stlc-test-cache-")
+os.environ["STLC_CACHE_DIR"] = SESSION_CACHE
+atexit.register(shutil.rmtree, SESSION_CACHE, ignore_errors=True)
 
 from stlc.parallel import get_executor
 

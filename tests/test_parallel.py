@@ -225,7 +225,7 @@ def test_check_identical_on_every_executor_falsifier_included(pool, request):
 
     model = model_from_text("name: decay\nstates:\n  - {name: x, min: -5, max: 5}\ndynamics:\n  x: -x\n")
     spec = "predicate mu = 1 - x >= 0\ninitial x in [0, 0.5]\nspec = G[0,1] mu\n"
-    kw = dict(trials=40, falsify_evaluations=1500, cells=8, resolution=11)
+    kw = dict(trials=40, falsify_evaluations=1500, cells=8, resolution=11, cache=False)
     ref = stlc.check(spec, model, **kw).to_json()
     assert ref["falsification"]["delta_upper"] is not None and ref["falsification"]["stopped"] == "converged"
     runs = [pool] + ([request.getfixturevalue("dask_local")] if HAVE_DASK else [])

@@ -117,7 +117,7 @@ def run_methods(ctx: Context, conj) -> list[MethodResult]:
             out.append(MethodResult(m.name, m.role, m.theorem, status=SKIPPED,
                                     skipped="not computed: dominated (another method proves every δ)"))
             continue
-        out.append(m.run(conj, ctx))
+        out.append(ctx.run_method(m, conj))
     return out
 
 

@@ -475,7 +475,7 @@ def paper_delta0(ctx, conj: Conjunct) -> dict:
     """The paper's δ⁰ of one ``G[0,b] ω`` conjunct (Theorem 1's min-max, estimated as the paper
     does: a grid of C_ω over the domain, refined by SLSQP from the best grid points; with
     ``alpha auto`` the best linear γ of the sweep).  An estimate, cached per conjunct."""
-    return ctx.cached(("delta0_paper", conj.formula), lambda: _paper_delta0(ctx, conj))
+    return ctx.cached(("delta0_paper", conj.formula), lambda: _paper_delta0(ctx, conj), persist=True)
 
 
 def _paper_delta0(ctx, conj: Conjunct) -> dict:

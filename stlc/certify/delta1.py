@@ -658,7 +658,7 @@ def nominal_set(ctx, conj: Conjunct) -> NominalSet:
         return NominalSet(formula, preds, dt, cells, np.concatenate(rho_parts), np.concatenate(in_parts),
                           defect_max, step_max, leaving, int(cells.centres.shape[0]))
 
-    return ctx.cached(("nominal", conj.formula), build)
+    return ctx.cached(("nominal", conj.formula), build, persist=True)
 
 
 def rates_of(ctx) -> tuple[dict[str, "Rates"], str]:
@@ -678,7 +678,7 @@ def rates_of(ctx) -> tuple[dict[str, "Rates"], str]:
         r = compute_rates(task, ctx.delta1, ell)
         return r, note, time.perf_counter() - t0
 
-    r, note, _ = ctx.cached("rates", build)
+    r, note, _ = ctx.cached("rates", build, persist=True)
     return r, note
 
 
@@ -693,7 +693,7 @@ def delta_estimate(ctx, conj: Conjunct) -> tuple[float, NDArray]:
         return _refine_delta(ctx.task, nomset.formula, nomset.preds, nomset.dt, float(conj.b),
                              nomset.cells.centres[j], float(nomset.rho_nom[j]), rng=ctx.rng("delta_refine"))
 
-    return ctx.cached(("delta_estimate", conj.formula), build)
+    return ctx.cached(("delta_estimate", conj.formula), build, persist=True)
 
 
 def paper_delta1(ctx, conj: Conjunct) -> dict:

@@ -70,6 +70,13 @@ def count(text: str) -> int:
     return v
 
 
+def add_cache_flag(p) -> None:
+    """``--no-cache``: neither read nor write the cache on disk (see :mod:`stlc.cache`)."""
+    p.add_argument("--no-cache", dest="cache", action="store_false", default=True,
+                   help="neither read nor write the cache of kernels and bounds "
+                        "($STLC_CACHE_DIR, else the user's cache folder)")
+
+
 def workers(text: str) -> int:
     """A number of worker processes, 1 to 1024."""
     v = count(text)

@@ -7,7 +7,7 @@ HELP = "compute the paper's and the certified disturbance bounds only"
 
 
 def add_arguments(p) -> None:
-    from ._options import count, nonnegative, positive, step, workers
+    from ._options import add_cache_flag, count, nonnegative, positive, step, workers
     from .check import TIME_BUDGET
 
     p.add_argument("spec", metavar="SPEC", help="the spec file (.stl)")
@@ -26,6 +26,7 @@ def add_arguments(p) -> None:
                    help="run the δ⁰ grid and the Δ_d simulations in N worker processes (results are identical)")
     p.add_argument("--scheduler", metavar="ADDR",
                    help="run them on a Dask cluster: tcp://host:port, or `local` (needs stlc[dask])")
+    add_cache_flag(p)
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--verbose", action="store_true",
                    help="list every reason a conjunct is not certified and every conjunct's limit")
@@ -52,11 +53,11 @@ def run(args) -> int:
     with progress or nullcontext(), get_executor(args.workers, args.scheduler) as executor:
         if progress:
             progress("parse and compile")
-        task = load_task(args.spec, args.model)
+        task = load_task(args.spec, args.model, cache=args.cache)
         plan.add_inputs(task.input_files())
         opts = CheckOptions(require=args.require, trials=0, falsify=False, resolution=args.resolution,
                             cells=args.cells, dt=args.dt, command=command_line(), executor=executor,
-                            metric=args.metric, time_budget=args.time_budget)
+                            metric=args.metric, time_budget=args.time_budget, cache=args.cache)
         cert = run_check(task, None, opts, progress=progress)
     doc = cert.to_json()
     if args.json:

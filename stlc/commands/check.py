@@ -13,7 +13,7 @@ HELP = "certify a spec end to end and write the certificate (JSON/HTML/PDF/JUnit
 
 
 def add_arguments(p) -> None:
-    from ._options import count, nonnegative, positive, seed, step, workers
+    from ._options import add_cache_flag, count, nonnegative, positive, seed, step, workers
 
     p.add_argument("spec", metavar="SPEC", help="the spec file (.stl)")
     p.add_argument("--model", metavar="NAME|PATH", help="model name or path (default: the spec's `model` line)")
@@ -54,6 +54,7 @@ def add_arguments(p) -> None:
     p.add_argument("--scheduler", metavar="ADDR",
                    help="run the same stages on a Dask cluster: tcp://host:port, or `local` "
                         "(needs stlc[dask])")
+    add_cache_flag(p)
     p.add_argument("--quiet", action="store_true",
                    help="print nothing but errors (no progress on stderr, no summary)")
     p.add_argument("--verbose", action="store_true",
@@ -154,13 +155,13 @@ def run(args) -> int:
     with progress or nullcontext(), get_executor(args.workers, args.scheduler) as executor:
         if progress:
             progress("parse and compile")
-        task = load_task(args.spec, args.model)
+        task = load_task(args.spec, args.model, cache=args.cache)
         plan.add_inputs(task.input_files())
         opts = CheckOptions(require=args.require, trials=args.trials, delta=args.delta, seed=args.seed,
                             resolution=args.resolution, cells=args.cells, dt=args.dt, falsify=args.falsify,
                             metric=args.metric, time_budget=args.time_budget,
                             falsify_budget=args.falsify_budget, falsify_evaluations=args.falsify_evaluations,
-                            command=command_line(), executor=executor)
+                            command=command_line(), executor=executor, cache=args.cache)
         cert = run_check(task, None, opts, progress=progress)
     doc = cert.to_json()
     plan.commit(render_outputs(doc, args, plan))

@@ -43,6 +43,7 @@ def add_arguments(p) -> None:
     p.add_argument("--dt", metavar="DT", type=_o.step,
                    help="time step (default: from the fastest closed-loop eigenvalue, else 0.01)")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE, or - for stdout")
+    _o.add_cache_flag(p)
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
@@ -66,7 +67,7 @@ def run(args) -> int:
     with progress or nullcontext():
         if progress:
             progress.stage("parse and compile")
-        task = load_task(args.spec, args.model)
+        task = load_task(args.spec, args.model, cache=args.cache)
         res = falsify(task, seed=args.seed, cap=args.cap, certified=args.certified, dt=args.dt,
                       progress=progress, **kw)
     if args.json:

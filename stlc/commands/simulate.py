@@ -49,6 +49,7 @@ def add_arguments(p) -> None:
                    help="run the trials on a Dask cluster at ADDR (tcp://host:port), or `local` "
                         "for a LocalCluster of --workers workers (needs stlc[dask])")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE, or - for stdout")
+    _o.add_cache_flag(p)
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
@@ -70,18 +71,18 @@ def run(args) -> int:
     with progress or nullcontext():
         if progress:
             progress.stage("parse and compile")
-        task = load_task(args.spec, args.model)
+        task = load_task(args.spec, args.model, cache=args.cache)
         if args.delta is None:
             # the default radius is the certified δ: the bounds stage of `stlc check` runs first
             import numpy as np
 
-            from ..certify import certify_task
+            from ..certify import CertifyOptions, certify_task
             if progress:
                 progress.stage("bounds")
                 progress.note("no --delta given: certifying first (the bounds of `stlc check`), "
                               "to simulate at the certified δ; pass --delta D to skip this")
             with np.errstate(all="ignore"):
-                cres = certify_task(task, progress=progress)
+                cres = certify_task(task, CertifyOptions(cache=args.cache), progress=progress)
             if cres.delta is None and not cres.unbounded:
                 raise UsageError("no certified δ to simulate at: " + (cres.reason or "not certified"),
                                  hint="pass --delta D to test a radius of your choice")
