@@ -35,7 +35,10 @@ def check(spec, model: Any = None, **options: Any):
     :func:`stlc.parallel.get_executor`, for the δ⁰ grid, the Δ_d simulations and Monte Carlo; the
     results are identical on any executor), ``cache`` (default True: the kernels and the bounds'
     shared results come from, and go to, the cache on disk of :mod:`stlc.cache`; False neither
-    reads nor writes it); an unknown option is a :class:`~stlc.errors.UsageError`.
+    reads nor writes it), ``thorough`` (default False: a bounds method that cannot change the
+    certified δ is not computed and is marked so; True computes every method on every conjunct,
+    as ``--thorough`` does; δ and the verdict are the same either way); an unknown option is a
+    :class:`~stlc.errors.UsageError`.
     """
     from .pipeline import options_from, run_check
 

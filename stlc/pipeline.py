@@ -54,6 +54,7 @@ class CheckOptions:
     executor: Any = None                # stlc.parallel executor: δ⁰ grid, Δ_d, Monte Carlo chunks
     time_budget: float | None = None    # refuse a stage estimated to take longer (seconds)
     cache: bool = True                  # kernels and bounds from/to the cache on disk (stlc.cache)
+    thorough: bool = False              # every bounds method, even those that cannot change δᵀ
 
 
 def options_from(kwargs: dict) -> CheckOptions:
@@ -89,7 +90,7 @@ def check_options(opts: CheckOptions) -> None:
         v = getattr(opts, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise UsageError(f"option {name} must be a whole number >= 0, got {v!r}")
-    for name in ("cache",):
+    for name in ("cache", "thorough"):
         if not isinstance(getattr(opts, name), bool):
             raise UsageError(f"option {name} must be True or False, got {getattr(opts, name)!r}")
     if opts.falsify_evaluations is not None and (not isinstance(opts.falsify_evaluations, int)
@@ -178,7 +179,8 @@ def _run_check(spec, model, opts, progress) -> Certificate:
     say("bounds")
     cres = certify_task(task, CertifyOptions(resolution=opts.resolution, dt=opts.dt, cells=opts.cells,
                                              metric=opts.metric, time_budget_s=opts.time_budget,
-                                             executor=opts.executor, cache=opts.cache), progress=say)
+                                             executor=opts.executor, cache=opts.cache, thorough=opts.thorough),
+                         progress=say)
     timings["bounds"] = time.perf_counter() - t0
     conjuncts = list(cres.conjuncts)
     require = opts.require if opts.require is not None else task.spec.require
@@ -249,7 +251,7 @@ def _run_check(spec, model, opts, progress) -> Certificate:
         "family": opts.family, "falsify": opts.falsify,
         "falsify_budget_s": None if falsification is None else falsification.get("budget_s"),
         "falsify_evaluations": None if falsification is None else falsification.get("evaluations_budget"),
-        "seed": opts.seed, "bounds_timings": cres.timings,
+        "seed": opts.seed, "thorough": opts.thorough, "bounds_timings": cres.timings,
     }
     return Certificate(
         verdict=verdict, delta=cres.delta, paper_delta=cres.paper_delta, spec=print_spec(task.spec),

@@ -177,7 +177,9 @@ def test_python_api_three_lines(tmp_path, decay_model):
 
 @pytest.mark.parametrize("name", ["single_integrator", "double_integrator"])
 def test_gold_certificates(name):
-    cert = stlc.check(str(ROOT / "examples" / f"{name}.stl"), trials=100, falsify=False)
+    # thorough: every method's value is pinned, also those that cannot change δᵀ (the decisive
+    # schedule's δᵀ equals the thorough one: tests/test_schedule.py)
+    cert = stlc.check(str(ROOT / "examples" / f"{name}.stl"), trials=100, falsify=False, thorough=True)
     doc = cert.to_json()
     _validate_schema(doc)
     actual = _scrub(doc)

@@ -204,9 +204,10 @@ def test_certify_delta1_identical_on_every_executor(di, di_rates, executor, cach
 def test_executor_reaches_the_bounds_through_the_api(pool):
     from stlc.api import certify
 
-    ref = certify("examples/double_integrator.stl", resolution=9, cells=4)
+    # cache=False: the second run must compute (on the executor), not read the first one's results
+    ref = certify("examples/double_integrator.stl", resolution=9, cells=4, cache=False)
     counter = CountingExecutor(pool)
-    got = certify("examples/double_integrator.stl", resolution=9, cells=4, executor=counter)
+    got = certify("examples/double_integrator.stl", resolution=9, cells=4, executor=counter, cache=False)
     assert counter.calls > 0
     assert got.delta == ref.delta and got.verdict == ref.verdict
     assert without_times(list(got.conjuncts)) == without_times(list(ref.conjuncts))
@@ -273,7 +274,7 @@ def test_certify_task_refuses_before_any_stage_runs(di, monkeypatch):
     def boom(*a, **k):
         raise AssertionError("a stage ran before the budget check")
 
-    monkeypatch.setattr(cert, "run_methods", boom)
+    monkeypatch.setattr(cert, "schedule", boom)
     monkeypatch.setenv("STLC_MEMORY_BUDGET", "100MB")
     with pytest.raises(UsageError, match="Δ_d over 100,000,000 cells"):
         certify_task(di, CertifyOptions(cells=10_000))

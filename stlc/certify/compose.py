@@ -102,23 +102,126 @@ def user_assumptions(ctx: Context) -> list[Assumption]:
 
 
 def run_methods(ctx: Context, conj) -> list[MethodResult]:
+    """Every applicable method on one conjunct (see :func:`schedule`)."""
+    return schedule(ctx, [conj])[0]
+
+
+def plan(ctx: Context, conj) -> tuple[list[MethodResult | None], list[Any]]:
+    """The conjunct's slots, in :data:`~stlc.certify.methods.REGISTRY` order (the certificate
+    keeps that order): a ready result for a method that does not apply, None for one to run;
+    and the methods to run, in the order the schedule tries them — the paper's estimates first
+    (every conjunct reports them), then the sound methods by ``cost``, the expected seconds per
+    unit of value (the linearised tube, most often decisive and cheapest, before the polyline
+    variants and the δ⁰ regions)."""
     from .methods import REGISTRY
 
     only = ctx.options.methods
-    out: list[MethodResult] = []
+    slots: list[MethodResult | None] = []
+    todo = []
     for m in REGISTRY:
         if only is not None and m.name not in only:
             continue
         why = m.applies(conj, ctx)
         if why:
-            out.append(MethodResult(m.name, m.role, m.theorem, skipped=why, status=NOT_APPLICABLE))
+            slots.append(MethodResult(m.name, m.role, m.theorem, skipped=why, status=NOT_APPLICABLE))
+        else:
+            slots.append(None)
+            todo.append(m)
+    todo.sort(key=lambda m: (m.role != PAPER, m.cost))
+    return slots, todo
+
+
+def in_hand(results) -> float:
+    """The value a conjunct has so far: +∞ when unbounded, the best verified δ, else -∞."""
+    best = _best([r for r in results if r is not None])
+    if best is None:
+        return -math.inf
+    return math.inf if best.unbounded else float(best.value)
+
+
+def schedule(ctx: Context, conjs) -> list[list[MethodResult]]:
+    """The methods' results of every conjunct, computing only what can change the answer.
+
+    The answer is Theorem 3's δᵀ = min_i δ(ψ_i), with δ(ψ_i) the best verified value over the
+    methods of ψ_i.  Unless ``thorough``, the sound methods run lazily, by bottleneck: with
+    v_i the value ψ_i has in hand (+∞ unbounded, -∞ none yet) and m = min_i v_i, the next
+    method to run is that of a conjunct at m; once a conjunct at m has run all its methods,
+    δᵀ = m whatever the others' remaining methods give (they can only raise values ≥ m), so
+    they are recorded ``not computed (dominated by …)``.  While m = -∞ every uncertified
+    conjunct runs all its methods, so the certificate still says why each one fails.  A
+    method that states an upper bound on what it could give (``upper_bound(conj, ctx)``) is
+    skipped when that bound does not exceed the conjunct's value in hand.  δᵀ, the verdict and
+    the reasons are those of the thorough run (every method, every conjunct), which
+    ``thorough`` keeps for the report's comparison table."""
+    plans = [plan(ctx, c) for c in conjs]
+    slots = [p[0] for p in plans]
+    queues = [list(p[1]) for p in plans]
+    from .methods import REGISTRY
+
+    order = [m for m in REGISTRY if ctx.options.methods is None or m.name in ctx.options.methods]
+
+    def put(i: int, m, result: MethodResult) -> None:
+        slots[i][order.index(m)] = result
+
+    def skip(i: int, m, why: str) -> None:
+        put(i, m, MethodResult(m.name, m.role, m.theorem, status=SKIPPED, skipped=why))
+
+    said: list[int] = []
+
+    def run(i: int, m) -> None:
+        if said[-1:] != [i]:
+            said.append(i)
+            ctx.say(f"conjunct {i + 1}/{len(conjs)}: {conjs[i].text}")
+        put(i, m, ctx.run_method(m, conjs[i]))
+
+    # the paper's estimates of every conjunct
+    for i, q in enumerate(queues):
+        while q and q[0].role == PAPER:
+            run(i, q.pop(0))
+    if ctx.options.thorough:
+        for i, q in enumerate(queues):
+            for m in q:
+                run(i, m)
+        return slots
+
+    while True:
+        values = [in_hand(s) for s in slots]
+        for i, q in enumerate(queues):                # an unbounded conjunct needs nothing more
+            if values[i] == math.inf:
+                for m in q:
+                    skip(i, m, "not computed (dominated: another method proves every δ for this conjunct)")
+                q.clear()
+        low = min(values, default=math.inf)
+        at_low = [i for i, v in enumerate(values) if v == low]
+        if low == math.inf or (low > -math.inf and any(not queues[i] for i in at_low)):
+            break
+        busy = [i for i in at_low if queues[i]]
+        if not busy:                                  # every uncertified conjunct ran everything
+            break
+        i = busy[0]
+        m = queues[i].pop(0)
+        ub = getattr(m, "upper_bound", None)
+        bound = ub(conjs[i], ctx) if ub is not None else None
+        if bound is not None and values[i] > -math.inf and bound <= values[i]:
+            skip(i, m, f"not computed (dominated by the value in hand δ = {values[i]:.6g}: this method "
+                       f"cannot give more than {bound:.6g})")
             continue
-        if not ctx.options.thorough and m.role == SOUND and any(r.holds and r.unbounded for r in out):
-            out.append(MethodResult(m.name, m.role, m.theorem, status=SKIPPED,
-                                    skipped="not computed: dominated (another method proves every δ)"))
-            continue
-        out.append(ctx.run_method(m, conj))
-    return out
+        run(i, m)
+
+    values = [in_hand(s) for s in slots]
+    low = min(values, default=math.inf)
+    k = next((i for i, v in enumerate(values) if v == low and not queues[i]), None)
+    for i, q in enumerate(queues):
+        for m in q:
+            if low == -math.inf:
+                why = (f"not computed (dominated: conjunct {k} `{conjs[k].text}` is not certified, so no "
+                       "value of this conjunct can certify the task)") if k is not None else "not computed"
+            else:
+                why = (f"not computed (dominated by δᵀ = {low:.6g} from conjunct {k} `{conjs[k].text}`: "
+                       f"this conjunct already has δ = {values[i]:.6g} >= δᵀ)")
+            skip(i, m, why)
+        q.clear()
+    return slots
 
 
 def _best(results: list[MethodResult]) -> MethodResult | None:
@@ -313,12 +416,10 @@ def certify_task(task, opts: CertifyOptions | None = None, *, progress=None) -> 
     user = user_assumptions(ctx)
     timings: dict[str, float] = {}
     results: list[ConjunctResult] = []
+    slots = schedule(ctx, conjs)
     for i, c in enumerate(conjs):
-        ctx.say(f"conjunct {i + 1}/{len(conjs)}: {c.text}")
-        t0 = time.perf_counter()
-        rs = run_methods(ctx, c)
-        results.append(conjunct_result(ctx, c, rs, user))
-        timings[f"conjunct[{i}]"] = time.perf_counter() - t0
+        results.append(conjunct_result(ctx, c, slots[i], user))
+        timings[f"conjunct[{i}]"] = sum(r.time_s for r in slots[i])
     rates = ctx._cache.get("rates")
     timings["rates"] = rates[2] if rates else 0.0
 
@@ -365,5 +466,5 @@ def certified_set(task, results) -> dict:
     }
 
 
-__all__ = ["certify_task", "certify_conjunct", "CertifyResult", "CertifyOptions", "certified_set", "run_methods", "conjunct_result",
+__all__ = ["certify_task", "certify_conjunct", "CertifyResult", "CertifyOptions", "certified_set", "run_methods", "schedule", "conjunct_result",
            "preflight", "PREFERENCE"]

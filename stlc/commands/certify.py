@@ -27,6 +27,9 @@ def add_arguments(p) -> None:
     p.add_argument("--scheduler", metavar="ADDR",
                    help="run them on a Dask cluster: tcp://host:port, or `local` (needs stlc[dask])")
     add_cache_flag(p)
+    p.add_argument("--thorough", action="store_true",
+                   help="run every bounds method on every conjunct, also those that cannot change "
+                        "the certified δ (for the report's comparison of methods; slower)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--verbose", action="store_true",
                    help="list every reason a conjunct is not certified and every conjunct's limit")
@@ -57,7 +60,7 @@ def run(args) -> int:
         plan.add_inputs(task.input_files())
         opts = CheckOptions(require=args.require, trials=0, falsify=False, resolution=args.resolution,
                             cells=args.cells, dt=args.dt, command=command_line(), executor=executor,
-                            metric=args.metric, time_budget=args.time_budget, cache=args.cache)
+                            metric=args.metric, time_budget=args.time_budget, cache=args.cache, thorough=args.thorough)
         cert = run_check(task, None, opts, progress=progress)
     doc = cert.to_json()
     if args.json:

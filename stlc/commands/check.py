@@ -55,6 +55,9 @@ def add_arguments(p) -> None:
                    help="run the same stages on a Dask cluster: tcp://host:port, or `local` "
                         "(needs stlc[dask])")
     add_cache_flag(p)
+    p.add_argument("--thorough", action="store_true",
+                   help="run every bounds method on every conjunct, also those that cannot change "
+                        "the certified δ (for the report's comparison of methods; slower)")
     p.add_argument("--quiet", action="store_true",
                    help="print nothing but errors (no progress on stderr, no summary)")
     p.add_argument("--verbose", action="store_true",
@@ -161,7 +164,7 @@ def run(args) -> int:
                             resolution=args.resolution, cells=args.cells, dt=args.dt, falsify=args.falsify,
                             metric=args.metric, time_budget=args.time_budget,
                             falsify_budget=args.falsify_budget, falsify_evaluations=args.falsify_evaluations,
-                            command=command_line(), executor=executor, cache=args.cache)
+                            command=command_line(), executor=executor, cache=args.cache, thorough=args.thorough)
         cert = run_check(task, None, opts, progress=progress)
     doc = cert.to_json()
     plan.commit(render_outputs(doc, args, plan))

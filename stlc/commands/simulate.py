@@ -82,7 +82,7 @@ def run(args) -> int:
                 progress.note("no --delta given: certifying first (the bounds of `stlc check`), "
                               "to simulate at the certified δ; pass --delta D to skip this")
             with np.errstate(all="ignore"):
-                cres = certify_task(task, CertifyOptions(cache=args.cache), progress=progress)
+                cres = certify_task(task, CertifyOptions(cache=args.cache, thorough=False), progress=progress)
             if cres.delta is None and not cres.unbounded:
                 raise UsageError("no certified δ to simulate at: " + (cres.reason or "not certified"),
                                  hint="pass --delta D to test a radius of your choice")

@@ -435,16 +435,42 @@ def conjunct_value(c: Mapping, *, plain: bool = False) -> str:
     return "not certified"
 
 
+def method_rows(c: Mapping) -> list[dict]:
+    """The conjunct's methods as rows: name, role, status and the value, or why there is none
+    (a method the schedule did not run says ``not computed (dominated by …)``)."""
+    rows = []
+    for m in _evidence.methods(c):
+        status = _str(m.get("status")) or DASH
+        skipped = _str(m.get("skipped"))
+        if m.get("unbounded"):
+            value = "unbounded (every δ)"
+        elif is_number(m.get("value")):
+            value = num(m["value"])
+        elif skipped:
+            value = skipped
+        else:
+            value = _str(m.get("reason")) or DASH
+        rows.append({"name": _str(m.get("method")) or DASH, "role": _str(m.get("role")) or DASH,
+                     "status": status, "value": value,
+                     "not_computed": bool(skipped and skipped.startswith("not computed")),
+                     "chosen": status == "chosen"})
+    return rows
+
+
 def _conjunct_view(i: int, c: Mapping) -> dict:
     frag = str(c.get("fragment"))
     frag_label, frag_text = _FRAGMENT.get(frag, (frag, ""))
     bounds = []
     method = _str(c.get("method"))
+    methods = method_rows(c)
+    not_computed = {m["name"] for m in methods if m["not_computed"]}
     for k, v in _map(c.get("bounds")).items():
         chosen = bool(method and (k == method or (is_number(v) and is_number(c.get("certified"))
                                                   and v == c.get("certified") and k != "paper")))
-        bounds.append({"name": str(k), "value": num(v) if v is not None else "not available",
-                       "chosen": chosen})
+        bounds.append({"name": str(k), "value": num(v) if v is not None else (
+            # every variant but the linearised tube's is the polyline method's
+            "not computed" if (k if k == "linearised" else "polyline") in not_computed else "not available"),
+            "chosen": chosen})
     params = []
     for key, label in _PARAMS:
         v = c.get(key)
@@ -484,6 +510,7 @@ def _conjunct_view(i: int, c: Mapping) -> dict:
         "reason": _str(c.get("reason")) or "",
         "method": explain.method_label(c) + (f" ({method})" if method else ""),
         "bounds": bounds,
+        "methods": methods,
         "params": params,
         "argmin": ", ".join(f"{display_name(k)} = {num(v, 5)}" for k, v in argmin.items()) if argmin else "",
         "assumptions": assumptions,
