@@ -167,6 +167,23 @@ class WorkerCache:
             return value
 
 
+def blas_threads(limit: int = 1):
+    """A context in which BLAS uses at most ``limit`` threads (threadpoolctl's
+    ``threadpool_limits``; a no-op context when threadpoolctl is not importable).
+
+    For the small products of one certification (the linearised tube's (N+1)×(N+1)×n ones):
+    OpenBLAS's threads cost more than they give there, and they spin when the machine's other
+    cores are busy; the parallelism of stlc is that of its executors.  Single-threaded BLAS
+    also sums in one order on every machine."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        from contextlib import nullcontext
+
+        return nullcontext()
+    return threadpool_limits(limits=limit, user_api="blas")
+
+
 def is_serial(executor: Any) -> bool:
     """True for None or a :class:`SerialExecutor` (callers may then skip pickling entirely)."""
     return executor is None or isinstance(executor, SerialExecutor)

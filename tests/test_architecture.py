@@ -105,6 +105,8 @@ HOMES = {
     "jinja2": ("report/html.py",),
     "matplotlib": ("report/figures.py",),
     "weasyprint": ("report/pdf.py",),
+    "threadpoolctl": ("parallel.py",),
+    "platformdirs": ("cache.py",),
 }
 
 

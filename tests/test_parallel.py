@@ -232,3 +232,31 @@ def test_check_identical_on_every_executor_falsifier_included(pool, request):
     for ex in runs:
         got = stlc.check(spec, model, executor=ex, **kw).to_json()
         assert json.dumps(_scrub(got), sort_keys=True) == json.dumps(_scrub(ref), sort_keys=True)
+
+
+def test_blas_threads_caps_blas_inside_and_restores_it():
+    """The linearised tube's products run on one BLAS thread (stlc.parallel.blas_threads);
+    without threadpoolctl the context changes nothing."""
+    import sys
+
+    import numpy as np
+
+    from stlc.parallel import blas_threads
+
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    a = np.ones((40, 40))
+    a @ a                                                    # load BLAS
+    blas = [i for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
+    if not blas:
+        pytest.skip("numpy's BLAS is not visible to threadpoolctl")
+    before = [i["num_threads"] for i in blas]
+    with blas_threads(1):
+        assert all(i["num_threads"] == 1 for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas")
+    assert [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"] == before
+    saved = sys.modules.get("threadpoolctl")
+    sys.modules["threadpoolctl"] = None                      # not importable
+    try:
+        with blas_threads(1):
+            assert [i["num_threads"] for i in saved.threadpool_info() if i["user_api"] == "blas"] == before
+    finally:
+        sys.modules["threadpoolctl"] = saved

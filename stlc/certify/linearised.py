@@ -311,7 +311,17 @@ def certify_linearised(task, formula: ir.Formula, preds, a: float, b: float,
                        opts: LinearisedOptions | None = None) -> LinearisedResult:
     """The largest δ for which the linearised tube proves ``formula`` from X₀ (see the module
     docstring).  ``formula`` is G/F/U over conjunctions of the positive predicates of
-    ``preds = [(Pred, Literal)]`` (as :func:`stlc.certify.delta1._literal_formula` builds it)."""
+    ``preds = [(Pred, Literal)]`` (as :func:`stlc.certify.delta1._literal_formula` builds it).
+    BLAS runs single-threaded meanwhile (:func:`stlc.parallel.blas_threads`): the tube's
+    products are small, and threads only spin on a busy machine."""
+    from ..parallel import blas_threads
+
+    with blas_threads(1):
+        return _certify_linearised(task, formula, preds, a, b, opts)
+
+
+def _certify_linearised(task, formula: ir.Formula, preds, a: float, b: float,
+                        opts: LinearisedOptions | None = None) -> LinearisedResult:
     from .windows import rho_at_zero
 
     opts = opts or LinearisedOptions()
