@@ -14,8 +14,10 @@ Rows (issue 8): δ⁰ grid (Segway 41⁴ and 61⁴, generated kernels vs hand-wr
 Python loop, points/s, peak RSS of a child process per grid size); Δ_d nominal simulation (21⁴
 initial states); Monte Carlo (1,000 trials, 2 s, the task's dt 0.01) vs per-trial solve_ivp at
 matched robustness error and vs a hand-written batched RK4; monitor
-(10⁶ samples, a 1000 × 2000 batch) vs the naive reference and RTAMT; ``stlc check`` end to end
-(per-stage wall time from the certificate's ``timings``); scaling in grid points and trials
+(10⁶ samples, a 1000 × 2000 batch) vs the naive reference and RTAMT; the whole ``stlc check
+examples/segway.stl`` with a cold and a warm cache against the machine-speed yardstick (a
+hand-written batched RK4, 20 × 1,000 trials, timed in the same run; ``--only check`` runs these
+rows alone); scaling in grid points and trials
 (log-log slope); workers (serial, 2 processes, Dask LocalCluster with 2 workers).
 """
 
@@ -63,25 +65,81 @@ def _machine() -> dict:
     return info
 
 
-def check_e2e(trials: int, budget: float) -> dict:
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "cert.json"
-        cmd = [sys.executable, "-m", "stlc", "check", "examples/segway.stl", "--trials", str(trials),
-               "--falsify-budget", str(budget), "--json", str(out), "--quiet"]
-        t0 = time.perf_counter()
-        p = subprocess.run(cmd, cwd=str(ROOT), capture_output=True, text=True, check=False)
-        wall = time.perf_counter() - t0
-        if p.returncode not in (0, 1) or not out.exists():
-            return {"error": f"exit {p.returncode}: {p.stderr.strip()[-500:]}", "wall_s": wall}
-        cert = json.loads(out.read_text())
+_VOLATILE = ("timings", "bounds_timings", "elapsed_s", "time_s", "estimate_time_s", "command")
+
+
+def _scrub(x):
+    if isinstance(x, dict):
+        return {k: _scrub(v) for k, v in x.items() if k not in _VOLATILE}
+    if isinstance(x, list):
+        return [_scrub(v) for v in x]
+    return x
+
+
+def _check_once(cache_dir: str, out: Path, *extra: str) -> tuple[float, dict | str]:
+    cmd = [sys.executable, "-m", "stlc", "check", "examples/segway.stl", "--json", str(out), "--quiet", *extra]
+    env = {**os.environ, "STLC_CACHE_DIR": cache_dir}
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, cwd=str(ROOT), capture_output=True, text=True, check=False, env=env)
+    wall = time.perf_counter() - t0
+    if p.returncode not in (0, 1) or not out.exists():
+        return wall, f"exit {p.returncode}: {p.stderr.strip()[-500:]}"
+    return wall, json.loads(out.read_text())
+
+
+def check_e2e() -> dict:
+    """The whole ``stlc check examples/segway.stl`` (default options: 1,000 trials, the
+    falsifier's default evaluation budget), in a subprocess, with an empty cache folder (cold)
+    and again with the folder the cold run filled (warm), and once with ``--thorough
+    --no-cache`` (every bounds method, nothing cached: the work before the decisive stage and the
+    cache), against the machine-speed yardstick
+    (:func:`benchmarks.hand_rk4.yardstick`, 20 × 1,000 Segway trials of a hand-written batched
+    RK4) timed before and after in the same run; the ratios divide by the yardsticks' mean.
+    The warm certificate must equal the cold one apart from timings."""
     from benchmarks import hand_rk4
     from stlc.task import load_task
 
-    K = np.asarray(load_task(str(ROOT / "examples" / "segway.stl")).model.controller.K).reshape(-1)
-    return {"command": " ".join(["stlc"] + cmd[3:-3]), "exit": p.returncode, "wall_s": wall,
-            "timings": cert.get("timings", {}), "verdict": cert.get("verdict"),
-            "delta": cert.get("delta"), "yardstick_s": hand_rk4.yardstick(K),
-            "stopped": (cert.get("falsification") or {}).get("stopped")}
+    K = np.asarray(load_task(str(ROOT / "examples" / "segway.stl"), cache=False).model.controller.K).reshape(-1)
+    y0 = hand_rk4.yardstick(K)
+    with tempfile.TemporaryDirectory() as tmp:
+        cache_dir = str(Path(tmp) / "cache")
+        cold_s, cold = _check_once(cache_dir, Path(tmp) / "cold.json")
+        warm_s, warm = _check_once(cache_dir, Path(tmp) / "warm.json")
+        full_s, full = _check_once(cache_dir, Path(tmp) / "full.json", "--thorough", "--no-cache")
+    y1 = hand_rk4.yardstick(K)
+    y = 0.5 * (y0 + y1)
+    for doc in (cold, warm, full):
+        if isinstance(doc, str):
+            return {"error": doc, "wall_s": cold_s}
+    return {"command": "stlc check examples/segway.stl", "exit": 0,
+            "wall_s": cold_s, "warm_wall_s": warm_s, "yardstick_s": y, "yardsticks_s": [y0, y1],
+            "ratio_cold": cold_s / y, "ratio_warm": warm_s / y,
+            "warm_equals_cold": _scrub(cold) == _scrub(warm),
+            "thorough_wall_s": full_s, "ratio_thorough": full_s / y, "thorough_timings": full.get("timings", {}),
+            "thorough_delta": full.get("delta"),
+            "timings": cold.get("timings", {}), "warm_timings": warm.get("timings", {}),
+            "verdict": cold.get("verdict"), "delta": cold.get("delta"),
+            "stopped": (cold.get("falsification") or {}).get("stopped")}
+
+
+def check_rows(ch: dict) -> list[str]:
+    """The end-to-end rows of the table (cold and warm cache)."""
+    if "timings" not in ch:
+        return [f"| `stlc check` end to end | – | – | – | {ch.get('error', 'skipped')} |"]
+    y = ch["yardstick_s"]
+    ys = f"machine yardstick {_fmt_t(y)} (hand-written batched RK4, 20 × 1,000 trials, mean of before/after)"
+    out = []
+    for what, wall, tim, aim in (("cold cache", ch["wall_s"], ch["timings"], 3.0),
+                                 ("warm cache", ch["warm_wall_s"], ch["warm_timings"], 1.5),
+                                 ("--thorough --no-cache", ch["thorough_wall_s"], ch["thorough_timings"], None)):
+        stages = ", ".join(f"{k} {_fmt_t(v)}" for k, v in tim.items())
+        out.append(f"| `{ch['command']}` end to end, {what} | {_fmt_t(wall)} wall | {ys} | "
+                   f"{wall / y:.1f}× the yardstick" + (f" (aim ≤ {aim:g}×)" if aim else "")
+                   + f" | {stages}; δ = {ch['thorough_delta'] if aim is None else ch['delta']}; "
+                   f"verdict {ch['verdict']}; falsifier stopped: {ch.get('stopped')}"
+                   + ("; warm certificate = cold" if what == "warm cache" and ch.get("warm_equals_cold") else
+                      "; WARM CERTIFICATE DIFFERS" if what == "warm cache" else "") + " |")
+    return out
 
 
 def _fmt_t(s: float | None) -> str:
@@ -146,15 +204,8 @@ def table(res: dict) -> str:
         L.append(f"| monitor, {r['case']} | {_fmt_t(r['stlc_s'])} | {base} "
                  f"{_fmt_t(r['baseline_s'])} | {_x(r['ratio'])} | equal where both finite |")
     ch = res.get("check")
-    if ch and "timings" in ch:
-        stages = ", ".join(f"{k} {_fmt_t(v)}" for k, v in ch["timings"].items())
-        y = ch.get("yardstick_s")
-        ys = (f"machine yardstick {_fmt_t(y)} (hand-written RK4, 20 × 1,000 trials) | "
-              f"{ch['wall_s'] / y:.1f}× the yardstick") if y else "none | –"
-        L.append(f"| `{ch['command']}` end to end | {_fmt_t(ch['wall_s'])} wall | {ys} | "
-                 f"{stages}; verdict {ch['verdict']}; falsifier stopped: {ch.get('stopped')} |")
-    elif ch:
-        L.append(f"| `stlc check` end to end | – | – | – | {ch.get('error', 'skipped')} |")
+    if ch:
+        L.extend(check_rows(ch))
     sc = res["scaling"]
     L.append(f"| scaling: δ⁰ grid pass, {sc['points'][0]['points']:.0e} … {sc['points'][-1]['points']:.0e} pts | "
              f"{_fmt_t(sc['points'][-1]['t_s'])} at the largest | – | – | log-log slope "
@@ -220,8 +271,19 @@ def main(argv=None) -> int:
     ap.add_argument("--full", action="store_true",
                     help="also 1e7 grid points, 1e5 trials and the 81⁴ memory row")
     ap.add_argument("--out", default=str(RESULTS), help="results folder (default benchmarks/results)")
+    ap.add_argument("--only", choices=("check",),
+                    help="run one group of rows only: `check`, the end-to-end rows (printed, not written)")
     args = ap.parse_args(argv)
     quick, full = args.quick, args.full and not args.quick
+    if args.only == "check":
+        ch = check_e2e()
+        print("| benchmark | stlc | baseline | ratio | notes |\n|---|---|---|---|---|")
+        print("\n".join(check_rows(ch)))
+        if "yardsticks_s" in ch:
+            print(f"\nyardsticks {ch['yardsticks_s'][0]:.3f} s / {ch['yardsticks_s'][1]:.3f} s; "
+                  f"cold {ch['wall_s']:.2f} s, warm {ch['warm_wall_s']:.2f} s, "
+                  f"thorough without cache {ch['thorough_wall_s']:.2f} s")
+        return 0 if "error" not in ch and ch.get("warm_equals_cold") and ch["thorough_delta"] == ch["delta"] else 1
     from benchmarks import bench_grid, bench_mc, bench_monitor
 
     t_start = time.perf_counter()
@@ -265,7 +327,7 @@ def main(argv=None) -> int:
         res["check"] = {"error": "skipped with --quick"}
     else:
         stage("stlc check end to end")
-        res["check"] = check_e2e(200, 5)
+        res["check"] = check_e2e()
     res["total_s"] = time.perf_counter() - t_start
     md = table(res)
     res["table_markdown"] = md

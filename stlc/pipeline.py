@@ -98,6 +98,39 @@ def check_options(opts: CheckOptions) -> None:
         raise UsageError(f"option falsify_evaluations must be a whole number >= 1, got {opts.falsify_evaluations!r}")
 
 
+def _stage_cached(task, opts: CheckOptions, kind: str, inputs: dict, build: Callable[[], Any], *,
+                  keep: Callable[[Any], bool] | None = None) -> Any:
+    """``build()``, or its value from the cache on disk (:mod:`stlc.cache`) when ``opts.cache``:
+    Monte Carlo and the falsifier are deterministic functions of the task's content
+    (:func:`stlc.task.task_fingerprint`, None for a Python model: never cached) and of
+    ``inputs`` (the executor is not one: results are the same on every executor).  A value
+    read back has ``elapsed_s`` set to the time it took to read it; ``keep(value)`` False
+    leaves a value out of the cache."""
+    if not opts.cache:
+        return build()
+    from .cache import key, open_store
+    from .task import task_fingerprint
+
+    fp = task_fingerprint(task)
+    store = open_store() if fp is not None else None
+    if store is None:
+        return build()
+    try:
+        k = key(kind, fp, inputs)
+    except TypeError:
+        return build()
+    t0 = time.perf_counter()
+    hit = store.get_pickle(kind, k)
+    if isinstance(hit, dict):
+        if "elapsed_s" in hit:
+            hit["elapsed_s"] = time.perf_counter() - t0
+        return hit
+    value = build()
+    if isinstance(value, dict) and (keep is None or keep(value)):
+        store.put_pickle(kind, k, value)
+    return value
+
+
 def _versions() -> dict[str, str]:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -198,8 +231,9 @@ def _run_check(spec, model, opts, progress) -> Certificate:
     if opts.trials > 0:
         t0 = time.perf_counter()
         say(f"Monte Carlo: {opts.trials} trials at δ = {mc_delta:.4g}")
-        validation = dict(run_validate(task, delta=mc_delta, trials=opts.trials, seed=opts.seed,
-                                       family=opts.family, dt=default_dt(task), executor=opts.executor))
+        mc = dict(delta=mc_delta, trials=opts.trials, seed=opts.seed, family=opts.family, dt=default_dt(task))
+        validation = dict(_stage_cached(task, opts, "validation", mc,
+                                        lambda: run_validate(task, executor=opts.executor, **mc)))
         validation["radius_source"] = source
         if source.startswith("δ = 0"):
             validation["diagnostic"] = _diagnostic(validation)
@@ -218,8 +252,11 @@ def _run_check(spec, model, opts, progress) -> Certificate:
         for r in conjuncts:
             if r.argmin:
                 hints.append([r.argmin[n] for n in task.state_names])
-        falsification = run_falsify(task, seed=opts.seed, evaluations=evaluations, budget_s=cap_s,
-                                    certified=cres.delta, hints=hints or None, dt=default_dt(task))
+        fa = dict(seed=opts.seed, evaluations=evaluations, budget_s=cap_s, certified=cres.delta,
+                  hints=hints or None, dt=default_dt(task))
+        # a run the time cap stopped depends on the machine's speed: never kept
+        falsification = _stage_cached(task, opts, "falsification", fa, lambda: run_falsify(task, **fa),
+                                      keep=lambda r: r.get("stopped") != "budget")
         timings["falsification"] = time.perf_counter() - t0
 
     # ------------------------------------------------------------------ verdict

@@ -447,6 +447,44 @@ def test_check_end_to_end_warm_equals_cold(cache_dir):
     assert _entries(cache_dir, "kernels") and _entries(cache_dir, "certify")
 
 
+def test_a_warm_check_reruns_no_monte_carlo_and_no_falsifier(cache_dir, monkeypatch):
+    """Monte Carlo and the falsifier are deterministic: a warm run reads them back (with their
+    elapsed time the read's), and a change of their inputs (trials, seed) misses."""
+    import stlc.validate as V
+
+    kw = dict(trials=30, falsify_evaluations=600)
+    cold = stlc.check(SPEC, model_from_text(DECAY), **FAST, **kw).to_json()
+    assert _entries(cache_dir, "validation") and _entries(cache_dir, "falsification")
+
+    def boom(*a, **k):
+        raise AssertionError("recomputed although cached")
+
+    with monkeypatch.context() as m:
+        m.setattr(V, "validate", boom)
+        m.setattr(V, "falsify", boom)
+        warm = stlc.check(SPEC, model_from_text(DECAY), **FAST, **kw).to_json()
+    assert _same(warm, cold)
+    assert warm["falsification"]["elapsed_s"] < 1.0
+    other = stlc.check(SPEC, model_from_text(DECAY), **FAST, trials=31, falsify_evaluations=600, seed=1).to_json()
+    fresh = stlc.check(SPEC, model_from_text(DECAY), **FAST, trials=31, falsify_evaluations=600, seed=1,
+                       cache=False).to_json()
+    assert _same(other, fresh) and other["validation"]["trials"] == 31
+    assert len(_entries(cache_dir, "validation")) == 2 and len(_entries(cache_dir, "falsification")) == 2
+
+
+def test_a_falsifier_stopped_by_its_time_cap_is_not_kept(cache_dir, monkeypatch):
+    import stlc.validate as V
+
+    real = V.falsify
+
+    def capped(*a, **k):
+        return {**real(*a, **k), "stopped": "budget"}
+
+    monkeypatch.setattr(V, "falsify", capped)
+    stlc.check(SPEC, model_from_text(DECAY), **FAST, trials=0, falsify_evaluations=300)
+    assert not _entries(cache_dir, "falsification")
+
+
 @pytest.mark.parametrize("damage", ["truncate", "garbage"])
 def test_damaged_entries_of_a_run_are_rebuilt_not_crashed_on(cache_dir, damage):
     """Every entry of a cold run (kernels and bounds) damaged on disk: the next run reads
