@@ -2,7 +2,9 @@
 
 What is cached (see the callers): the generated kernels of a (model, spec) pair
 (:func:`stlc.task.load_task`), and the shared results of a certification — rates, δ⁰ results,
-the Δ_d nominal cells, tube contexts — through :meth:`stlc.certify.context.Context.cached`.
+the Δ_d nominal cells, every method's result with its tube — through
+:meth:`stlc.certify.context.Context.cached`, and the results of Monte Carlo and the falsifier
+of ``stlc check`` (:func:`stlc.pipeline._stage_cached`).
 A run with ``--no-cache`` (``cache=False`` in the Python API) neither reads nor writes it.
 
 **Where.**  ``$STLC_CACHE_DIR`` if set, else the user's cache folder: platformdirs'
