@@ -53,6 +53,8 @@ class CheckOptions:
     command: str | None = None
     executor: Any = None                # stlc.parallel executor: δ⁰ grid, Δ_d, Monte Carlo chunks
     time_budget: float | None = None    # refuse a stage estimated to take longer (seconds)
+    cache: bool = True                  # kernels and bounds from/to the cache on disk (stlc.cache)
+    thorough: bool = False              # every bounds method, even those that cannot change δᵀ
 
 
 def options_from(kwargs: dict) -> CheckOptions:
@@ -88,9 +90,45 @@ def check_options(opts: CheckOptions) -> None:
         v = getattr(opts, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise UsageError(f"option {name} must be a whole number >= 0, got {v!r}")
+    for name in ("cache", "thorough"):
+        if not isinstance(getattr(opts, name), bool):
+            raise UsageError(f"option {name} must be True or False, got {getattr(opts, name)!r}")
     if opts.falsify_evaluations is not None and (not isinstance(opts.falsify_evaluations, int)
                                                  or opts.falsify_evaluations < 1):
         raise UsageError(f"option falsify_evaluations must be a whole number >= 1, got {opts.falsify_evaluations!r}")
+
+
+def _stage_cached(task, opts: CheckOptions, kind: str, inputs: dict, build: Callable[[], Any], *,
+                  keep: Callable[[Any], bool] | None = None) -> Any:
+    """``build()``, or its value from the cache on disk (:mod:`stlc.cache`) when ``opts.cache``:
+    Monte Carlo and the falsifier are deterministic functions of the task's content
+    (:func:`stlc.task.task_fingerprint`, None for a Python model: never cached) and of
+    ``inputs`` (the executor is not one: results are the same on every executor).  A value
+    read back has ``elapsed_s`` set to the time it took to read it; ``keep(value)`` False
+    leaves a value out of the cache."""
+    if not opts.cache:
+        return build()
+    from .cache import key, open_store
+    from .task import task_fingerprint
+
+    fp = task_fingerprint(task)
+    store = open_store() if fp is not None else None
+    if store is None:
+        return build()
+    try:
+        k = key(kind, fp, inputs)
+    except TypeError:
+        return build()
+    t0 = time.perf_counter()
+    hit = store.get_pickle(kind, k)
+    if isinstance(hit, dict):
+        if "elapsed_s" in hit:
+            hit["elapsed_s"] = time.perf_counter() - t0
+        return hit
+    value = build()
+    if isinstance(value, dict) and (keep is None or keep(value)):
+        store.put_pickle(kind, k, value)
+    return value
 
 
 def _versions() -> dict[str, str]:
@@ -167,14 +205,15 @@ def _run_check(spec, model, opts, progress) -> Certificate:
         task = spec
     else:
         say("parse and compile")
-        task = load_task(spec, model)
+        task = load_task(spec, model, cache=opts.cache)
     timings["parse+compile"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     say("bounds")
     cres = certify_task(task, CertifyOptions(resolution=opts.resolution, dt=opts.dt, cells=opts.cells,
                                              metric=opts.metric, time_budget_s=opts.time_budget,
-                                             executor=opts.executor), progress=say)
+                                             executor=opts.executor, cache=opts.cache, thorough=opts.thorough),
+                         progress=say)
     timings["bounds"] = time.perf_counter() - t0
     conjuncts = list(cres.conjuncts)
     require = opts.require if opts.require is not None else task.spec.require
@@ -192,8 +231,9 @@ def _run_check(spec, model, opts, progress) -> Certificate:
     if opts.trials > 0:
         t0 = time.perf_counter()
         say(f"Monte Carlo: {opts.trials} trials at δ = {mc_delta:.4g}")
-        validation = dict(run_validate(task, delta=mc_delta, trials=opts.trials, seed=opts.seed,
-                                       family=opts.family, dt=default_dt(task), executor=opts.executor))
+        mc = dict(delta=mc_delta, trials=opts.trials, seed=opts.seed, family=opts.family, dt=default_dt(task))
+        validation = dict(_stage_cached(task, opts, "validation", mc,
+                                        lambda: run_validate(task, executor=opts.executor, **mc)))
         validation["radius_source"] = source
         if source.startswith("δ = 0"):
             validation["diagnostic"] = _diagnostic(validation)
@@ -212,8 +252,11 @@ def _run_check(spec, model, opts, progress) -> Certificate:
         for r in conjuncts:
             if r.argmin:
                 hints.append([r.argmin[n] for n in task.state_names])
-        falsification = run_falsify(task, seed=opts.seed, evaluations=evaluations, budget_s=cap_s,
-                                    certified=cres.delta, hints=hints or None, dt=default_dt(task))
+        fa = dict(seed=opts.seed, evaluations=evaluations, budget_s=cap_s, certified=cres.delta,
+                  hints=hints or None, dt=default_dt(task))
+        # a run the time cap stopped depends on the machine's speed: never kept
+        falsification = _stage_cached(task, opts, "falsification", fa, lambda: run_falsify(task, **fa),
+                                      keep=lambda r: r.get("stopped") != "budget")
         timings["falsification"] = time.perf_counter() - t0
 
     # ------------------------------------------------------------------ verdict
@@ -245,7 +288,7 @@ def _run_check(spec, model, opts, progress) -> Certificate:
         "family": opts.family, "falsify": opts.falsify,
         "falsify_budget_s": None if falsification is None else falsification.get("budget_s"),
         "falsify_evaluations": None if falsification is None else falsification.get("evaluations_budget"),
-        "seed": opts.seed, "bounds_timings": cres.timings,
+        "seed": opts.seed, "thorough": opts.thorough, "bounds_timings": cres.timings,
     }
     return Certificate(
         verdict=verdict, delta=cres.delta, paper_delta=cres.paper_delta, spec=print_spec(task.spec),

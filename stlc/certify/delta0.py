@@ -439,7 +439,7 @@ def paper_delta0(ctx, conj: Conjunct) -> dict:
     """The paper's δ⁰ of one ``G[0,b] ω`` conjunct: Theorem 1's min-max taken at face value,
     its global minimum found to a stated tolerance (:mod:`stlc.certify.quotient`), with ``alpha
     auto`` the best linear γ of the sweep.  An estimate (never certified), cached per conjunct."""
-    return ctx.cached(("delta0_paper", conj.formula), lambda: _paper_delta0(ctx, conj))
+    return ctx.cached(("delta0_paper", conj.formula), lambda: _paper_delta0(ctx, conj), persist=True)
 
 
 def _symbolic_form(lits: Sequence[Barrier], task) -> "quotient.Symbolic | None":
