@@ -123,14 +123,28 @@ def test_unbounded_when_the_task_holds_at_time_zero():
     assert res.certified and res.unbounded and res.delta is None
 
 
-def test_monitor_only_conjunct_makes_spec_not_certifiable():
+def test_a_nested_conjunct_the_paper_cannot_certify_is_certified_by_a_tube():
+    """`G[0,2] F[0,1] p` has no theorem in the paper (the fragment says monitor-only), but a
+    proven state tube bounds its robustness like any formula's."""
     t = task_of(DECAY_2D, "predicate p = 0.5 - norm(x1, x2) >= 0\n"
                           "initial x1 in [-0.1, 0.1]\ninitial x2 in [-0.1, 0.1]\n"
                           "spec = G[0,2] F[0,1] p & F[0,2] p\n")
     res = certify_task(t)
+    nested = res.conjuncts[0]
+    assert nested.fragment == "monitor-only" and nested.paper is None
+    assert nested.certified is not None and nested.certified > 0 and nested.method == "linearised"
+    assert res.certified and res.delta is not None
+
+
+def test_a_sample_based_conjunct_is_not_certifiable_and_says_why():
+    t = task_of(DECAY_2D, "predicate p = 0.5 - norm(x1, x2) >= 0\n"
+                          "initial x1 in [-0.1, 0.1]\ninitial x2 in [-0.1, 0.1]\n"
+                          "spec = G[0,2] rise(p) & F[0,2] p\n")
+    res = certify_task(t)
     assert not res.certified and res.delta is None
-    assert res.conjuncts[0].fragment == "monitor-only"
-    assert "monitor-only" in res.reason
+    c = res.conjuncts[0]
+    assert c.fragment == "monitor-only" and c.certified is None
+    assert "defined on samples" in c.reason
 
 
 def test_initial_set_outside_safe_set_is_not_certified():

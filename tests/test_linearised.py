@@ -16,7 +16,6 @@ import mpmath
 import numpy as np
 import pytest
 
-from stlc.certify.delta1 import _literal_formula
 from stlc.certify.linearised import LinearisedOptions, _Context, certify_linearised
 from stlc.model.schema import model_from_text
 from stlc.numerics.disturbances import make_family
@@ -82,8 +81,7 @@ def test_expm_enclosure_at_zero_is_identity_and_rejects_bad_input():
 def _run(task, opts=None):
     out = {}
     for c in classify(task.spec.formula):
-        f, preds = _literal_formula(c)
-        out[c.text] = certify_linearised(task, f, preds, c.a, c.b, opts)
+        out[c.text] = certify_linearised(task, c.formula, opts)
     return out
 
 
@@ -120,8 +118,7 @@ def segway():
     """The Segway task, the linearised result of G[0,2] mu2 and its tube context."""
     task = load_task("examples/segway.stl")
     c = next(c for c in classify(task.spec.formula) if c.text == "G[0, 2] mu2")
-    f, preds = _literal_formula(c)
-    res = {c.text: certify_linearised(task, f, preds, c.a, c.b)}
+    res = {c.text: certify_linearised(task, c.formula)}
     return task, res, _Context(task, c.a, c.b, LinearisedOptions())
 
 

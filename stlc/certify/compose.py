@@ -31,7 +31,7 @@ from .protocol import CHOSEN, FAILED, NOT_APPLICABLE, PAPER, SKIPPED, SOUND, VER
 
 #: the sound methods in the order that breaks a tie between equal values (the paper's own
 #: theorem first, then the tubes)
-PREFERENCE = ("delta0_region", "polyline", "linearised")
+PREFERENCE = ("constant", "delta0_region", "polyline", "linearised")
 
 
 @dataclass(frozen=True)
@@ -188,12 +188,15 @@ def conjunct_result(ctx: Context, conj, results: list[MethodResult], user: list[
     unbounded = chosen is not None and chosen.unbounded
     reason = None
     details_extra: dict[str, Any] = {}
-    if conj.fragment == MONITOR_ONLY and chosen is None:
-        reason = conj.reason
-    elif chosen is None:
+    if chosen is None:
         notes = [f"{r.method}: {r.reason}" for r in results
                  if r.role == SOUND and r.skipped is None and r.reason]
+        if not any(r.role == SOUND and r.skipped is None for r in results):
+            # no sound method could run at all: say why each could not
+            notes = [f"{r.method}: {r.skipped}" for r in results if r.role == SOUND and r.skipped]
         reason = "not certified: " + ("; ".join(notes) if notes else "no method could be verified")
+        if conj.fragment == MONITOR_ONLY:
+            reason = f"{reason} (the paper has no theorem for it: {conj.reason})"
     if blocked and chosen is not None:
         details_extra["value_before_violations"] = certified
         reason = "not certified: violated assumption(s): " + "; ".join(f"{a.name}: {a.detail}" for a in blocked)

@@ -107,8 +107,11 @@ class LinearisedResult:
 class _Context:
     """Everything that does not depend on δ: A, the enclosures U_m, ρ_m and the initial term."""
 
-    def __init__(self, task, a: float, b: float, opts: LinearisedOptions):
-        from .windows import aligned_dt
+    def __init__(self, task, a: float, b: float, opts: LinearisedOptions, *,
+                 points: tuple[float, ...] | None = None):
+        """A tube from 0 to ``b`` on a grid whose step divides ``a`` and ``b`` (or every time in
+        ``points``, the interval ends of a nested formula, when given)."""
+        from ..numerics.simulate import aligned_step
 
         K = task.kernels
         self.names = task.state_names
@@ -125,9 +128,12 @@ class _Context:
             raise ValueError("Df_cl(x*) is not finite")
         normA = float(np.max(np.sum(np.abs(self.A), axis=1)))
         h0 = opts.h or min(0.01, 0.1 / max(normA, 1e-12))
-        h = aligned_dt(a, b, h0)
+        ends = tuple(points) if points is not None else (a, b)
+        h = aligned_step(ends + (b,), h0) if b > 0 else h0
         if h is None:
-            raise ValueError(f"the interval [{a:g}, {b:g}] has no common step near {h0:g}")
+            what = (f"the interval [{a:g}, {b:g}]" if points is None else
+                    "the interval ends " + ", ".join(f"{p:g}" for p in sorted(set(ends))))
+            raise ValueError(f"{what} have no common step near {h0:g}")
         self.h = h
         N = int(round(b / h))
         self.N = N
@@ -152,7 +158,6 @@ class _Context:
         U = iv._sum_up(iv._up(magE[:, :, :, None] * S[None, None, :, :]), 2)   # (N+1, n, n)
         self.U = U
         self.Uh = iv._up(U * hp)
-        self.Uh_cols = [np.ascontiguousarray(self.Uh[:, :, j]) for j in range(n)]   # BLAS wants these
         rho = iv._up(np.sqrt(iv._sum_up(iv._up(U * U), 2)))                   # (N+1, n)
         self.cum_rho = _cumsum_up(iv._up(rho * hp))                               # δ-term, (N+1, n)
         # the linear part e^{Aτ}(x₀ − x*) over step k and x₀ ∈ X₀'s box, as an interval:
@@ -200,24 +205,30 @@ class _Context:
     def convolve(self, g: NDArray) -> NDArray:
         """``Σ_{m ≤ k} h U_m ĝ_{k−m}`` per step k (an upper bound), g of shape (N+1, n).
 
-        For each j a lower-triangular Toeplitz matrix ``T[k, m] = ĝ_j[k − m]`` times the column
-        ``h U_{·, i, j}``: one matrix product per state instead of n² convolutions."""
-        from scipy.linalg import toeplitz
-
+        Entry (k, i) is ``Σ_j Σ_{m ≤ k} hU[m, i, j] ĝ[k − m, j]``: one direct discrete
+        convolution per (i, j), O(N²) operations each and O(N) memory (no (N+1)² Toeplitz
+        matrix).  All terms are non-negative, so every summation order is within γ_{N+2} of the
+        exact sum: the factor 1 + 4(N + 2)u and an upward rounding of each partial result cover
+        it."""
         N1 = self.N + 1
         z = np.zeros((1, self.n))
         # steps k−m and k−m−1, and k−m−2 for the ulp by which float grid times t_k − t_{m+1}
         # may fall below t_{k−m−1}
         gh = np.maximum.reduce([g, np.concatenate([z, g[:-1]]), np.concatenate([z, z, g[:-2]])[:g.shape[0]]])
         # raise subnormal bounds (one-ulp roundings of exact zeros) to 1e-290: still upper
-        # bounds, and subnormal operands make BLAS two orders of magnitude slower
+        # bounds, and subnormal operands make the products two orders of magnitude slower
         gh = np.where((gh > 0) & (gh < _TINY), _TINY, gh)
         out = np.zeros((N1, self.n))
-        zeros = np.zeros(N1)
         for j in range(self.n):
-            T = toeplitz(gh[:, j], zeros)
-            c = T @ self.Uh_cols[j]                                  # (N1, n): column i
-            out = iv._up(out + iv._up(c * self.conv_factor))
+            gj = gh[:, j]
+            if not np.any(gj):
+                continue
+            for i in range(self.n):
+                col = self.Uh[:, i, j]
+                if not np.any(col):
+                    continue
+                c = np.convolve(gj, col)[:N1]
+                out[:, i] = iv._up(out[:, i] + iv._up(c * self.conv_factor))
         return out
 
     def literal_lower(self, lit_h: ir.Expr, tube: Tube) -> NDArray:
@@ -307,30 +318,109 @@ def _cumsum_up(x: NDArray) -> NDArray:
     return out
 
 
-def certify_linearised(task, formula: ir.Formula, preds, a: float, b: float,
-                       opts: LinearisedOptions | None = None) -> LinearisedResult:
-    """The largest δ for which the linearised tube proves ``formula`` from X₀ (see the module
-    docstring).  ``formula`` is G/F/U over conjunctions of the positive predicates of
-    ``preds = [(Pred, Literal)]`` (as :func:`stlc.certify.delta1._literal_formula` builds it)."""
-    from .windows import rho_at_zero
+def interval_ends(formula: ir.Formula) -> tuple[float, ...]:
+    """Every finite interval end of the formula's temporal operators (the tube's grid must put a
+    step boundary on each, at every nesting level)."""
+    out: list[float] = []
+    for node in ir.postorder(formula):
+        for attr in ("a", "b"):
+            v = getattr(node, attr, None)
+            if isinstance(v, (int, float)) and math.isfinite(v):
+                out.append(float(v))
+    return tuple(out)
 
+
+def strict_literals(formula: ir.Formula) -> bool:
+    """Does the formula (in negation normal form) assert a strict inequality somewhere: a strict
+    predicate h > 0, or the negation of a non-strict one, h < 0?  Then a lower bound of its
+    robustness must be > 0, not only ≥ 0, to prove it (at ρ = 0 the strictness decides)."""
+    neg: dict[int, bool] = {}
+    stack: list[tuple[ir.Formula, bool]] = [(formula, False)]
+    while stack:
+        node, negated = stack.pop()
+        if isinstance(node, ir.Pred):
+            if node.strict != negated:
+                return True
+            continue
+        flip = isinstance(node, ir.Not)
+        for c in ir.formula_children(node):
+            stack.append((c, negated != flip))
+    return False
+
+
+class TubeRobustness:
+    """Interval robustness of a formula over a tube of state boxes (one per step, each covering
+    its whole step ``[t_k, t_{k+1}]``): every predicate's value is enclosed on each box by
+    interval arithmetic (its closed-loop form, inputs replaced by the saturated law), and
+    :func:`stlc.numerics.robustness.robustness_bounds` carries the enclosures through the
+    formula with the monitor's windows on the step grid.  With window ends on the grid, the
+    discrete windows over steps give bounds of the continuous-time robustness: for t in step k,
+    ``[t + a, t + b]`` meets exactly the steps ``k + a/h … k + b/h`` (and every one of them), so
+    min/max over those steps' bounds bound inf/sup over the window (likewise for U and the
+    past operators, whose windows are cut at t₀ as the monitor's)."""
+
+    def __init__(self, task, formula: ir.Formula):
+        from ..symbolic.emit import closed_expression
+
+        self.formula = formula
+        self.preds = ir.predicates(formula)
+        self.progs = []
+        for p in self.preds:
+            try:
+                e = task.kernels.for_pred(p).h_expr
+            except KeyError:
+                e = None
+            if e is None:
+                e = closed_expression(p.expr, task.model)
+            self.progs.append(iv.compile_interval(e))
+        self.strict = strict_literals(formula)
+
+    def bounds(self, ctx: "_Context", tube: Tube) -> tuple[float, float]:
+        """(lower, upper) bound of ρ(formula, t₀) for every trajectory in the tube."""
+        from ..numerics.robustness import robustness_bounds
+
+        lo_b, hi_b = ctx._boxes(tube.lo, tube.hi)
+        M = lo_b.shape[0]
+        env: dict[str, Any] = {nm: (lo_b[:, i], hi_b[:, i]) for i, nm in enumerate(ctx.names)}
+        env.update({k: (np.full(M, a), np.full(M, b)) for k, (a, b) in ctx.extra.items()})
+        env.update(ctx.extra.ranges(env, M))
+        lower, upper = {}, {}
+        for p, prog in zip(self.preds, self.progs):
+            r = prog.evaluate(env)[0]
+            ok = r.ok & ~np.isnan(r.lo) & ~np.isnan(r.hi)
+            lower[p] = np.where(ok, r.lo, -np.inf)[None, :]
+            upper[p] = np.where(ok, r.hi, np.inf)[None, :]
+        lo, hi = robustness_bounds(self.formula, ctx.times, lower, upper)
+        return float(lo[0, 0]), float(hi[0, 0])
+
+    def proves(self, value: float) -> bool:
+        return value > 0 if self.strict else value >= 0
+
+
+def certify_linearised(task, formula: ir.Formula, opts: LinearisedOptions | None = None) -> LinearisedResult:
+    """The largest δ for which the linearised tube proves ``formula`` from X₀ (see the module
+    docstring): any formula of the language without sample-based or unbounded operators
+    (nested temporal operators, ``|``, ``->``, ``!``, ``U``, past operators), through
+    :class:`TubeRobustness`."""
     opts = opts or LinearisedOptions()
     t0 = time.perf_counter()
     K = task.kernels
     if K.f_cl_expr is None or K.jac_f_cl_expr is None:
         return LinearisedResult(None, "no symbolic closed loop and Jacobian", {})
+    horizon = float(ir.horizon(formula))
+    ends = interval_ends(formula)
     try:
-        ctx = _Context(task, a, b, opts)
+        ctx = _Context(task, 0.0, horizon, opts, points=ends)
     except ValueError as exc:
         return LinearisedResult(None, str(exc), {})
+    rob = TubeRobustness(task, formula)
 
     def check(delta: float) -> tuple[bool, float, Tube]:
         tb = ctx.tube(delta)
         if not tb.ok:
             return False, -math.inf, tb
-        sig = {p: ctx.literal_lower(lit.h, tb)[None, :] for p, lit in preds}
-        rho = float(rho_at_zero(formula, ctx.times, sig)[0])
-        return rho >= 0, rho, tb
+        rho, _ = rob.bounds(ctx, tb)
+        return rob.proves(rho), rho, tb
 
     ok0, rho0, tb0 = check(0.0)
     detail: dict[str, Any] = {
@@ -339,7 +429,8 @@ def certify_linearised(task, formula: ir.Formula, preds, a: float, b: float,
         "A_inf_norm": float(np.max(np.sum(np.abs(ctx.A), axis=1))),
         "pessimistic_robustness_at_0": rho0 if math.isfinite(rho0) else None}
     if not ok0:
-        why = tb0.reason if not tb0.ok else f"pessimistic robustness at δ = 0 is {rho0:.4g} < 0"
+        why = tb0.reason if not tb0.ok else (f"pessimistic robustness at δ = 0 is {rho0:.4g}"
+                                             + (" (a strict inequality needs > 0)" if rob.strict and rho0 == 0 else " < 0"))
         detail["time_s"] = time.perf_counter() - t0
         return LinearisedResult(None, why, detail)
     lo, hi = 0.0, 0.01

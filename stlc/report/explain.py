@@ -25,6 +25,7 @@ _TUBES = {
     "lognorm": "log-norm tube",
     "contraction": "contraction tube",
     "linearised": "linearised tube",
+    "constant": "constant formula",
 }
 _REGIONS = {
     "inside": "CBF invariance of C_ω",
@@ -52,9 +53,9 @@ def method_key(c: Mapping) -> str:
 def method_label(c: Mapping) -> str:
     """``linearised tube (Thm 2)``, ``contraction tube, time-resolved (Thm 2)``,
     ``CBF on C_ω ∩ a Lyapunov ellipsoid (Thm 1)``; ``none verified`` when nothing certified."""
-    if c.get("fragment") == "monitor-only":
-        return "monitor only (no theorem applies)"
     certified = is_number(c.get("certified")) or bool(c.get("unbounded"))
+    if c.get("fragment") == "monitor-only" and not certified:
+        return "none verified (the paper has no theorem for it)"
     key = method_key(c)
     if not certified or not key:
         return "none verified" if not certified else (_str(c.get("theorem")) or "—")
@@ -223,10 +224,11 @@ def conjunct_reasons(c: Mapping, *, full: bool = False) -> list[str]:
     """Why a conjunct is not certified, the binding cause first; ``[]`` when it is.  Each reason
     is its first clause unless ``full``."""
     short = (lambda t, limit=150: t) if full else _short
-    if c.get("fragment") == "monitor-only":
-        return [f"monitor-only: {_str(c.get('reason')) or 'no theorem applies'}"]
     if is_number(c.get("certified")) or c.get("unbounded"):
         return []
+    if c.get("fragment") == "monitor-only" and not c.get("methods"):
+        # a /1 certificate: nothing but the fragment spoke for such a conjunct
+        return [f"monitor-only: {_str(c.get('reason')) or 'no theorem applies'}"]
     violated = sorted((a for a in c.get("assumptions") or [] if isinstance(a, Mapping)
                        and a.get("status") == "violated"), key=cause_rank)
     out = [_cause_text(a, short) for a in violated]
@@ -307,10 +309,10 @@ def conjunct_limits(c: Mapping, doc: Mapping, *, plain: bool = False) -> dict | 
     next, or ``""``."""
     units = _unit_names(doc)
     key = method_key(c)
-    if c.get("fragment") == "monitor-only":
-        return {"kind": "blocked", "limit": "a formula no theorem covers",
+    if c.get("fragment") == "monitor-only" and not (is_number(c.get("certified")) or c.get("unbounded")):
+        return {"kind": "blocked", "limit": "a formula no tube could bound",
                 "try": "split it into conjuncts of the form G[a,b] μ, F[a,b] μ or φ U[a,b] ψ, which Theorems 1 "
-                       "and 2 cover"}
+                       "and 2 cover, or shrink X₀ so that one tube covers it"}
     if c.get("unbounded"):
         return {"kind": "none", "limit": "holds for every δ (the task is met at t = 0 from every x₀)", "try": ""}
     if not (is_number(c.get("certified"))):

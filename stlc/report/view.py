@@ -403,7 +403,7 @@ _VERDICT = {
 _FRAGMENT = {
     "delta0": ("δ⁰", "G[0,b] ω: invariance of the safe set (Theorem 1)"),
     "delta1": ("δ¹", "a general conjunct through Δ, L_ρ and L_f (Theorem 2)"),
-    "monitor-only": ("monitor only", "no theorem applies: monitored, not certified"),
+    "monitor-only": ("monitor only", "the paper has no theorem for it; a proven state tube may still certify it"),
 }
 _STATUS = {"verified": ("verified", "ok"), "assumed": ("assumed", "warn"), "violated": ("violated", "bad")}
 _PARAMS = (("Delta", "Δ (min robustness on the initial set)"), ("L_f", "L_f (Lipschitz constant of f_cl)"),

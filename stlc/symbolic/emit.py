@@ -485,6 +485,12 @@ def _check_real(e: sympy.Expr, what: str, span, source: str, error=SpecError) ->
                              "expressions that are never positive")
 
 
+def closed_expression(e: ir.Expr, model) -> ir.Expr:
+    """``e`` as a function of the states alone (parameters by value, inputs by their saturated
+    control law), for interval arithmetic over state boxes."""
+    return _closed_ir(e, model, model.parameter_values)
+
+
 def _closed_ir(e: ir.Expr, model, values: dict[str, float]) -> ir.Expr:
     """``e`` over the states only: parameters replaced by their values and every input by its
     saturated law ``sat(k(x))``, by substitution in the IR (so no sympy rewrite can leave a

@@ -7,9 +7,10 @@ most often decisive.  Adding a method is one module exporting ``METHOD`` and one
 
 from __future__ import annotations
 
-from . import delta0_paper, delta0_region, delta1_paper, linearised, polyline
+from . import constant, delta0_paper, delta0_region, delta1_paper, linearised, polyline
 
 REGISTRY = (
+    constant.METHOD,
     delta0_paper.METHOD,
     delta1_paper.METHOD,
     linearised.METHOD,

@@ -9,7 +9,6 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from ...results import Assumption, Evidence
-from ...spec.fragments import DELTA0, DELTA1
 from ..protocol import SOUND, MethodBase, MethodResult
 
 THEOREM = "Theorem 2 (linearised tube, sound)"
@@ -40,28 +39,42 @@ class LinearisedEvidence(Evidence):
     time_s: float = 0.0
 
 
+def tube_applies(conj, ctx) -> str | None:
+    """Why a state tube cannot speak about a conjunct (None if it can): its formula must be
+    bounded in time and defined in continuous time (no operator on samples)."""
+    from ...spec import ir
+    from ...spec.printer import print_formula
+
+    f = conj.formula
+    bad = ir.sample_based(f)
+    if bad is not None:
+        return (f"`{print_formula(bad)}` is defined on samples; a continuous-time tube cannot speak "
+                "about it")
+    bad = ir.unbounded(f)
+    if bad is not None:
+        return f"`{print_formula(bad)}` has no time bound: a tube needs a finite horizon"
+    if not ir.predicates(f):
+        return "the formula has no predicate (its truth does not depend on the state)"
+    return None
+
+
 class Linearised(MethodBase):
     def applies(self, conj, ctx) -> str | None:
         K = ctx.task.kernels
         if K.f_cl_expr is None or K.jac_f_cl_expr is None:
             return "no symbolic closed loop and Jacobian (a Python model)"
-        if conj.fragment not in (DELTA0, DELTA1):
-            return "the tube bounds F, G and U over state formulas"
-        if not conj.omega:
-            return "ω has no predicate"
-        return None
+        if ctx.delta1.linearised is False:
+            return "turned off in the options"
+        return tube_applies(conj, ctx)
 
     def run(self, conj, ctx) -> MethodResult:
-        from ..delta1 import _linearised_assumptions, _literal_formula
+        from ..delta1 import _linearised_assumptions
         from ..linearised import LinearisedOptions, certify_linearised
 
         t0 = time.perf_counter()
         opts = ctx.delta1
-        if opts.linearised is False:
-            return self.result(skipped="turned off in the options")
-        formula, preds = _literal_formula(conj)
         lin_opts = opts.linearised if isinstance(opts.linearised, LinearisedOptions) else None
-        lin = certify_linearised(ctx.task, formula, preds, float(conj.a), float(conj.b), lin_opts)
+        lin = certify_linearised(ctx.task, conj.formula, lin_opts)
         d = dict(lin.detail)
         names = {f for f in LinearisedEvidence.__dataclass_fields__}
         ev = LinearisedEvidence(value=lin.delta, **{k: v for k, v in d.items() if k in names and k != "value"})
