@@ -97,3 +97,57 @@ def test_strict_literals_need_a_positive_margin():
     every δ, where the non-strict ``x >= 0`` holds at δ = 0 and then only for d ≥ 0."""
     res = certify("initial x in [0, 1]\nspec = G[0,1] (x > 0)\n")
     assert res.conjuncts[0].certified is None and not res.conjuncts[0].unbounded
+
+
+DECAY2 = ("name: decay2\nstates:\n  - {name: x, min: -1, max: 1}\n  - {name: y, min: -1, max: 1}\n"
+          "dynamics:\n  x: -x + 0.5*y\n  y: -y\n")
+
+
+def _region_value(text: str) -> float | None:
+    task = load_task(text, model_from_text(DECAY2, source="decay2.yaml"))
+    res = certify_task(task, CertifyOptions(resolution=21, methods=("delta0_paper", "delta0_region")))
+    (c,) = res.conjuncts
+    (m,) = [m for m in c.methods if m["method"] == "delta0_region"]
+    return m["value"]
+
+
+def test_abs_in_a_predicate_certifies_the_same_delta0_as_its_half_spaces():
+    """``0.8 − |x| ≥ 0`` is the set of the two half-spaces ``x ≤ 0.8`` and ``x ≥ −0.8``: Theorem 1
+    made sound splits the kinked minimum into those half-spaces, so the two specs get the same
+    sound δ⁰ (before, the abs disabled the sound bound with a wrong reason)."""
+    init = "initial x in [-0.2, 0.2]\ninitial y in [-0.2, 0.2]\n"
+    with_abs = _region_value(init + "predicate p = 0.8 - abs(x) >= 0\nspec = G[0,2] p\n")
+    halves = _region_value(init + "spec = G[0,2] (x <= 0.8 & x >= -0.8)\n")
+    assert with_abs is not None and halves is not None and with_abs > 0
+    assert with_abs == pytest.approx(halves, rel=1e-9, abs=1e-12)
+
+
+LINEAR_LOOP = ("name: di_linear\nstates:\n  - {name: p, min: -1, max: 1}\n  - {name: v, min: -1, max: 1}\n"
+               "inputs:\n  - {name: u}\ndynamics:\n  p: v\n  v: u\ncontroller:\n  type: linear\n  K: [[1, 1.7320508]]\n")
+
+
+@pytest.mark.parametrize("model", ["double_integrator", "linear"])
+def test_an_input_limit_is_certified_through_the_control_law(model):
+    """``G[0,6] (0.8 − |u| ≥ 0)``, "the actuator stays within its limits under disturbance": the
+    input is replaced by its (saturated) control law, so it is a predicate on the state.  On the
+    saturated double integrator (|u| ≤ 1 by the clip) and on the same loop without saturation,
+    the certified δ is positive and Monte Carlo at it finds no violation."""
+    from stlc.model.registry import load_model
+    from stlc.validate import validate
+
+    m = load_model("double_integrator") if model != "linear" else model_from_text(LINEAR_LOOP, source="l.yaml")
+    task = load_task("initial p in [-0.2, 0.2]\ninitial v in [-0.2, 0.2]\nspec = G[0,6] (0.8 - abs(u) >= 0)\n", m)
+    res = certify_task(task, CertifyOptions(resolution=15))
+    assert res.certified and res.delta is not None and res.delta > 0.02
+    mc = validate(task, delta=res.delta, trials=200, seed=3)
+    assert mc["in_domain_violations"] == 0
+
+
+def test_an_unknown_input_name_is_located_and_no_internal_name_leaks(tmp_path, capsys):
+    from stlc.cli import main
+
+    spec = tmp_path / "u.stl"
+    spec.write_text("model double_integrator\nspec = G[0,6] (0.8 - abs(uu) >= 0)\n")
+    assert main(["certify", str(spec)]) == 2
+    err = capsys.readouterr().err
+    assert f"{spec}:2:" in err and "'uu'" in err and "dsat" not in err and "did you mean 'u'" in err

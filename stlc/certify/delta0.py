@@ -91,6 +91,16 @@ def _neg(fn):
     return lambda X: -fn(X)
 
 
+def literal_h(lit, task) -> ir.Expr | None:
+    """The literal's function over the states alone: the predicate's closed-loop form (its
+    inputs replaced by the saturated control law, the parameters by their values), negated for
+    a negated literal; None when the predicate has no IR form (a Python model's)."""
+    pk = task.kernels.for_pred(lit.pred)
+    if pk.h_expr is None:
+        return None
+    return ir.mk_neg(pk.h_expr) if lit.negated else pk.h_expr
+
+
 def literal_barriers(conj: Conjunct, task) -> list[Barrier]:
     K = task.kernels
     out = []
@@ -98,7 +108,7 @@ def literal_barriers(conj: Conjunct, task) -> list[Barrier]:
         pk = K.for_pred(lit.pred)
         label = lit.label
         h, gr = (pk.h, pk.grad_h) if not lit.negated else (_neg(pk.h), _neg(pk.grad_h))
-        h_expr = lit.h if pk.h_expr is not None else None
+        h_expr = literal_h(lit, task)
         g_expr = None
         if pk.grad_h_expr is not None:
             g_expr = tuple(pk.grad_h_expr) if not lit.negated else tuple(ir.mk_neg(g) for g in pk.grad_h_expr)
@@ -108,6 +118,96 @@ def literal_barriers(conj: Conjunct, task) -> list[Barrier]:
         else:
             out.append(Barrier(label, "predicate", h, gr, h_expr, g_expr, print_expr(alpha_spec),
                                pk.alpha, _with_parameters(alpha_spec, task)))
+    return out
+
+
+def smooth_pieces(h: ir.Expr) -> list[ir.Expr]:
+    """h ≥ 0 as a conjunction of functions without the kinks that a minimum makes:
+    ``min(a, b, …) → a, b, …`` and ``g − c·|e| = min(g − c e, g + c e) → g − c e, g + c e``
+    (c > 0, also ``g − |e|`` and ``−|e| + g``), recursively.  The set {h ≥ 0} is the
+    intersection of the pieces' sets, so Theorem 1 on the pieces proves the same invariance, with
+    gradients that exist everywhere where the pieces are smooth (``0.8 − |x| ≥ 0`` becomes the
+    half-spaces ``0.8 − x ≥ 0`` and ``0.8 + x ≥ 0``)."""
+    from .sound import _split_terms
+
+    out: list[ir.Expr] = []
+    stack = [h]
+    while stack:
+        e = stack.pop()
+        if isinstance(e, ir.Call) and e.fn == "min":
+            stack.extend(reversed(e.args))
+            continue
+        terms = _split_terms(e)
+        kinks = []
+        for i, (sgn, t) in enumerate(terms):
+            c, arg = None, None
+            if isinstance(t, ir.Call) and t.fn == "abs":
+                c, arg = 1.0, t.args[0]
+            elif isinstance(t, ir.BinOp) and t.op == "*":
+                for k, other in ((t.left, t.right), (t.right, t.left)):
+                    if isinstance(k, ir.Num) and isinstance(other, ir.Call) and other.fn == "abs":
+                        c, arg = k.value, other.args[0]
+            if c is not None and sgn * c < 0:
+                kinks.append((i, -sgn * c, arg))
+        if not kinks:
+            out.append(e)
+            continue
+        i, c, arg = kinks[0]
+        rest = [(sgn, t) for j, (sgn, t) in enumerate(terms) if j != i]
+
+        def total(sign: float, extra: ir.Expr) -> ir.Expr:
+            acc: ir.Expr | None = None
+            for sg, t in rest + [(sign, extra)]:
+                if acc is None:
+                    acc = t if sg > 0 else ir.mk_neg(t)
+                else:
+                    acc = ir.BinOp("+" if sg > 0 else "-", acc, t)
+            return acc if acc is not None else ir.Num(0.0)
+
+        ce = arg if c == 1.0 else ir.BinOp("*", ir.Num(c), arg)
+        stack.append(total(1.0, ce))
+        stack.append(total(-1.0, ce))
+    return out
+
+
+def smooth_barriers(lits: Sequence[Barrier], task) -> list[Barrier]:
+    """The literal barriers with every kinked minimum split (:func:`smooth_pieces`); a barrier
+    that needs no split is kept as it is.  A piece's h and ∇h are evaluated from its IR
+    (:func:`stlc.numerics.evaluate.evaluate_expr`), its gradient taken symbolically; it keeps
+    the literal's α."""
+    from ..numerics.evaluate import evaluate_expr
+    from ..symbolic.expr import gradient_ir
+
+    names = task.state_names
+    out: list[Barrier] = []
+    for b in lits:
+        pieces = smooth_pieces(b.h_expr) if b.h_expr is not None else [None]
+        if len(pieces) == 1:
+            out.append(b)
+            continue
+        for k, e in enumerate(pieces, start=1):
+            g = gradient_ir(e, names)
+
+            def hf(X, e=e):
+                X = np.atleast_2d(X)
+                with np.errstate(all="ignore"):
+                    v = evaluate_expr(e, {nm: X[:, i] for i, nm in enumerate(names)})
+                return np.broadcast_to(np.asarray(v, float), (X.shape[0],)).copy()
+
+            def gf(X, g=g):
+                X = np.atleast_2d(X)
+                cols = {nm: X[:, i] for i, nm in enumerate(names)}
+                with np.errstate(all="ignore"):
+                    return np.stack([np.broadcast_to(np.asarray(evaluate_expr(gi, cols), float), (X.shape[0],))
+                                     for gi in g], axis=1) if g is not None else np.full(X.shape, np.nan)
+
+            alpha_fn = None
+            if b.alpha_expr is not None:
+                def alpha_fn(hv, a=b.alpha_expr):
+                    with np.errstate(all="ignore"):
+                        return np.broadcast_to(np.asarray(evaluate_expr(a, {"h": np.asarray(hv, float)}), float),
+                                               np.shape(hv)).copy()
+            out.append(Barrier(f"{b.label}#{k}", "piece", hf, gf, e, g, b.alpha, alpha_fn, b.alpha_expr))
     return out
 
 
@@ -188,6 +288,7 @@ class GridSource:
     region: str | None = None
     ellipsoid: Ellipsoid | None = None
     labels: tuple[str, ...] = ()
+    smooth: bool = False            # the literals split into smooth pieces (smooth_barriers)
 
 
 def grid_source(conj: Conjunct, task, barriers: Sequence[Barrier], region: str | None = None,
@@ -196,7 +297,8 @@ def grid_source(conj: Conjunct, task, barriers: Sequence[Barrier], region: str |
     (the serial path pickles nothing)."""
     if is_serial(executor):
         return None
-    return GridSource(task_recipe(task), conj, region, ellipsoid, tuple(b.label for b in barriers))
+    return GridSource(task_recipe(task), conj, region, ellipsoid, tuple(b.label for b in barriers),
+                      smooth=any(b.kind == "piece" for b in barriers))
 
 
 # worker-side cache of rebuilt barrier lists (the tasks themselves: stlc.task.task_from_recipe)
@@ -208,6 +310,8 @@ def _worker_barriers(key: bytes, blob: bytes) -> tuple[list[Barrier], list[Calla
         src: GridSource = pickle.loads(blob)
         task = task_from_recipe(src.recipe)
         bars = literal_barriers(src.conj, task)
+        if src.smooth:
+            bars = smooth_barriers(bars, task)
         if src.region is not None:
             bars = bars + region_barriers(src.region, task, src.ellipsoid)
         labels = tuple(b.label for b in bars)
@@ -540,7 +644,7 @@ def region_delta0(ctx, conj: Conjunct) -> dict:
     that provably keeps its trajectories (``inside``, ``faces``, ``lyapunov``, or the user's
     ``assume invariant``).  Returns the value, why not, its details and assumptions."""
     task, opts = ctx.task, ctx.delta0
-    lits = literal_barriers(conj, task)
+    lits = smooth_barriers(literal_barriers(conj, task), task)
     r = opts.resolution or default_resolution(len(task.state_names))
     cert, reason, details, assumptions = _certified(conj, task, lits, opts, r, None)
     assumptions = list(assumptions)
@@ -611,8 +715,11 @@ def _certify_on(barriers: list[Barrier], region_label: str, task, opts: Delta0Op
         for gi, gamma in tried:
             bd = _sound_min(b, gamma or 0.0, region, task, opts)
             if bd is None:
-                return None, {"error": "no symbolic form of f_cl or of a barrier gradient; sound bounds "
-                                       "need the expression IR (a Python model has none)"}
+                why = ("the model has no symbolic closed loop (a Python model), and sound bounds need "
+                       "the expression IR" if task.kernels.f_cl_expr is None else
+                       f"the gradient of {b.label} has no closed form: it uses abs, min, max or norm where "
+                       "they are not differentiable, and Theorem 1 needs ∇h on the safe set")
+                return None, {"error": why}
             if bd.value > best_b:
                 best_b = bd.value
                 best_info = {"barrier": b.label, "gamma": gamma, "lower_bound": bd.value,

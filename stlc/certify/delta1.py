@@ -64,6 +64,7 @@ from ..spec.fragments import Conjunct
 from ..task import task_from_recipe, task_recipe
 from . import grid as G
 from . import sound
+from .delta0 import literal_h
 from .regions import Ellipsoid, c_max_in_box, c_min_containing
 from .windows import aligned_dt, rho_at_zero
 
@@ -876,7 +877,7 @@ def _variants(task, preds, rates: dict[str, Rates], opts) -> list[_Variant]:
     rX = rates.get("X")
     if rX is not None:
         regX = sound.Region(task.state_names, dom.lo, dom.hi, (), "X")
-        L2 = {p: sound.lipschitz_bound(lit.h, _literal_kernels(task, lit)[2], task.state_names, regX,
+        L2 = {p: sound.lipschitz_bound(literal_h(lit, task), _literal_kernels(task, lit)[2], task.state_names, regX,
                                        max_boxes=opts.max_boxes).value for p, lit in preds}
         L = rX.L_f.value
         mu = rX.mu2.value
@@ -902,9 +903,9 @@ def _variants(task, preds, rates: dict[str, Rates], opts) -> list[_Variant]:
         Ld, L2 = {}, {}
         for p, lit in preds:
             gexpr = _literal_kernels(task, lit)[2]
-            Ld[p] = sound.lipschitz_bound(lit.h, gexpr, task.state_names, regE, W=Minv_T,
+            Ld[p] = sound.lipschitz_bound(literal_h(lit, task), gexpr, task.state_names, regE, W=Minv_T,
                                           max_boxes=opts.max_boxes).value
-            L2[p] = sound.lipschitz_bound(lit.h, gexpr, task.state_names, regE,
+            L2[p] = sound.lipschitz_bound(literal_h(lit, task), gexpr, task.state_names, regE,
                                           max_boxes=opts.max_boxes).value
         muP = rE.mu_P.value
         out.append(_Variant("contraction", muP, M, "the Lyapunov ellipsoid E", ell, Ld, L2,
