@@ -165,9 +165,12 @@ def _run_check(spec, model, opts, progress) -> Certificate:
     t0 = time.perf_counter()
     if isinstance(spec, Task):
         task = spec
+        from .task import require_horizon
+
+        require_horizon(task.spec, "a check")
     else:
         say("parse and compile")
-        task = load_task(spec, model)
+        task = load_task(spec, model, need_horizon="a check")
     timings["parse+compile"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

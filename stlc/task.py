@@ -22,6 +22,16 @@ from .errors import SpecError
 from .spec import ir
 
 
+def box_vertices(lo: NDArray, hi: NDArray, limit: int = 10) -> NDArray[np.float64]:
+    """The vertices of the box [lo, hi] (2ⁿ rows; only lo and hi for n > ``limit``)."""
+    import itertools
+
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    if lo.size > limit:
+        return np.stack([lo, hi])
+    return np.array(list(itertools.product(*zip(lo, hi))), dtype=float).reshape(-1, lo.size)
+
+
 @dataclass(frozen=True)
 class Box:
     """An axis-aligned box ``lo ≤ x ≤ hi`` over the states, in model order."""
@@ -39,6 +49,11 @@ class Box:
     @property
     def width(self) -> NDArray[np.float64]:
         return self.hi - self.lo
+
+    def vertices(self, limit: int = 10) -> NDArray[np.float64]:
+        """The box's 2ⁿ vertices, shape (2ⁿ, n), in the order of ``itertools.product`` over
+        (lo, hi) per state; for n > ``limit`` only the two corners lo and hi."""
+        return box_vertices(self.lo, self.hi, limit)
 
 
 @dataclass(frozen=True)
@@ -91,15 +106,18 @@ class Task:
         return out
 
 
-def _narrow(names, lo: NDArray, hi: NDArray, lines, source, what: str, outer: str, hint: str):
+def _narrow(names, lo: NDArray, hi: NDArray, lines, spec: ir.Spec, what: str, outer: str, hint: str):
     """Copies of ``lo, hi`` with each ``(name, (a, b))`` of ``lines`` applied; an interval that
-    leaves ``[lo, hi]`` is a :class:`SpecError` naming ``what`` and ``outer``."""
+    leaves ``[lo, hi]`` is a :class:`SpecError` naming ``what`` and ``outer``, at its line."""
     lo, hi = lo.copy(), hi.copy()
+    spans = dict(spec.line_spans)
     for name, (a, b) in lines:
         i = names.index(name)
         if a < lo[i] or b > hi[i]:
+            span = spans.get((what, name))
             raise SpecError(f"{what} {name} in [{a:g}, {b:g}] is not inside {outer} "
-                            f"[{lo[i]:g}, {hi[i]:g}]", where=source, hint=hint)
+                            f"[{lo[i]:g}, {hi[i]:g}]", span=span,
+                            where=None if span is not None else spec.source, hint=hint)
         lo[i], hi[i] = a, b
     return lo, hi
 
@@ -110,10 +128,10 @@ def build_sets(spec: ir.Spec, model, kernels) -> tuple[Box, InitialSet]:
     names = tuple(model.state_names)
     lo = np.array([float(s.lo) for s in model.states])
     hi = np.array([float(s.hi) for s in model.states])
-    lo, hi = _narrow(names, lo, hi, spec.domain, spec.source, "domain", "the model's box",
+    lo, hi = _narrow(names, lo, hi, spec.domain, spec, "domain", "the model's box",
                      "a `domain` line may only narrow the model's state box")
     domain = Box(names, lo, hi)
-    ilo, ihi = _narrow(names, lo, hi, spec.initial_box, spec.source, "initial", "the domain",
+    ilo, ihi = _narrow(names, lo, hi, spec.initial_box, spec, "initial", "the domain",
                        "the initial set must lie in the domain X")
     cons = tuple(k.g for k in kernels.initial)
     strict = tuple(k.constraint.strict for k in kernels.initial)
@@ -152,9 +170,26 @@ def resolve_spec(text_or_path: str | os.PathLike, model: Any = None, *,
     return parse_spec(text, model_obj.signature(), source=source), model_obj
 
 
-def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None) -> Task:
+def require_horizon(spec: ir.Spec, what: str) -> None:
+    """Refuse a formula with an unbounded future operator (``G φ``, ``F φ``, ``φ U ψ``) before
+    any work: simulating, validating or falsifying it needs a finite horizon."""
+    for node in ir.postorder(spec.formula):
+        if isinstance(node, ir.TEMPORAL_TYPES) and not np.isfinite(node.b):
+            from .spec import print_formula
+
+            text = print_formula(node)
+            text = text if len(text) <= 40 else text[:37] + "..."
+            raise SpecError(f"`{text}` has no time bound, and {what} needs a finite horizon",
+                            span=node.span, where=None if node.span is not None else spec.source,
+                            hint="give the operator an interval, e.g. `G[0, T]`; unbounded operators are "
+                                 "for `stlc monitor` on a recorded trace")
+
+
+def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None, *, need_horizon: str | None = None) -> Task:
     """Parse ``spec`` (path, text or IR) against ``model`` (name, path, Model, or the spec's
-    own ``model`` line), compile the kernels and build the sets."""
+    own ``model`` line), compile the kernels and build the sets.  With ``need_horizon`` (what
+    needs it, e.g. ``"stlc check"``), a formula without a finite horizon is refused before the
+    kernels are compiled."""
     from .errors import UsageError
     from .symbolic import compile_kernels
 
@@ -171,6 +206,8 @@ def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None) -> Task:
         if model_obj is None:
             raise UsageError("no model: the spec has no `model` line and none was given",
                              where=source, hint="pass --model NAME or add `model NAME` to the spec")
+    if need_horizon:
+        require_horizon(spec_ir, need_horizon)
     kernels = compile_kernels(model_obj, spec_ir)
     domain, initial = build_sets(spec_ir, model_obj, kernels)
     probe_definitions(kernels, domain, model_obj)
@@ -192,7 +229,7 @@ def probe_points(domain: Box) -> NDArray[np.float64]:
             f[i] = v
             pts.append(f[None, :])
     if n <= 10:
-        pts.append(np.array(list(itertools.product(*zip(lo, hi))), float))
+        pts.append(box_vertices(lo, hi))
     r = 5 if n <= 5 else 3 if n <= 7 else 0
     if r:
         axes = [np.linspace(a, b, r) for a, b in zip(lo, hi)]

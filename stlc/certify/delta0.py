@@ -731,24 +731,27 @@ def _certify_on(barriers: list[Barrier], region_label: str, task, opts: Delta0Op
 
 
 def _initial_in(barriers: list[Barrier], task, ell: Ellipsoid | None, opts) -> tuple[bool, str]:
-    """X₀ ⊆ S: each barrier's min over the X₀ box is ≥ 0 (sound), X₀ box ⊆ ellipsoid."""
-    box = task.initial.box
-    region = sound.Region(task.state_names, box.lo, box.hi, (), "initial box")
+    """X₀ ⊆ S: each barrier is ≥ 0 on X₀ (its box and constraints; interval branch and bound),
+    and X₀ lies in the ellipsoid."""
+    from .sets import c_min_initial, nonnegative_on_initial
+
     worst = []
     for b in barriers:
         if b.kind == "ellipsoid":
             continue
         if b.h_expr is None:
             return False, "no symbolic form to check X₀ ⊆ S"
-        bd = sound.bound_expr(b.h_expr, region, maximize=False, tol=1e-6, max_boxes=20_000)
-        worst.append((bd.value, b.label))
-        if bd.value < 0:
-            return False, f"{b.label} can be negative on the initial box (lower bound {bd.value:.4g})"
+        ok, why, v = nonnegative_on_initial(b.h_expr, task, b.label)
+        worst.append(why)
+        if not ok:
+            return False, why
     if ell is not None:
-        c0 = c_min_containing(ell.P, ell.centre, box)
+        c0 = c_min_initial(ell.P, ell.centre, task)
         if c0 * (1 + 1e-9) > ell.c:
-            return False, f"the initial box needs c >= {c0:.4g} but the ellipsoid has c = {ell.c:.4g}"
-    detail = ", ".join(f"min {lab} >= {v:.4g}" for v, lab in worst) or "no predicate barrier"
+            return False, f"the initial set needs c >= {c0:.4g} but the ellipsoid has c = {ell.c:.4g}"
+    detail = ", ".join(worst) or "no predicate barrier"
+    if task.spec.initial_constraints:
+        detail += " on X₀ (its box and constraints)"
     return True, detail
 
 
@@ -891,6 +894,8 @@ def _class_k_assumption(lits: list[Barrier], task) -> Assumption:
 
 
 def _lyapunov_candidate(lits, task, opts, r, conj=None):
+    from .sets import c_min_initial
+
     cands = lyapunov_matrices(task)
     if not cands:
         return ("lyapunov", None, {"why": "the controller has no Lyapunov matrix P"},
@@ -901,7 +906,7 @@ def _lyapunov_candidate(lits, task, opts, r, conj=None):
     whys = []
     for label, P in cands:
         cmax = c_max_in_box(P, centre, task.domain)
-        c0 = c_min_containing(P, centre, task.initial.box)
+        c0 = c_min_initial(P, centre, task)
         if cmax <= 0:
             whys.append(f"{label}: the equilibrium is on the domain boundary")
         elif c0 > cmax:

@@ -219,8 +219,6 @@ def choose_ellipsoid(task, samples: int = 4000, *, rng: np.random.Generator | No
     min((√c − r₀ max(1, e^{μ̂H}))/(‖M‖Φ), 1/(2 L̂ ‖M‖ Φ)): how large a tube fits, and how much a
     unit of predicate margin buys.
     """
-    import itertools
-
     from ..spec import ir as _ir
     from .delta0 import _centre, lyapunov_matrices
 
@@ -229,7 +227,7 @@ def choose_ellipsoid(task, samples: int = 4000, *, rng: np.random.Generator | No
     rng = rng if rng is not None else np.random.default_rng(7)
     n = len(task.state_names)
     box = task.initial.box
-    V = np.array(list(itertools.product(*zip(box.lo, box.hi)))) if n <= 10 else np.stack([box.lo, box.hi])
+    V = box.vertices()
     grads = [pk.grad_h for pk in task.kernels.predicates]
     best, why = None, "no Lyapunov matrix P for this controller"
     for label, P in lyapunov_matrices(task):
@@ -278,6 +276,7 @@ class _Nominal:
     in_initial: NDArray          # (Gc,) centre satisfies X₀'s constraints
     cells: int
     slack: dict = field(default_factory=dict)   # region -> (Gc, T+1) containment slack
+    outside: NDArray | None = None               # (Gc,) cell provably outside X₀'s constraints
 
 
 def _nominal(task, conj, preds, dt, C: NDArray, r_cell: float, m: int) -> _Nominal:
@@ -387,6 +386,11 @@ class _Cells:
         self.centres = G.points(ax, 0, G.size(ax))
         hw = box.width / (2 * self.m)
         self.r_cell = float(np.sqrt(np.sum(hw * hw)))
+        # cells that X₀'s constraints provably exclude hold no initial state: no tube from them
+        # needs to meet the task (cells that meet X₀ stay whole: a superset, sound)
+        from .sets import cells_outside
+
+        self.outside = cells_outside(task, self.centres - hw, self.centres + hw)
         self.ranges = [(s0, min(N, s0 + per)) for s0 in range(0, N, per)]
         self._cache: dict[int, _Nominal] | None = {} if cached else None
         self._args = (task, conj, preds, dt)
@@ -422,10 +426,15 @@ class _Cells:
                     for a, b in (self.ranges[i] for i in idx))
         return map_chunks(_nominal_chunk, payloads, self._executor)
 
+    def _marked(self, i: int, nom: _Nominal) -> _Nominal:
+        a, b = self.ranges[i]
+        nom.outside = self.outside[a:b]
+        return nom
+
     def chunk(self, i: int) -> _Nominal:
         if self._cache is not None and i in self._cache:
             return self._cache[i]
-        nom = self._simulate([i])[0]
+        nom = self._marked(i, self._simulate([i])[0])
         if self._cache is not None:
             self._cache[i] = nom
         return nom
@@ -438,12 +447,13 @@ class _Cells:
         if self._cache is not None:
             missing = [i for i in range(len(self.ranges)) if i not in self._cache]
             if missing:
-                self._cache.update(zip(missing, self._simulate(missing)))
+                self._cache.update((i, self._marked(i, nom)) for i, nom in zip(missing, self._simulate(missing)))
             for i in range(len(self.ranges)):
                 yield self._cache[i]
             return
         for w0 in range(0, len(self.ranges), self._window):
-            window = self._simulate(list(range(w0, min(len(self.ranges), w0 + self._window))))
+            idx = list(range(w0, min(len(self.ranges), w0 + self._window)))
+            window = [self._marked(i, nom) for i, nom in zip(idx, self._simulate(idx))]
             while window:
                 yield window.pop(0)     # let go of each chunk once the caller has it
 
@@ -536,7 +546,11 @@ def _evaluate(var: _Variant, nom: _Nominal, formula, preds, delta: float, *, pap
             s = s - _times(var.L_two[p], nom.step[:, None])
         sig[p] = np.where(valid, s, -np.inf)
     rho = rho_at_zero(formula, t, sig)
-    return rho, valid.all(axis=1)
+    stayed = valid.all(axis=1)
+    if nom.outside is not None and nom.outside.any():
+        rho = np.where(nom.outside, np.inf, rho)
+        stayed = stayed | nom.outside
+    return rho, stayed
 
 
 def _times(L: float, w: NDArray) -> NDArray:
@@ -925,8 +939,7 @@ def _refine_delta(task, formula, preds, dt, b, x0, best, *, rng: np.random.Gener
         return best, x0
     cands = []
     if n <= 8:
-        import itertools
-        cands.append(np.array(list(itertools.product(*zip(box.lo, box.hi))), float))
+        cands.append(box.vertices(limit=8))
     rng = rng if rng is not None else np.random.default_rng(12345)
     cands.append(np.clip(x0 + (rng.random((128, n)) - 0.5) * box.width / 4, box.lo, box.hi))
     C = np.concatenate(cands)

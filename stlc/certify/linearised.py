@@ -161,9 +161,12 @@ class _Context:
         rho = iv._up(np.sqrt(iv._sum_up(iv._up(U * U), 2)))                   # (N+1, n)
         self.cum_rho = _cumsum_up(iv._up(rho * hp))                               # δ-term, (N+1, n)
         # the linear part e^{Aτ}(x₀ − x*) over step k and x₀ ∈ X₀'s box, as an interval:
-        # e^{Aτ} = e^{At_k} e^{As} with e^{As} ∈ I ± (e^{|A|h'} − I) entrywise
-        box = task.initial.box
-        V = iv.Interval(iv._dn(box.lo - self.xs), iv._up(box.hi - self.xs))
+        # e^{Aτ} = e^{At_k} e^{As} with e^{As} ∈ I ± (e^{|A|h'} − I) entrywise; x₀ ranges over the
+        # proven box hull of X₀ (its constraints included: a ball X₀ starts from the ball's box)
+        from .sets import initial_hull
+
+        ilo, ihi = initial_hull(task)
+        V = iv.Interval(iv._dn(ilo - self.xs), iv._up(ihi - self.xs))
         Sm = np.maximum(iv._up(S - np.eye(n)), 0.0)                             # ≥ |e^{As} − I|
         magV = np.maximum(np.abs(V.lo), np.abs(V.hi))
         spread = iv._sum_up(iv._up(Sm * magV[None, :]), 1)                       # (n,)

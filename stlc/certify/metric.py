@@ -70,7 +70,6 @@ ellipsoids cannot contain X₀ inside X (c₀ ≥ c_max) is skipped.
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -148,7 +147,7 @@ def _problem(task, *, seed: int, samples: int, tube: str = "nominal", dt: float 
     centre = _centre(task)
     box = task.initial.box
     if n <= 12:
-        V = np.array(list(itertools.product(*zip(box.lo, box.hi))), float)
+        V = box.vertices(limit=12)
     else:
         # 2ⁿ vertices are too many: the farthest corner per coordinate bounds r₀ from above
         V = np.stack([np.where(np.abs(box.hi - centre) >= np.abs(box.lo - centre), box.hi, box.lo)])

@@ -9,7 +9,6 @@ stays in it.  Barriers are IR expressions, so that the interval layer can bound 
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,7 +120,7 @@ def c_min_containing(P: NDArray, centre: NDArray, box: Box) -> float:
         # 2^n vertices is too many; fall back to the sound bound via |x - x*| per coordinate
         r = np.maximum(np.abs(box.hi - centre), np.abs(box.lo - centre))
         return float(r @ np.abs(P) @ r)
-    V = np.array(list(itertools.product(*zip(box.lo, box.hi))), dtype=float)
+    V = box.vertices(limit=16)
     D = V - centre
     return float(np.max(np.einsum("ni,ij,nj->n", D, P, D)))
 

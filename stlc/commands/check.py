@@ -154,7 +154,7 @@ def run(args) -> int:
     with progress or nullcontext(), get_executor(args.workers, args.scheduler) as executor:
         if progress:
             progress("parse and compile")
-        task = load_task(args.spec, args.model)
+        task = load_task(args.spec, args.model, need_horizon="stlc check")
         plan.add_inputs(task.input_files())
         opts = CheckOptions(require=args.require, trials=args.trials, delta=args.delta, seed=args.seed,
                             resolution=args.resolution, cells=args.cells, dt=args.dt, falsify=args.falsify,

@@ -66,7 +66,7 @@ def run(args) -> int:
     with progress or nullcontext():
         if progress:
             progress.stage("parse and compile")
-        task = load_task(args.spec, args.model)
+        task = load_task(args.spec, args.model, need_horizon="stlc falsify")
         res = falsify(task, seed=args.seed, cap=args.cap, certified=args.certified, dt=args.dt,
                       progress=progress, **kw)
     if args.json:

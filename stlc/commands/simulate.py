@@ -70,7 +70,7 @@ def run(args) -> int:
     with progress or nullcontext():
         if progress:
             progress.stage("parse and compile")
-        task = load_task(args.spec, args.model)
+        task = load_task(args.spec, args.model, need_horizon="stlc simulate")
         if args.delta is None:
             # the default radius is the certified δ: the bounds stage of `stlc check` runs first
             import numpy as np

@@ -582,6 +582,9 @@ class Spec:
     region: str | None = None
     model: str | None = None
     source: str = field(default="<string>", compare=False)
+    #: where each ``domain``/``initial`` box line is, keyed ("domain" | "initial", state name),
+    #: for errors found once the model's box is known
+    line_spans: tuple[tuple[tuple[str, str], Span], ...] = field(default=(), compare=False)
 
     def predicate(self, name: str) -> Pred:
         for n, p in self.predicates:

@@ -366,6 +366,57 @@ class _Lowerer:
             return cls(a, b, kids[0], kids[1], n.span)
         raise self.err(f"unsupported formula '{k}'", n.span)
 
+    # ------------------------------------------------------------------ initial safe
+    def _is_initial_safe(self, st: Stmt) -> bool:
+        """``initial safe``: the line ``initial NAME`` where NAME is ``safe`` and names nothing
+        else (a predicate or a state called ``safe`` keeps its meaning)."""
+        body = _strip_paren(st.body[0])
+        return (body.kind == "name" and body.value == "safe" and "safe" not in self.preds
+                and "safe" not in self.lets and self.sig.kind("safe") is None)
+
+    def _safe_constraints(self, formula: ir.Formula, st: Stmt) -> list[ir.Constraint]:
+        """X₀ = C_ω ∩ X for ``initial safe``: the constraints of every conjunct ``G[0,b] ω``
+        (one per literal of ω; a Boolean ω as one min/max robustness expression)."""
+        out: list[ir.Constraint] = []
+        found = False
+        for conj in (formula.args if isinstance(formula, ir.And) else (formula,)):
+            if not (isinstance(conj, ir.Always) and conj.a == 0):
+                continue
+            found = True
+            stack: list[ir.Formula] = [conj.arg]
+            while stack:
+                w = stack.pop()
+                if isinstance(w, ir.And):
+                    stack.extend(reversed(w.args))
+                elif isinstance(w, ir.TrueF):
+                    continue
+                else:
+                    h, strict = self._robustness_expr(w, st)
+                    self._account(h, st.span)
+                    out.append(ir.Constraint(h, strict, st.span))
+        if not found:
+            raise self.err("`initial safe` needs a conjunct G[0,b] ω: X₀ = C_ω ∩ X is the safe set of one",
+                           st.span, "write the initial set with `initial x in [lo, hi]` lines instead")
+        return out
+
+    def _robustness_expr(self, w: ir.Formula, st: Stmt) -> tuple[ir.Expr, bool]:
+        """A state formula ω as (h, strict) with ω ⇔ h ≥ 0 (h > 0 when strict); ¬, ∧, ∨ by
+        −, min, max (strict when any literal is: the set's interior there, a subset)."""
+        if isinstance(w, ir.Pred):
+            return w.expr, w.strict
+        if isinstance(w, ir.Not):
+            h, strict = self._robustness_expr(w.arg, st)
+            return ir.Neg(h, st.span), not strict
+        if isinstance(w, (ir.And, ir.Or)) and w.args:
+            parts = [self._robustness_expr(a, st) for a in w.args]
+            h = parts[0][0]
+            for e, _ in parts[1:]:
+                h = ir.Call("min" if isinstance(w, ir.And) else "max", (h, e), st.span)
+            return h, any(sv for _, sv in parts)
+        raise self.err("`initial safe` needs ω, the formula under G[0,b], to be a Boolean combination of "
+                       f"predicates; it has {type(w).__name__.lower()}", st.span,
+                       "write the initial set with `initial` lines instead")
+
     # ------------------------------------------------------------------ statements
     def file(self, f: File) -> ir.Spec:
         fields: dict[str, object] = {}
@@ -376,6 +427,8 @@ class _Lowerer:
         constraints: list[ir.Constraint] = []
         spec_formula: ir.Formula | None = None
         states_hint = self.sig.states()
+        safe_stmt: Stmt | None = None
+        line_spans: list[tuple[tuple[str, str], Span]] = []
 
         def once(key: str, st: Stmt, hint: str) -> None:
             if key in seen:
@@ -411,6 +464,8 @@ class _Lowerer:
                 raise self.err(f"{what} for '{name}' is empty: [{_fmt(lo)}, {_fmt(hi)}] has min > max",
                                rng.span, "write [lo, hi] with lo <= hi")
             target[name] = (lo, hi)
+            if st.span is not None:
+                line_spans.append(((what, name), st.span))
 
         for st in f.statements:
             k = st.kind
@@ -433,6 +488,9 @@ class _Lowerer:
                 box_line(st, domain, "domain")
             elif k == "initial_box":
                 box_line(st, initial_box, "initial")
+            elif k == "initial_constraint" and self._is_initial_safe(st):
+                once("initial safe", st, "state it once")
+                safe_stmt = st
             elif k == "initial_constraint":
                 h, strict = self.comparison(st.body[0], "an `initial` constraint")
                 self._account(h, st.span)
@@ -472,6 +530,9 @@ class _Lowerer:
             raise self.err("the file has no `spec = ...` line", span,
                            "add exactly one line such as `spec = G[0,2] mu1`")
 
+        if safe_stmt is not None:
+            constraints.extend(self._safe_constraints(spec_formula, safe_stmt))
+
         alpha_items: list[tuple[str, ir.Expr | str]] = []
         seen_alpha: set[str] = set()
         for st, name in alphas:
@@ -500,6 +561,7 @@ class _Lowerer:
             region=fields.get("region"),  # type: ignore[arg-type]
             model=fields.get("model"),  # type: ignore[arg-type]
             source=self.source,
+            line_spans=tuple(line_spans),
         )
 
 
