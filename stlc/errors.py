@@ -14,6 +14,7 @@ Exit codes (see :mod:`stlc.cli`): 2 for an input error, 3 for an internal error.
 from __future__ import annotations
 
 import difflib
+import re
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
@@ -127,7 +128,34 @@ def render_diagnostic(
             lines.append("    " + " " * (start - 1) + "^" * width)
     if hint:
         lines.append(f"hint: {hint}")
-    return "\n".join(lines)
+    return printable("\n".join(lines))
+
+
+#: C0 and C1 controls (but newline and tab), DEL, and the bidirectional overrides and isolates
+#: (text that reorders what a reviewer sees): shown escaped, never sent to a terminal or an XML file
+_UNPRINTABLE = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u200e\u200f\u202a-\u202e\u2066-\u2069\ufffe\uffff"
+                          "\ud800-\udfff]")
+
+
+def printable(text: str) -> str:
+    """``text`` with control characters (ANSI escapes, NUL, bidi overrides, lone surrogates) as
+    visible escapes (``\\x1b``, ``\\u202e``): user text (a file name, a model's name) reaches the
+    terminal and the JUnit XML only this way.  Newlines and tabs stay."""
+    if not _UNPRINTABLE.search(text):
+        return text
+    return _UNPRINTABLE.sub(lambda m: f"\\x{ord(m.group()):02x}" if ord(m.group()) < 0x100
+                            else f"\\u{ord(m.group()):04x}", text)
+
+
+def printable_doc(obj):
+    """A copy of a JSON-like document with :func:`printable` applied to every string (keys too)."""
+    if isinstance(obj, str):
+        return printable(obj)
+    if isinstance(obj, dict):
+        return {printable(k) if isinstance(k, str) else k: printable_doc(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [printable_doc(v) for v in obj]
+    return obj
 
 
 def did_you_mean(name: str, known: Iterable[str], *, what: str = "names") -> str:

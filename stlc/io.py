@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
 
-from .errors import UsageError
+from .errors import UsageError, printable
 
 STDOUT = "-"
 
@@ -191,7 +191,7 @@ class OutputPlan:
             for option in contents:
                 o = self._outputs[option]
                 if o.kind == "file":
-                    self.announce(f"wrote {o.dest}")
+                    self.announce(printable(f"wrote {o.dest}"))
 
 
 class _Staged:

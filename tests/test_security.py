@@ -736,3 +736,43 @@ def test_bom_accepted_and_non_ascii_digits_refused_in_every_format(tmp_path):
         load_trace(csv)
     with pytest.raises(ModelError):
         model_from_text(f"name: m\nstates: [{{name: x, min: '-{arabic}', max: 1}}]\ndynamics: {{x: -x}}\n")
+
+
+# ---------------------------------------------------------------- control characters (lower severity)
+
+#: a double-quoted YAML scalar: ESC [31m, ESC ]0; (a title), BEL, RIGHT-TO-LEFT OVERRIDE
+ESC_NAME_YAML = '"m\\e[31mRED\\e]0;title\\a\\u202e"'
+
+
+def test_control_characters_never_reach_the_terminal_or_the_junit_xml(tmp_path, monkeypatch, capsys):
+    """A model name and a spec file name holding ANSI escapes, a BEL and a bidi override: the
+    summary, the diagnostics and the JUnit XML show them escaped; the XML parses."""
+    import xml.etree.ElementTree as ET
+
+    monkeypatch.chdir(tmp_path)
+    model = tmp_path / "m.yaml"
+    model.write_text(MODEL_TMPL.format(name=ESC_NAME_YAML))
+    spec = tmp_path / "s\x1b[2Jx.stl"
+    spec.write_text("predicate p = 1 - x >= 0\ninitial x in [-0.5, 0.5]\nspec = G[0,1] p\n")
+    rc = main(["check", str(spec), "--model", str(model), "--trials", "16", "--falsify-budget", "1",
+               "--junit", str(tmp_path / "j.xml"), "--verbose"])
+    out = capsys.readouterr()
+    assert rc in (0, 1)
+    for text in (out.out, out.err):
+        assert "\x1b" not in text and "\x07" not in text and "\u202e" not in text
+    xml = (tmp_path / "j.xml").read_text()
+    ET.fromstring(xml)                      # raises on a control character
+    assert "\x1b" not in xml
+    # a diagnostic naming the file escapes it too
+    bad = tmp_path / "b\x1b[2Jad.stl"
+    bad.write_text("spec = G[0,1] (x >= )\n")
+    rc = main(["parse", str(bad), "--model", str(model)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "\x1b" not in err and "b\\x1b[2Jad.stl:1:" in err
+
+
+def test_printable_keeps_text_and_escapes_controls():
+    from stlc.errors import printable
+
+    assert printable("δ ≥ 0.2\tok\n") == "δ ≥ 0.2\tok\n"
+    assert printable("a\x00b\x1bc\x9bd\u2066") == "a\\x00b\\x1bc\\x9bd\\u2066"

@@ -7,6 +7,8 @@ the model's order.  Its header names the spec, the model and the stlc version.
 
 from __future__ import annotations
 
+from ..errors import printable
+
 NAME = "compile"
 HELP = "write the generated numpy kernels (f_cl, jac_f_cl, h_p, grad_h_p, alpha_p) as a Python module"
 
@@ -40,7 +42,7 @@ def run(args) -> int:
         if not model.origin.startswith(("builtin:", "entry-point:")):
             inputs.append(model.origin)
         write_atomic(args.output, kernels.source, inputs=inputs)
-        print(f"wrote {args.output} (sha256 {kernels.sha256[:16]}...)", file=sys.stderr)
+        print(printable(f"wrote {args.output} (sha256 {kernels.sha256[:16]}...)"), file=sys.stderr)
     else:
         sys.stdout.write(kernels.source)
     return 0

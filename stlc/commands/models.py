@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from ..errors import printable
+
 NAME = "models"
 HELP = "list the built-in models, or show one (states, bounds, equations, controller, P)"
 
@@ -49,7 +51,7 @@ def _new(name: str, output: str | None) -> int:
                          hint="choose another NAME or -o PATH, or move the existing file away") from None
     except OSError as exc:
         raise UsageError(f"cannot write '{path}': {exc.strerror}") from None
-    print(f"wrote {path}: a commented template model '{name}'")
+    print(printable(f"wrote {path}: a commented template model '{name}'"))
     print(f"  see it with `stlc models show {path}`; its comments hold an example spec for `stlc check`")
     return 0
 

@@ -134,8 +134,11 @@ def _falsification_case(cls: str, doc: Mapping) -> dict:
 
 
 def junit_tree(cert: Any, *, suite: str | None = None) -> ET.ElementTree:
-    """The JUnit document as an ElementTree."""
-    doc = _v.as_document(cert)
+    """The JUnit document as an ElementTree (every string made :func:`printable`: control
+    characters are not allowed in XML 1.0)."""
+    from ..errors import printable_doc
+
+    doc = printable_doc(_v.as_document(cert))
     stem = suite_stem(doc, suite)
     cls = f"stlc.{stem}"
     cases = [_conjunct_case(cls, i, c, doc) for i, c in enumerate(doc["conjuncts"])]

@@ -60,8 +60,13 @@ def _head(doc: Mapping, color: bool) -> str:
 
 
 def format_summary(cert: Any, *, color: bool = False, source_name: str | None = None, verbose: bool = False) -> str:
-    """The summary as text (ends with a newline); ``verbose`` adds every reason and limit."""
-    doc = _v.as_document(cert)
+    """The summary as text (ends with a newline); ``verbose`` adds every reason and limit.  User
+    text in the certificate (file and model names) is made :func:`printable` first, so that
+    no escape sequence of it reaches the terminal."""
+    from ..errors import printable, printable_doc
+
+    doc = printable_doc(_v.as_document(cert))
+    source_name = printable(source_name) if source_name else source_name
     verdict = doc["verdict"]
     lines = [_head(doc, color)]
     if source_name:
