@@ -44,6 +44,7 @@ class CheckOptions:
     seed: int = 0
     resolution: int = 0                 # δ⁰ grid points per dimension (0: automatic)
     cells: int = 0                      # δ¹ cells per dimension over X₀ (0: automatic)
+    cells_budget: int = 0               # tube searches of the paving of X₀ (0: default; 1: no paving)
     metric: str = "lyapunov"            # the contraction variant's metric: lyapunov or optimised
     dt: float | None = None             # certification time step (0/None: automatic)
     falsify: bool = True
@@ -84,7 +85,7 @@ def check_options(opts: CheckOptions) -> None:
     finite("dt", opts.dt, lo=1e-9)
     finite("falsify_budget", opts.falsify_budget, lo=0.0, strict=True)
     finite("time_budget", opts.time_budget, lo=0.0, strict=True)
-    for name in ("trials", "resolution", "cells", "seed"):
+    for name in ("trials", "resolution", "cells", "cells_budget", "seed"):
         v = getattr(opts, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise UsageError(f"option {name} must be a whole number >= 0, got {v!r}")
@@ -175,9 +176,13 @@ def _run_check(spec, model, opts, progress) -> Certificate:
 
     t0 = time.perf_counter()
     say("bounds")
+    from .certify.paving import PavingOptions
+
+    paving = (None if not opts.cells_budget else False if opts.cells_budget == 1
+              else PavingOptions(max_cells=opts.cells_budget))
     cres = certify_task(task, CertifyOptions(resolution=opts.resolution, dt=opts.dt, cells=opts.cells,
                                              metric=opts.metric, time_budget_s=opts.time_budget,
-                                             executor=opts.executor), progress=say)
+                                             executor=opts.executor, paving=paving), progress=say)
     timings["bounds"] = time.perf_counter() - t0
     conjuncts = list(cres.conjuncts)
     require = opts.require if opts.require is not None else task.spec.require
@@ -243,7 +248,7 @@ def _run_check(spec, model, opts, progress) -> Certificate:
             reason = f"certified δ = {cres.delta:.4g} is below the requirement {require:g}"
 
     settings = {
-        "spec_file": task.source, "resolution": opts.resolution or None, "cells": opts.cells or None, "metric": opts.metric,
+        "spec_file": task.source, "resolution": opts.resolution or None, "cells": opts.cells or None, "cells_budget": opts.cells_budget or None, "metric": opts.metric,
         "dt_certification": opts.dt, "dt_simulation": (validation or {}).get("dt", default_dt(task)), "trials": opts.trials,
         "family": opts.family, "falsify": opts.falsify,
         "falsify_budget_s": None if falsification is None else falsification.get("budget_s"),

@@ -170,6 +170,21 @@ def resolve_spec(text_or_path: str | os.PathLike, model: Any = None, *,
     return parse_spec(text, model_obj.signature(), source=source), model_obj
 
 
+def initial_warnings(task: "Task") -> list[str]:
+    """Warnings about an X₀ that may be larger than meant: a state with no ``initial`` line
+    (and no initial constraint that could bound it) spans its whole domain."""
+    spec = task.spec
+    if spec.initial_constraints:
+        return []
+    given = {name for name, _ in spec.initial_box}
+    out = []
+    for i, name in enumerate(task.state_names):
+        if name not in given and task.domain.lo[i] < task.domain.hi[i]:
+            out.append(f"X₀ uses the whole domain for {name}, [{task.domain.lo[i]:g}, {task.domain.hi[i]:g}] "
+                       f"(the spec has no `initial {name} in [lo, hi]` line)")
+    return out
+
+
 def require_horizon(spec: ir.Spec, what: str) -> None:
     """Refuse a formula with an unbounded future operator (``G φ``, ``F φ``, ``φ U ψ``) before
     any work: simulating, validating or falsifying it needs a finite horizon."""

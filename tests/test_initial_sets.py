@@ -151,3 +151,25 @@ def test_a_domain_line_outside_the_model_box_is_located(tmp_path):
                        cwd=tmp_path)
     assert r.returncode == 2
     assert "wide.stl:3:1: error: domain x2 in [-2, 2] is not inside the model's box [-1.5, 1.5]" in r.stderr
+
+
+def test_a_state_without_an_initial_line_is_warned_about():
+    from stlc.task import initial_warnings
+
+    task = task_of("initial x1 in [-0.1, 0.1]\nspec = G[0,1] (x1 <= 1)\n")
+    assert initial_warnings(task) == ["X₀ uses the whole domain for x2, [-1.5, 1.5] (the spec has no "
+                                      "`initial x2 in [lo, hi]` line)"]
+    both = task_of("initial x1 in [-0.1, 0.1]\ninitial x2 in [0, 0]\nspec = G[0,1] (x1 <= 1)\n")
+    assert initial_warnings(both) == []
+    ball = task_of("initial norm(x1, x2) <= 0.5\nspec = G[0,1] (x1 <= 1)\n")
+    assert initial_warnings(ball) == []       # the constraint bounds every state
+
+
+def test_check_prints_the_initial_warning(tmp_path):
+    (tmp_path / "plane.yaml").write_text(PLANE)
+    spec = tmp_path / "half.stl"
+    spec.write_text("model ./plane.yaml\ninitial x1 in [-0.1, 0.1]\nspec = G[0,1] (x1 <= 1)\n")
+    r = subprocess.run([sys.executable, "-m", "stlc", "certify", str(spec)], capture_output=True, text=True,
+                       cwd=tmp_path)
+    assert r.returncode in (0, 1), r.stderr
+    assert "stlc certify: warning: X₀ uses the whole domain for x2" in r.stderr

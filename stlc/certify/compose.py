@@ -31,7 +31,7 @@ from .protocol import CHOSEN, FAILED, NOT_APPLICABLE, PAPER, SKIPPED, SOUND, VER
 
 #: the sound methods in the order that breaks a tie between equal values (the paper's own
 #: theorem first, then the tubes)
-PREFERENCE = ("constant", "delta0_region", "polyline", "linearised")
+PREFERENCE = ("constant", "delta0_region", "polyline", "linearised", "paved")
 
 
 @dataclass(frozen=True)

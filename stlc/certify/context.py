@@ -48,6 +48,7 @@ class CertifyOptions:
     seed: int = 0
     thorough: bool = True
     methods: tuple[str, ...] | None = None     # restrict to these method names (None: all)
+    paving: Any = None                         # PavingOptions of the paved tube (None: defaults)
     delta0: Any = None
     delta1: Any = None
 

@@ -160,22 +160,28 @@ class _Context:
         self.Uh = iv._up(U * hp)
         rho = iv._up(np.sqrt(iv._sum_up(iv._up(U * U), 2)))                   # (N+1, n)
         self.cum_rho = _cumsum_up(iv._up(rho * hp))                               # δ-term, (N+1, n)
-        # the linear part e^{Aτ}(x₀ − x*) over step k and x₀ ∈ X₀'s box, as an interval:
-        # e^{Aτ} = e^{At_k} e^{As} with e^{As} ∈ I ± (e^{|A|h'} − I) entrywise; x₀ ranges over the
-        # proven box hull of X₀ (its constraints included: a ball X₀ starts from the ball's box)
-        from .sets import initial_hull
-
-        ilo, ihi = initial_hull(task)
-        V = iv.Interval(iv._dn(ilo - self.xs), iv._up(ihi - self.xs))
-        Sm = np.maximum(iv._up(S - np.eye(n)), 0.0)                             # ≥ |e^{As} − I|
-        magV = np.maximum(np.abs(V.lo), np.abs(V.hi))
-        spread = iv._sum_up(iv._up(Sm * magV[None, :]), 1)                       # (n,)
-        W = iv.Interval(iv._dn(V.lo - spread), iv._up(V.hi + spread))
-        L = iv.imatmul(E, iv.Interval(np.broadcast_to(W.lo[:, None], (N + 1, n, 1)).copy(),
-                                      np.broadcast_to(W.hi[:, None], (N + 1, n, 1)).copy()))
-        self.lin_lo, self.lin_hi = L.lo[:, :, 0], L.hi[:, :, 0]                 # (N+1, n)
+        self._E = E
+        self._Sm = np.maximum(iv._up(S - np.eye(n)), 0.0)                       # ≥ |e^{As} − I|
         self.conv_factor = 1.0 + 4.0 * (N + 2) * _U
         self.evaluations = 0
+        # x₀ ranges over the proven box hull of X₀ (its constraints included: a ball X₀ starts
+        # from the ball's box); a paving sets one cell at a time (set_initial)
+        from .sets import initial_hull
+
+        self.set_initial(*initial_hull(task))
+
+    def set_initial(self, lo: NDArray, hi: NDArray) -> None:
+        """The linear part e^{Aτ}(x₀ − x*) over step k and x₀ ∈ [lo, hi], as an interval:
+        e^{Aτ} = e^{At_k} e^{As} with e^{As} ∈ I ± (e^{|A|h'} − I) entrywise."""
+        n, N = self.n, self.N
+        V = iv.Interval(iv._dn(np.asarray(lo, float) - self.xs), iv._up(np.asarray(hi, float) - self.xs))
+        magV = np.maximum(np.abs(V.lo), np.abs(V.hi))
+        spread = iv._sum_up(iv._up(self._Sm * magV[None, :]), 1)                 # (n,)
+        W = iv.Interval(iv._dn(V.lo - spread), iv._up(V.hi + spread))
+        L = iv.imatmul(self._E, iv.Interval(np.broadcast_to(W.lo[:, None], (N + 1, n, 1)).copy(),
+                                            np.broadcast_to(W.hi[:, None], (N + 1, n, 1)).copy()))
+        self.lin_lo, self.lin_hi = L.lo[:, :, 0], L.hi[:, :, 0]                 # (N+1, n)
+        self.initial = (np.array(lo, float), np.array(hi, float))
 
     # ------------------------------------------------------------------ pieces
     def jac_dev(self, off_lo: NDArray, off_hi: NDArray) -> tuple[NDArray, NDArray]:
@@ -417,39 +423,86 @@ def certify_linearised(task, formula: ir.Formula, opts: LinearisedOptions | None
     except ValueError as exc:
         return LinearisedResult(None, str(exc), {})
     rob = TubeRobustness(task, formula)
+    detail: dict[str, Any] = {
+        "equilibrium": {nm: float(v) for nm, v in zip(ctx.names, ctx.xs)},
+        "step": ctx.h, "steps": ctx.N, "f_at_equilibrium": float(np.max(ctx.f_star)),
+        "A_inf_norm": float(np.max(np.sum(np.abs(ctx.A), axis=1)))}
+    s = largest_delta(ctx, rob, opts)
+    detail["pessimistic_robustness_at_0"] = s.rho0 if math.isfinite(s.rho0) else None
+    if s.delta is None:
+        detail["time_s"] = time.perf_counter() - t0
+        return LinearisedResult(None, s.note, detail)
+    beta = s.tube.beta
+    detail.update({
+        "delta": s.delta, "fails_at": s.fails_at, "fails_because": s.note,
+        "tube_max_half_width": {nm: float(v) for nm, v in zip(ctx.names, np.max(beta, axis=0))},
+        "tube_iterations": s.tube.iterations, "interval_evaluations": ctx.evaluations,
+        "time_s": time.perf_counter() - t0})
+    if s.delta <= 0.0:
+        return LinearisedResult(None, f"no δ > 0 verified ({s.note} at δ = {s.fails_at:.3g})", detail)
+    detail["tube"] = tube_summary(ctx, s.tube)
+    return LinearisedResult(s.delta, "", detail)
+
+
+@dataclass
+class Search:
+    """The outcome of :func:`largest_delta`: ``delta`` verified (None when the task is not proved
+    even at δ = 0, with ``note`` saying why), its ``tube``, the δ where the next step failed
+    (``fails_at``) and why (``note``), ρ's lower bound at δ = 0 and the number of tube proofs."""
+
+    delta: float | None
+    tube: Tube | None
+    fails_at: float
+    note: str
+    rho0: float
+    checks: int
+
+
+def largest_delta(ctx: _Context, rob: TubeRobustness, opts: LinearisedOptions, start: float = 0.0, *,
+                  rel_tol: float = 1e-4, grow_from_start: float = 1.25) -> Search:
+    """The largest δ whose tube (from ``ctx``'s current initial box) proves the formula, by
+    doubling from 0.01 and bisection to a relative ``rel_tol``.  ``start`` > 0 is a warm start (a
+    value expected to hold, e.g. a parent cell's δ): it is verified first, and the search grows
+    from it by factors of ``grow_from_start``; if it fails, the search starts from 0 as without
+    it."""
+    checks = 0
 
     def check(delta: float) -> tuple[bool, float, Tube]:
+        nonlocal checks
+        checks += 1
         tb = ctx.tube(delta)
         if not tb.ok:
             return False, -math.inf, tb
         rho, _ = rob.bounds(ctx, tb)
         return rob.proves(rho), rho, tb
 
+    def why(tb: Tube, rho: float) -> str:
+        return tb.reason or f"pessimistic robustness {rho:.4g} < 0"
+
     ok0, rho0, tb0 = check(0.0)
-    detail: dict[str, Any] = {
-        "equilibrium": {nm: float(v) for nm, v in zip(ctx.names, ctx.xs)},
-        "step": ctx.h, "steps": ctx.N, "f_at_equilibrium": float(np.max(ctx.f_star)),
-        "A_inf_norm": float(np.max(np.sum(np.abs(ctx.A), axis=1))),
-        "pessimistic_robustness_at_0": rho0 if math.isfinite(rho0) else None}
     if not ok0:
-        why = tb0.reason if not tb0.ok else (f"pessimistic robustness at δ = 0 is {rho0:.4g}"
-                                             + (" (a strict inequality needs > 0)" if rob.strict and rho0 == 0 else " < 0"))
-        detail["time_s"] = time.perf_counter() - t0
-        return LinearisedResult(None, why, detail)
-    lo, hi = 0.0, 0.01
-    good_tb = tb0
-    fail_note = ""
+        note = tb0.reason if not tb0.ok else (f"pessimistic robustness at δ = 0 is {rho0:.4g}"
+                                              + (" (a strict inequality needs > 0)" if rob.strict and rho0 == 0
+                                                 else " < 0"))
+        return Search(None, None, 0.0, note, rho0, checks)
+    lo, hi, good_tb, fail_note, grow = 0.0, 0.01, tb0, "", 2.0
+    if start > 0:
+        ok, rho, tb = check(start)
+        if ok:
+            lo, good_tb, hi, grow = start, tb, start * grow_from_start, grow_from_start
+        else:
+            fail_note = why(tb, rho)
     while True:
         ok, rho, tb = check(hi)
         if not ok:
-            fail_note = tb.reason or f"pessimistic robustness {rho:.4g} < 0"
+            fail_note = why(tb, rho)
             break
         lo, good_tb = hi, tb
         if hi >= 1e6:
             break
-        hi *= 2.0
+        hi *= grow
     for _ in range(opts.bisect_iters):
-        if hi - lo <= 1e-4 * max(hi, 1e-12):
+        if hi - lo <= rel_tol * max(hi, 1e-12):
             break
         mid = 0.5 * (lo + hi)
         ok, rho, tb = check(mid)
@@ -457,17 +510,8 @@ def certify_linearised(task, formula: ir.Formula, opts: LinearisedOptions | None
             lo, good_tb = mid, tb
         else:
             hi = mid
-            fail_note = tb.reason or f"pessimistic robustness {rho:.4g} < 0"
-    beta = good_tb.beta
-    detail.update({
-        "delta": lo, "fails_at": hi, "fails_because": fail_note,
-        "tube_max_half_width": {nm: float(v) for nm, v in zip(ctx.names, np.max(beta, axis=0))},
-        "tube_iterations": good_tb.iterations, "interval_evaluations": ctx.evaluations,
-        "time_s": time.perf_counter() - t0})
-    if lo <= 0.0:
-        return LinearisedResult(None, f"no δ > 0 verified ({fail_note} at δ = {hi:.3g})", detail)
-    detail["tube"] = tube_summary(ctx, good_tb)
-    return LinearisedResult(lo, "", detail)
+            fail_note = why(tb, rho)
+    return Search(lo, good_tb, hi, fail_note, rho0, checks)
 
 
 def tube_summary(ctx: _Context, tube: Tube, points: int = 200) -> dict:

@@ -15,6 +15,8 @@ def add_arguments(p) -> None:
     p.add_argument("--json", metavar="FILE", help="write the certificate as JSON to FILE, or - for stdout")
     p.add_argument("--resolution", metavar="N", type=count, default=0, help="δ⁰ grid points per dimension")
     p.add_argument("--cells", metavar="N", type=count, default=0, help="δ¹ cells per dimension over X₀")
+    p.add_argument("--cells-budget", metavar="N", type=count, default=0,
+                   help="tube searches for the paving of X₀ that refines the linearised tube (default 12; 1: no paving)")
     p.add_argument("--dt", metavar="DT", type=step, help="time step of the certification")
     p.add_argument("--require", metavar="DELTA", type=nonnegative, help="the bar (overrides `require`)")
     p.add_argument("--time-budget", metavar="SECONDS", type=positive, default=TIME_BUDGET,
@@ -54,8 +56,13 @@ def run(args) -> int:
             progress("parse and compile")
         task = load_task(args.spec, args.model)
         plan.add_inputs(task.input_files())
+        if not args.quiet:
+            from ..task import initial_warnings
+
+            for w in initial_warnings(task):
+                sys.stderr.write(f"stlc certify: warning: {w}\n")
         opts = CheckOptions(require=args.require, trials=0, falsify=False, resolution=args.resolution,
-                            cells=args.cells, dt=args.dt, command=command_line(), executor=executor,
+                            cells=args.cells, cells_budget=args.cells_budget, dt=args.dt, command=command_line(), executor=executor,
                             metric=args.metric, time_budget=args.time_budget)
         cert = run_check(task, None, opts, progress=progress)
     doc = cert.to_json()

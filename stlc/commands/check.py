@@ -32,6 +32,8 @@ def add_arguments(p) -> None:
                    help="δ⁰ grid points per dimension (default: automatic)")
     p.add_argument("--cells", metavar="N", type=count, default=0,
                    help="δ¹ cells per dimension over the initial set (default: automatic)")
+    p.add_argument("--cells-budget", metavar="N", type=count, default=0,
+                   help="tube searches for the paving of X₀ that refines the linearised tube (default 12; 1: no paving)")
     p.add_argument("--dt", metavar="DT", type=step, help="time step of the certification (default automatic)")
     p.add_argument("--falsify", dest="falsify", action="store_true", default=True,
                    help="search for counterexamples (default)")
@@ -156,8 +158,13 @@ def run(args) -> int:
             progress("parse and compile")
         task = load_task(args.spec, args.model, need_horizon="stlc check")
         plan.add_inputs(task.input_files())
+        if not args.quiet:
+            from ..task import initial_warnings
+
+            for w in initial_warnings(task):
+                sys.stderr.write(f"stlc check: warning: {w}\n")
         opts = CheckOptions(require=args.require, trials=args.trials, delta=args.delta, seed=args.seed,
-                            resolution=args.resolution, cells=args.cells, dt=args.dt, falsify=args.falsify,
+                            resolution=args.resolution, cells=args.cells, cells_budget=args.cells_budget, dt=args.dt, falsify=args.falsify,
                             metric=args.metric, time_budget=args.time_budget,
                             falsify_budget=args.falsify_budget, falsify_evaluations=args.falsify_evaluations,
                             command=command_line(), executor=executor)

@@ -25,6 +25,7 @@ _TUBES = {
     "lognorm": "log-norm tube",
     "contraction": "contraction tube",
     "linearised": "linearised tube",
+    "paved": "linearised tube over a paving of X₀",
     "constant": "constant formula",
 }
 _REGIONS = {
@@ -337,6 +338,17 @@ def conjunct_limits(c: Mapping, doc: Mapping, *, plain: bool = False) -> dict | 
                     "try": "a smaller X₀ (a narrower tube start) or a looser predicate"}
         return {"kind": "limit", "limit": (why + widest) if why else f"the linearised tube at δ = {num(d, plain=plain)}",
                 "try": ""}
+    if key == "paved":
+        ev = _evidence.evidence(c, "paved")
+        cell = _map(ev.get("binding_cell"))
+        box = _map(cell.get("box"))
+        where = ", ".join(f"{units.get(k) or display_name(k)} ∈ [{num(v[0], 3, plain=plain)}, {num(v[1], 3, plain=plain)}]"
+                          for k, v in box.items() if isinstance(v, (list, tuple)) and len(v) == 2)
+        return {"kind": "limit",
+                "limit": (f"the binding cell of the paving ({len(ev.get('cells') or ())} cells)"
+                          f"{': ' + where if where else ''}; {_str(ev.get('stopped'))}"),
+                "try": "a larger --cells-budget (more cells, more time)" if "cell budget" in _str(ev.get("stopped"))
+                       else ""}
     det = _tube_details(c)
     if key.split("_")[0] in ("paper", "gronwall", "lognorm", "contraction"):
         parts, tries = [], []

@@ -7,7 +7,7 @@ most often decisive.  Adding a method is one module exporting ``METHOD`` and one
 
 from __future__ import annotations
 
-from . import constant, delta0_paper, delta0_region, delta1_paper, linearised, polyline
+from . import constant, delta0_paper, delta0_region, delta1_paper, linearised, paved, polyline
 
 REGISTRY = (
     constant.METHOD,
@@ -16,6 +16,7 @@ REGISTRY = (
     linearised.METHOD,
     polyline.METHOD,
     delta0_region.METHOD,
+    paved.METHOD,
 )
 
 

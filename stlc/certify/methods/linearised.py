@@ -74,7 +74,8 @@ class Linearised(MethodBase):
         t0 = time.perf_counter()
         opts = ctx.delta1
         lin_opts = opts.linearised if isinstance(opts.linearised, LinearisedOptions) else None
-        lin = certify_linearised(ctx.task, conj.formula, lin_opts)
+        lin = ctx.cached(("linearised", conj.formula),
+                         lambda: certify_linearised(ctx.task, conj.formula, lin_opts))
         d = dict(lin.detail)
         names = {f for f in LinearisedEvidence.__dataclass_fields__}
         ev = LinearisedEvidence(value=lin.delta, **{k: v for k, v in d.items() if k in names and k != "value"})
