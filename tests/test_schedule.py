@@ -185,15 +185,17 @@ def test_double_integrator_decisive_and_thorough_give_the_same_delta():
     spec = str(ROOT / "examples" / "double_integrator.stl")
     lazy = stlc.certify(spec, cache=False).to_json()
     full = stlc.certify(spec, cache=False, thorough=True).to_json()
-    assert lazy["delta"] == full["delta"] == pytest.approx(0.20447265625, rel=1e-12, abs=0)
+    assert lazy["delta"] == full["delta"] == pytest.approx(0.22363883060748774, rel=1e-12, abs=0)
     assert lazy["verdict"] == full["verdict"] == "certified"
     lz, fu = _methods(lazy), _methods(full)
-    # `G[2,3] settle` decides δᵀ: it runs everything; `G[0,3] stay` (0.2058 by its tube) need not
+    # `G[2,3] settle` decides δᵀ (0.2236 by the paved tube): it runs everything; `G[0,3] stay`
+    # runs its cheaper methods while it is the lowest in hand (0.2058 by its single tube), and
+    # once its paved tube lifts it to 0.2335 its δ⁰ region (cost 4) cannot change δᵀ
     assert lz[1]["polyline"]["status"] == fu[1]["polyline"]["status"] == "verified"
-    for name in ("polyline", "delta0_region"):
-        assert lz[0][name]["status"] == "skipped"
-        assert lz[0][name]["skipped"].startswith("not computed (dominated by δᵀ = 0.204473 from conjunct 1")
-        assert fu[0][name]["status"] == "verified" and fu[0][name]["value"] < full["delta"]
+    assert lz[0]["paved"]["status"] == fu[0]["paved"]["status"] == "chosen"
+    assert lz[0]["delta0_region"]["status"] == "skipped"
+    assert lz[0]["delta0_region"]["skipped"].startswith("not computed (dominated by δᵀ = 0.223639 from conjunct 1")
+    assert fu[0]["delta0_region"]["status"] == "verified" and fu[0]["delta0_region"]["value"] < full["delta"]
     assert lazy["conjuncts"][0]["certified"] == full["conjuncts"][0]["certified"]
     assert lazy["settings"]["thorough"] is False and full["settings"]["thorough"] is True
 
@@ -205,8 +207,8 @@ def test_the_report_shows_what_was_not_computed(tmp_path):
     doc = stlc.certify(spec, cache=False).to_json()
     rows = view.method_rows(doc["conjuncts"][0])
     by = {r["name"]: r for r in rows}
-    assert by["polyline"]["not_computed"] and by["polyline"]["value"].startswith("not computed (dominated")
-    assert by["linearised"]["chosen"] and by["linearised"]["value"] == view.num(doc["conjuncts"][0]["certified"])
+    assert by["delta0_region"]["not_computed"] and by["delta0_region"]["value"].startswith("not computed (dominated")
+    assert by["paved"]["chosen"] and by["paved"]["value"] == view.num(doc["conjuncts"][0]["certified"])
     html = tmp_path / "r.html"
     from stlc.cli import main
 
@@ -214,7 +216,7 @@ def test_the_report_shows_what_was_not_computed(tmp_path):
     cj.write_text(json.dumps(doc))
     assert main(["report", str(cj), "--report", str(html)]) == 0
     text = html.read_text()
-    assert "not computed (dominated by δᵀ = 0.204473 from conjunct 1" in text
+    assert "not computed (dominated by δᵀ = 0.223639 from conjunct 1" in text
 
 
 @pytest.mark.slow
