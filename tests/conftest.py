@@ -1,4 +1,5 @@
-"""Shared fixtures: the parallel executors of the equality tests (one per test module)."""
+"""Shared fixtures: the parallel executors of the equality tests (one per test session, shared by
+test_parallel.py and test_parallel_certify.py: starting them is the slow part)."""
 
 from __future__ import annotations
 
@@ -11,16 +12,16 @@ from stlc.parallel import get_executor
 HAVE_DASK = importlib.util.find_spec("distributed") is not None
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def pool():
-    """A 2-process pool (forkserver), started once per module: start-up is the slow part."""
+    """A 2-process pool (forkserver), started once per session: start-up is the slow part."""
     with get_executor(workers=2) as ex:
         yield ex
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def dask_local():
-    """A Dask LocalCluster of 2 thread workers (processes=False), once per module."""
+    """A Dask LocalCluster of 2 thread workers (processes=False), once per session."""
     if not HAVE_DASK:
         pytest.skip("distributed is not installed (pip install 'stlc[dask]')")
     with get_executor(workers=2, scheduler="local", processes=False) as ex:
