@@ -143,7 +143,8 @@ def test_initial_set_outside_safe_set_is_not_certified():
 
 @pytest.mark.parametrize("spec", [
     "predicate p = 0.5 - norm(x1, x2) >= 0\ninitial x1 in [-1, 1]\ninitial x2 in [-1, 1]\nspec = F[0,2] p\n",
-    "predicate p = 1 - x1^2 - x2^2 >= 0\ninitial x1 in [-0.5, 0.5]\ninitial x2 in [-0.5, 0.5]\nspec = G[0,2] p\n",
+    pytest.param("predicate p = 1 - x1^2 - x2^2 >= 0\ninitial x1 in [-0.5, 0.5]\ninitial x2 in [-0.5, 0.5]\n"
+                 "spec = G[0,2] p\n", marks=pytest.mark.slow),
 ])
 def test_certified_delta_survives_monte_carlo_and_falsifier(spec):
     from stlc.validate import falsify, validate

@@ -175,7 +175,7 @@ def test_python_api_three_lines(tmp_path, decay_model):
         stlc.check(str(spec), model=str(decay_model), trails=10)
 
 
-@pytest.mark.parametrize("name", ["single_integrator", "double_integrator"])
+@pytest.mark.parametrize("name", ["single_integrator", pytest.param("double_integrator", marks=pytest.mark.slow)])
 def test_gold_certificates(name):
     cert = stlc.check(str(ROOT / "examples" / f"{name}.stl"), trials=100, falsify=False)
     doc = cert.to_json()

@@ -46,7 +46,8 @@ def test_evidence_round_trips_through_json(kind):
         Evidence.from_json({"kind": "no such kind"})
 
 
-@pytest.mark.parametrize("example", sorted(p.name for p in (ROOT / "examples").glob("*.stl")))
+@pytest.mark.parametrize("example", [pytest.param(n, marks=pytest.mark.slow) if n == "segway.stl" else n
+                                     for n in sorted(p.name for p in (ROOT / "examples").glob("*.stl"))])
 def test_every_example_certificate_validates_against_the_schema(example):
     jsonschema = pytest.importorskip("jsonschema")
     cert = stlc.certify(str(ROOT / "examples" / example), resolution=7, cells=2)

@@ -212,6 +212,7 @@ def test_segway_beats_todays_choice():
     assert detail["time_s"] < 30
 
 
+@pytest.mark.slow
 def test_certify_task_uses_the_optimised_metric_when_asked():
     """`metric="optimised"` reaches the contraction variant: the ellipsoid it proves μ_P on is
     the optimiser's (X₀ ⊆ E ⊆ X), μ_P is proved on it, and an unknown metric is a UsageError."""

@@ -198,6 +198,7 @@ def test_trials_that_leave_the_domain_are_not_satisfied():
     assert sum(r["histogram"]["counts"]) == 60 - out   # the histogram is of in-domain trials
 
 
+@pytest.mark.slow
 def test_adversarial_family_finds_violations_above_the_radius(segway):
     """The falsifier breaks the Segway task at ‖d‖ = 0.3632; the optimal-control family, from
     random x₀, finds in-domain violations at δ = 0.5 within 200 trials, and none at δ = 0.2

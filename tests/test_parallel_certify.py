@@ -186,7 +186,7 @@ def test_nominal_cells_identical_on_every_executor(di, executor, cache):
     assert (got._cache is not None) == cache
 
 
-@pytest.mark.parametrize("cache", [True, False])
+@pytest.mark.parametrize("cache", [pytest.param(True, marks=pytest.mark.slow), False])
 def test_certify_delta1_identical_on_every_executor(di, di_rates, executor, cache):
     rates, note = di_rates
     conj = conj_of(di, "delta1")
@@ -201,6 +201,7 @@ def test_certify_delta1_identical_on_every_executor(di, di_rates, executor, cach
 # ----------------------------------------------------------------------------- threading
 
 
+@pytest.mark.slow
 def test_executor_reaches_the_bounds_through_the_api(pool):
     from stlc.api import certify
 

@@ -208,6 +208,7 @@ def test_check_logs_a_line_per_stage_and_quiet_silences_it(decay_spec, capsys):
     assert capsys.readouterr() == ("", "")
 
 
+@pytest.mark.slow
 def test_certify_and_falsify_report_progress(decay_spec, capsys):
     assert main(["certify", decay_spec]) == 0
     assert _stage_lines(capsys.readouterr().err, "stlc certify")[-2] == "stlc certify: bounds — T"

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = "model double_integrator\npredicate stay = 1 - p^2 >= 0\ninitial p in [-0.2, 0.2]\n" \
        "initial v in [-0.2, 0.2]\n{req}spec = G[0,3] stay\n"
@@ -29,6 +31,7 @@ def _run(tmp_path, *args):
                           capture_output=True, text=True, cwd=tmp_path, env=env)
 
 
+@pytest.mark.slow
 def test_plugin_collects_specs_with_require_only_when_asked(tmp_path):
     (tmp_path / "good.stl").write_text(SPEC.format(req="require delta >= 0.05\n"))
     (tmp_path / "bad.stl").write_text(SPEC.format(req="require delta >= 5\n"))

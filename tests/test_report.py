@@ -797,6 +797,7 @@ def _chromium_screenshot(html_path: Path, tmp_path: Path, tag: str) -> tuple[Pat
     return png, r.stderr
 
 
+@pytest.mark.slow
 def test_chromium_renders_the_report_without_console_errors(tmp_path):
     if not shutil.which("chromium"):
         pytest.skip("chromium is not installed (Debian: apt-get install chromium)")

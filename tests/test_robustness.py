@@ -119,6 +119,7 @@ def test_matches_reference_long(case):
 # --------------------------------------------------------------------------- identities and properties
 
 
+@pytest.mark.slow
 @PROPS
 @given(cases(), st.sampled_from([(0.0, 1.0), (0.5, 0.5), (0.25, 2.0), (0.0, 0.0), (1.3, 2.9)]))
 def test_always_is_not_eventually_not(case, ab):
@@ -129,6 +130,7 @@ def test_always_is_not_eventually_not(case, ab):
     np.testing.assert_array_equal(g, nfn)
 
 
+@pytest.mark.slow
 @PROPS
 @given(cases(), st.sampled_from([(0.0, 1.0), (0.5, 0.5), (0.25, 2.0), (0.0, 0.0), (1.3, 2.9)]))
 def test_eventually_is_true_until(case, ab):
@@ -139,6 +141,7 @@ def test_eventually_is_true_until(case, ab):
     np.testing.assert_array_equal(ev, tu)
 
 
+@pytest.mark.slow
 @PROPS
 @given(cases(negation=False), st.integers(0, 2), st.data())
 def test_monotone_in_each_predicate_without_negation(case, which, data):
@@ -360,6 +363,7 @@ def test_callable_signal_source_and_single_sample():
 # --------------------------------------------------------------------------- issue 18: the new operators
 
 
+@pytest.mark.slow
 @PROPS
 @given(cases(), st.sampled_from([(0.0, 1.0), (0.5, 0.5), (0.25, 2.0), (0.0, 0.0), (1.3, 2.9), (0.0, INF)]))
 def test_once_is_not_historically_not(case, ab):
@@ -396,6 +400,7 @@ def test_once_is_true_since_and_iff_is_its_definition(case, ab):
     np.testing.assert_array_equal(fast(ir.Xor(f, g), times, sig).signal, -iff)
 
 
+@pytest.mark.slow
 @PROPS
 @given(cases())
 def test_next_and_prev_shift_by_one_sample(case):

@@ -78,7 +78,8 @@ def test_D1_kernel_source_holds_no_user_text(hostile):
     _no_mark(folder)
 
 
-@pytest.mark.parametrize("command", ["check", "certify", "compile", "simulate", "falsify", "parse"])
+@pytest.mark.parametrize("command", [pytest.param("check", marks=pytest.mark.slow), "certify", "compile", "simulate",
+                                     "falsify", "parse"])
 def test_D1_no_code_runs_from_names(hostile, command, capsys):
     folder, model_path, specs = hostile
     for spec in specs:
@@ -344,6 +345,7 @@ def _run(tmp_path, text, *extra, model="segway"):
                  *extra])
 
 
+@pytest.mark.slow
 def test_D8_atan2_with_a_constant_is_not_an_internal_error(tmp_path, capsys):
     rc = _run(tmp_path, "predicate p = atan2(theta, 2) + 0.5 >= 0\nspec = G[0,1] p\n")
     err = capsys.readouterr().err

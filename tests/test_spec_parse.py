@@ -318,6 +318,7 @@ def _parse_only_project_errors(text: str) -> None:
     # any other exception type propagates and fails the test
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None)
 @given(st.text(alphabet=_ALPHABET, max_size=80))
 def test_fuzz_random_text(text):
@@ -347,13 +348,13 @@ DEPTH = 5000
 @pytest.mark.parametrize("make", [
     lambda n: "!" * n + "p",
     lambda n: "(" * n + "p" + ")" * n,
-    lambda n: "G[0,1] " * n + "p",
+    pytest.param(lambda n: "G[0,1] " * n + "p", marks=pytest.mark.slow),
     lambda n: " & ".join(["p"] * n),
-    lambda n: "p" + " U[0,1] p" * n,
+    pytest.param(lambda n: "p" + " U[0,1] p" * n, marks=pytest.mark.slow),
     lambda n: "(" * n + "x" + " + 1)" * n + " >= 0",
     lambda n: "-" * n + "x >= 0",
     lambda n: "O[0,1] X " * (n // 2) + "p",
-    lambda n: " <-> ".join(["p"] * n),
+    pytest.param(lambda n: " <-> ".join(["p"] * n), marks=pytest.mark.slow),
     lambda n: " xor ".join(["p"] * n),
     lambda n: "p" + " S p" * n,
     lambda n: "rise(" * n + "p" + ")" * n,
