@@ -358,7 +358,7 @@ DEPTH = 5000
     lambda n: " xor ".join(["p"] * n),
     lambda n: "p" + " S p" * n,
     lambda n: "rise(" * n + "p" + ")" * n,
-    lambda n: " & ".join(["x == 1"] * n),
+    pytest.param(lambda n: " & ".join(["x == 1"] * n), marks=pytest.mark.slow),
 ], ids=["not", "parens", "always", "and", "until", "arith", "neg", "once-next", "iff", "xor", "since",
         "rise", "eq"])
 def test_deep_formula_parses_without_recursion_error(make):
