@@ -1,5 +1,4 @@
-"""Shared fixtures: the parallel executors of the equality tests (one per test session, shared by
-test_parallel.py and test_parallel_certify.py: starting them is the slow part)."""
+"""Shared fixtures: the parallel executors of the equality tests (one per test module)."""
 
 from __future__ import annotations
 
