@@ -46,7 +46,11 @@ def test_evidence_round_trips_through_json(kind):
         Evidence.from_json({"kind": "no such kind"})
 
 
-@pytest.mark.parametrize("example", [pytest.param(n, marks=pytest.mark.slow) if n == "segway.stl" else n
+#: the examples whose certification costs more than a few seconds run with the slow tests
+SLOW_EXAMPLES = {"segway.stl", "duffing.stl", "vanderpol.stl", "pendulum_reach.stl"}
+
+
+@pytest.mark.parametrize("example", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_EXAMPLES else n
                                      for n in sorted(p.name for p in (ROOT / "examples").glob("*.stl"))])
 def test_every_example_certificate_validates_against_the_schema(example):
     jsonschema = pytest.importorskip("jsonschema")
