@@ -56,6 +56,7 @@ class CheckOptions:
     time_budget: float | None = None    # refuse a stage estimated to take longer (seconds)
     cache: bool = True                  # kernels and bounds from/to the cache on disk (stlc.cache)
     thorough: bool = False              # every bounds method, even those that cannot change δᵀ
+    at_delta: float | None = None       # also report the region of X₀ certified at this radius
 
 
 def options_from(kwargs: dict) -> CheckOptions:
@@ -84,6 +85,7 @@ def check_options(opts: CheckOptions) -> None:
 
     finite("require", opts.require, lo=0.0)
     finite("delta", opts.delta, lo=0.0)
+    finite("at_delta", opts.at_delta, lo=0.0)
     finite("dt", opts.dt, lo=1e-9)
     finite("falsify_budget", opts.falsify_budget, lo=0.0, strict=True)
     finite("time_budget", opts.time_budget, lo=0.0, strict=True)
@@ -291,8 +293,16 @@ def _run_check(spec, model, opts, progress) -> Certificate:
         if verdict == "certified" and not meets:
             reason = f"certified δ = {cres.delta:.4g} is below the requirement {require:g}"
 
+    region = None
+    if opts.at_delta is not None:
+        from .certify.region import certified_region
+
+        say(f"certified region at δ = {opts.at_delta:g}")
+        t0 = time.perf_counter()
+        region = certified_region(task, float(opts.at_delta))
+        timings["region"] = time.perf_counter() - t0
     settings = {
-        "spec_file": task.source, "resolution": opts.resolution or None, "cells": opts.cells or None, "cells_budget": opts.cells_budget or None, "metric": opts.metric,
+        "spec_file": task.source, "at_delta": opts.at_delta, "resolution": opts.resolution or None, "cells": opts.cells or None, "cells_budget": opts.cells_budget or None, "metric": opts.metric,
         "dt_certification": opts.dt, "dt_simulation": (validation or {}).get("dt", default_dt(task)), "trials": opts.trials,
         "family": opts.family, "falsify": opts.falsify,
         "falsify_budget_s": None if falsification is None else falsification.get("budget_s"),
@@ -306,7 +316,7 @@ def _run_check(spec, model, opts, progress) -> Certificate:
         meets_requirement=meets, validation=validation, falsification=falsification,
         settings=settings, timings=timings, versions=_versions(), seed=opts.seed,
         kernel={"sha256": task.kernels.sha256, "source": task.kernels.source},
-        command=opts.command)
+        command=opts.command, certified_region=region)
 
 
 def _diagnostic(val: dict) -> str:

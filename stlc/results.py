@@ -197,6 +197,7 @@ class Certificate:
     seed: int = 0
     kernel: Mapping[str, str] = field(default_factory=dict)
     command: str | None = None
+    certified_region: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if self.verdict not in VERDICTS:

@@ -17,6 +17,8 @@ def add_arguments(p) -> None:
     p.add_argument("--cells", metavar="N", type=count, default=0, help="δ¹ cells per dimension over X₀")
     p.add_argument("--cells-budget", metavar="N", type=count, default=0,
                    help="tube searches for the paving of X₀ that refines the linearised tube (default 12; 1: no paving)")
+    p.add_argument("--at-delta", metavar="D", type=nonnegative, default=None,
+                   help="also report the region of X₀ certified at radius D: cells of X₀, each proved by a tube")
     p.add_argument("--dt", metavar="DT", type=step, help="time step of the certification")
     p.add_argument("--require", metavar="DELTA", type=nonnegative, help="the bar (overrides `require`)")
     p.add_argument("--time-budget", metavar="SECONDS", type=positive, default=TIME_BUDGET,
@@ -66,7 +68,7 @@ def run(args) -> int:
             for w in initial_warnings(task):
                 sys.stderr.write(f"stlc certify: warning: {w}\n")
         opts = CheckOptions(require=args.require, trials=0, falsify=False, resolution=args.resolution,
-                            cells=args.cells, cells_budget=args.cells_budget, dt=args.dt, command=command_line(), executor=executor,
+                            cells=args.cells, cells_budget=args.cells_budget, at_delta=args.at_delta, dt=args.dt, command=command_line(), executor=executor,
                             metric=args.metric, time_budget=args.time_budget, cache=args.cache, thorough=args.thorough)
         cert = run_check(task, None, opts, progress=progress)
     doc = cert.to_json()

@@ -34,6 +34,8 @@ def add_arguments(p) -> None:
                    help="δ¹ cells per dimension over the initial set (default: automatic)")
     p.add_argument("--cells-budget", metavar="N", type=count, default=0,
                    help="tube searches for the paving of X₀ that refines the linearised tube (default 12; 1: no paving)")
+    p.add_argument("--at-delta", metavar="D", type=nonnegative, default=None,
+                   help="also report the region of X₀ certified at radius D: cells of X₀, each proved by a tube")
     p.add_argument("--dt", metavar="DT", type=step, help="time step of the certification (default automatic)")
     p.add_argument("--falsify", dest="falsify", action="store_true", default=True,
                    help="search for counterexamples (default)")
@@ -168,7 +170,7 @@ def run(args) -> int:
             for w in initial_warnings(task):
                 sys.stderr.write(f"stlc check: warning: {w}\n")
         opts = CheckOptions(require=args.require, trials=args.trials, delta=args.delta, seed=args.seed,
-                            resolution=args.resolution, cells=args.cells, cells_budget=args.cells_budget, dt=args.dt, falsify=args.falsify,
+                            resolution=args.resolution, cells=args.cells, cells_budget=args.cells_budget, at_delta=args.at_delta, dt=args.dt, falsify=args.falsify,
                             metric=args.metric, time_budget=args.time_budget,
                             falsify_budget=args.falsify_budget, falsify_evaluations=args.falsify_evaluations,
                             command=command_line(), executor=executor, cache=args.cache, thorough=args.thorough)

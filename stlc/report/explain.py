@@ -153,6 +153,30 @@ def certified_set_line(doc: Mapping, *, plain: bool = False) -> str:
     return text
 
 
+def certified_region_line(doc: Mapping, *, plain: bool = False) -> str:
+    """``certified region at δ = 0.23: 99.5 % of X₀ (44 of 46 cells; the first not certified:
+    p ∈ […], v ∈ […]: conjunct 1 …)``, or ``""`` when the certificate has no region."""
+    r = _map(doc.get("certified_region"))
+    if not r:
+        return ""
+    cells = [c for c in r.get("cells") or [] if isinstance(c, Mapping)]
+    ok = [c for c in cells if c.get("certified")]
+    frac = r.get("volume_fraction")
+    head = f"certified region at δ = {num(r.get('delta'), plain=plain)}: "
+    if not cells:
+        return head + f"none computed ({_str(r.get('stopped'))})"
+    text = head + (f"{100 * frac:.4g} % of X₀" if is_number(frac) else "part of X₀") + \
+        f" ({len(ok)} of {len(cells)} cells"
+    bad = [c for c in cells if not c.get("certified")]
+    if bad:
+        units = _unit_names(doc)
+        box = _map(bad[0].get("box"))
+        where = ", ".join(f"{units.get(k) or display_name(k)} ∈ [{num(v[0], 3, plain=plain)}, {num(v[1], 3, plain=plain)}]"
+                          for k, v in box.items() if isinstance(v, (list, tuple)) and len(v) == 2)
+        text += f"; the first not certified: {where}: {_str(bad[0].get('reason'))}"
+    return text + ")"
+
+
 # ---------------------------------------------------------------------------------------------
 # the falsifier's result
 
@@ -417,5 +441,5 @@ def limits(doc: Mapping, *, plain: bool = False) -> list[dict]:
 
 
 __all__ = ["method_key", "method_label", "paper_text", "initial_set_text", "certified_set_relation",
-           "certified_set_line", "falsification_statement", "conjunct_reasons", "reasons", "verdict_label",
+           "certified_set_line", "certified_region_line", "falsification_statement", "conjunct_reasons", "reasons", "verdict_label",
            "conjunct_limits", "limits"]

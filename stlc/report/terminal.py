@@ -86,6 +86,9 @@ def format_summary(cert: Any, *, color: bool = False, source_name: str | None = 
             if verbose:
                 lines.extend(f"      - {x}" for x in r["all"][1:])
     lines.append("  " + explain.certified_set_line(doc, plain=True))
+    region = explain.certified_region_line(doc, plain=True)
+    if region:
+        lines.append("  " + region)
     if doc["conjuncts"]:
         rows = [["#", "conjunct", "fragment", "paper", "certified", "method", "binding assumption"]]
         for i, c in enumerate(doc["conjuncts"]):

@@ -599,6 +599,7 @@ def _verdict_view(doc: Mapping) -> dict:
         "delta": delta_text, "rows": rows,
         "certified_on": _str(cset.get("description")) or "",
         "certified_set": explain.certified_set_line(doc),
+        "certified_region": explain.certified_region_line(doc),
         "interval": interval,
         "interval_why": interval_why,
     }
