@@ -1,4 +1,4 @@
-"""Shared fixtures: the parallel executors of the equality tests (one per test module), and the
+"""Shared fixtures: the parallel executors of the equality tests (one per session), and the
 cache folder of the session.
 
 The cache on disk (:mod:`stlc.cache`) is on by default in ``stlc check`` and ``stlc.check``.  A
