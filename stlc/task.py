@@ -92,6 +92,18 @@ class Task:
     def state_names(self) -> tuple[str, ...]:
         return self.domain.names
 
+    def predicate_expr(self, p: ir.Pred) -> ir.Expr:
+        """The predicate's function of the states alone: the kernels' closed-loop IR (inputs
+        replaced by the saturated law, parameters by their values), or the same substitution
+        done here for a predicate the kernels do not hold or hold without IR."""
+        from .symbolic.emit import closed_expression
+
+        try:
+            e = self.kernels.for_pred(p).h_expr
+        except KeyError:
+            e = None
+        return e if e is not None else closed_expression(p.expr, self.model)
+
     def input_files(self) -> list[str]:
         """The files this task was read from (an output must never replace one): the spec and
         the model's file (a YAML file, or a Python model's source)."""

@@ -369,19 +369,9 @@ class TubeRobustness:
     past operators, whose windows are cut at t₀ as the monitor's)."""
 
     def __init__(self, task, formula: ir.Formula):
-        from ..symbolic.emit import closed_expression
-
         self.formula = formula
         self.preds = ir.predicates(formula)
-        self.progs = []
-        for p in self.preds:
-            try:
-                e = task.kernels.for_pred(p).h_expr
-            except KeyError:
-                e = None
-            if e is None:
-                e = closed_expression(p.expr, task.model)
-            self.progs.append(iv.compile_interval(e))
+        self.progs = [iv.compile_interval(task.predicate_expr(p)) for p in self.preds]
         self.strict = strict_literals(formula)
 
     def bounds(self, ctx: "_Context", tube: Tube) -> tuple[float, float]:

@@ -109,6 +109,28 @@ def fraction(text: str) -> float:
     return v
 
 
+def commit_job_outputs(args, plan, result, *, page: str, plot: str, fmt: str | None) -> None:
+    """Render a compare or sweep ``result`` into the planned outputs (``--json``, ``--report``
+    by ``stlc.report.html.<page>``, ``--plot`` by ``stlc.report.html.<plot>``), write them all
+    at the end, and print the table unless quiet or an output went to stdout."""
+    import sys
+
+    from ..io import dumps_json
+    from ..report import html
+
+    doc = result.to_json()
+    out: dict = {}
+    if args.json:
+        out["json"] = dumps_json(doc)
+    if args.report:
+        out["report"] = getattr(html, page)(doc)
+    if args.plot:
+        out["plot"] = getattr(html, plot)(doc, fmt=fmt)
+    plan.commit(out)
+    if not args.quiet and not plan.to_stdout:
+        sys.stdout.write(result.table() + "\n")
+
+
 def plot_format(path: str) -> str:
     """The figure format of ``--plot PATH`` from its suffix (``-`` is SVG on stdout); a
     :class:`~stlc.errors.UsageError` for another suffix."""

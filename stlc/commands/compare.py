@@ -8,7 +8,6 @@ Exit codes: 0 every row certified (and meeting the bar, if any); 1 otherwise; 2 
 
 from __future__ import annotations
 
-import sys
 
 NAME = "compare"
 HELP = "check several models on one spec (or several specs on one model) with the same settings, side by side"
@@ -103,12 +102,12 @@ def run(args) -> int:
 
     from ..comparison import compare_job
     from ..errors import EXIT_FAIL, EXIT_OK
-    from ..io import OutputPlan, dumps_json
+    from ..io import OutputPlan
     from ..parallel import get_executor
     from ..pipeline import command_line
     from ..progress import reporter
 
-    from ._options import plot_format
+    from ._options import commit_job_outputs, plot_format
 
     rows = rows_from(args)
     # the model files join the inputs once loaded (CompareJob.input_files)
@@ -123,19 +122,5 @@ def run(args) -> int:
                           **check_options(args))
         plan.add_inputs(job.input_files())
         result = job.run(executor, progress)
-    doc = result.to_json()
-    out: dict = {}
-    if args.json:
-        out["json"] = dumps_json(doc)
-    if args.report:
-        from ..report.html import comparison_html
-
-        out["report"] = comparison_html(doc)
-    if args.plot:
-        from ..report.html import comparison_plot_file
-
-        out["plot"] = comparison_plot_file(doc, fmt=fmt)
-    plan.commit(out)
-    if not args.quiet and not plan.to_stdout:
-        sys.stdout.write(result.table() + "\n")
+    commit_job_outputs(args, plan, result, page="comparison_html", plot="comparison_plot_file", fmt=fmt)
     return EXIT_OK if result.passed else EXIT_FAIL

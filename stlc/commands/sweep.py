@@ -9,7 +9,6 @@ the model builds at no point); 3 internal error.
 
 from __future__ import annotations
 
-import sys
 
 NAME = "sweep"
 HELP = "check a spec over a grid of model parameters (gains, LQR weights) and find the most robust point"
@@ -55,11 +54,11 @@ def run(args) -> int:
 
     from ..comparison import sweep_job
     from ..errors import EXIT_FAIL, EXIT_OK
-    from ..io import OutputPlan, dumps_json
+    from ..io import OutputPlan
     from ..parallel import get_executor
     from ..pipeline import command_line
     from ..progress import reporter
-    from ._options import plot_format
+    from ._options import commit_job_outputs, plot_format
     from .compare import announcer, check_options
 
     params = parse_params(args.params)
@@ -78,20 +77,6 @@ def run(args) -> int:
                         **check_options(args))
         plan.add_inputs(job.input_files())
         result = job.run(executor, progress)
-    doc = result.to_json()
-    out: dict = {}
-    if args.json:
-        out["json"] = dumps_json(doc)
-    if args.report:
-        from ..report.html import sweep_html
-
-        out["report"] = sweep_html(doc)
-    if args.plot:
-        from ..report.html import sweep_plot_file
-
-        out["plot"] = sweep_plot_file(doc, fmt=fmt)
-    plan.commit(out)
-    if not args.quiet and not plan.to_stdout:
-        sys.stdout.write(result.table() + "\n")
+    commit_job_outputs(args, plan, result, page="sweep_html", plot="sweep_plot_file", fmt=fmt)
     unsound = any(p.verdict == "unsound" for p in result.points)
     return EXIT_OK if result.best is not None and not unsound else EXIT_FAIL

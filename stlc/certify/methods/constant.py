@@ -25,14 +25,7 @@ class ConstantEvidence(Evidence):
 
 
 def _constant_value(task, p: ir.Pred) -> float | None:
-    from ...symbolic.emit import closed_expression
-
-    try:
-        e = task.kernels.for_pred(p).h_expr
-    except KeyError:
-        e = None
-    if e is None:
-        e = closed_expression(p.expr, task.model)
+    e = task.predicate_expr(p)
     if ir.free_names(e):
         return None
     from ...numerics.evaluate import evaluate_expr
