@@ -56,13 +56,19 @@ class Delta0PaperEvidence(Evidence):
     estimate_time_s: float = 0.0
 
 
+def theorem1_applies(conj) -> str | None:
+    """Why Theorem 1 cannot speak about a conjunct (None if it can): it covers ``G[0,b] ω``
+    with at least one predicate in ω."""
+    if conj.fragment != DELTA0:
+        return "Theorem 1 covers G[0,b] ω only"
+    if not conj.omega:
+        return "ω has no predicate"
+    return None
+
+
 class Delta0Paper(MethodBase):
     def applies(self, conj, ctx) -> str | None:
-        if conj.fragment != DELTA0:
-            return "Theorem 1 covers G[0,b] ω only"
-        if not conj.omega:
-            return "ω has no predicate"
-        return None
+        return theorem1_applies(conj)
 
     def run(self, conj, ctx) -> MethodResult:
         from ..delta0 import paper_delta0

@@ -10,7 +10,6 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from ...results import Evidence
-from ...spec.fragments import DELTA0
 from ..protocol import SOUND, MethodBase, MethodResult
 
 
@@ -31,11 +30,9 @@ class Delta0RegionEvidence(Evidence):
 
 class Delta0Region(MethodBase):
     def applies(self, conj, ctx) -> str | None:
-        if conj.fragment != DELTA0:
-            return "Theorem 1 covers G[0,b] ω only"
-        if not conj.omega:
-            return "ω has no predicate"
-        return None
+        from .delta0_paper import theorem1_applies
+
+        return theorem1_applies(conj)
 
     def run(self, conj, ctx) -> MethodResult:
         from ..delta0 import region_delta0
