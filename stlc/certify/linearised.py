@@ -207,6 +207,15 @@ class _Context:
     def _boxes(self, off_lo: NDArray, off_hi: NDArray) -> tuple[NDArray, NDArray]:
         return iv._dn(self.xs + off_lo), iv._up(self.xs + off_hi)
 
+    @property
+    def centre(self) -> NDArray:
+        """The point the tube is drawn around (x*)."""
+        return self.xs
+
+    def absolute(self, tube: Tube) -> tuple[NDArray, NDArray]:
+        """The tube's boxes in state coordinates (for the report)."""
+        return self.xs + tube.lo, self.xs + tube.hi
+
     def in_domain(self, off_lo: NDArray, off_hi: NDArray) -> NDArray:
         lo, hi = self._boxes(off_lo, off_hi)
         return np.all((lo >= self.domain.lo) & (hi <= self.domain.hi), axis=1)
@@ -517,8 +526,7 @@ def tube_summary(ctx: _Context, tube: Tube, points: int = 200) -> dict:
     """The proved tube at the certified δ for the report, at most ``points`` samples: each is
     the hull of the boxes of a run of consecutive steps, so the band drawn still contains every
     trajectory (it is the tube of a coarser time grid)."""
-    lo = ctx.xs + tube.lo
-    hi = ctx.xs + tube.hi
+    lo, hi = ctx.absolute(tube)
     N1 = lo.shape[0]
     g = max(1, math.ceil(N1 / points))
     m = math.ceil(N1 / g)
@@ -530,7 +538,7 @@ def tube_summary(ctx: _Context, tube: Tube, points: int = 200) -> dict:
     glo, ghi = grouped(lo, np.min), grouped(hi, np.max)
     t = ctx.times[::g][:m]
     return {"t": [float(v) for v in t], "step": float(ctx.h * g),
-            "centre": {nm: float(v) for nm, v in zip(ctx.names, ctx.xs)},
+            "centre": {nm: float(v) for nm, v in zip(ctx.names, ctx.centre)},
             "lower": {nm: [float(v) for v in glo[:, i]] for i, nm in enumerate(ctx.names)},
             "upper": {nm: [float(v) for v in ghi[:, i]] for i, nm in enumerate(ctx.names)},
             "domain": {nm: [float(a), float(b)] for nm, a, b in zip(ctx.names, ctx.domain.lo, ctx.domain.hi)}}

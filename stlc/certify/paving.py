@@ -54,13 +54,14 @@ class Cell:
     delta: float | None            # verified δ from this cell (None: not proved even at δ = 0)
     note: str = ""
     depth: int = 0
+    tube: str = ""                 # the tube that proved delta ("linearised", "tvlin")
 
     def key(self) -> float:
         return -math.inf if self.delta is None else self.delta
 
     def to_json(self, names) -> dict:
         return {"box": {nm: [float(a), float(b)] for nm, a, b in zip(names, self.lo, self.hi)},
-                "delta": self.delta, "depth": self.depth, "note": self.note or None}
+                "delta": self.delta, "depth": self.depth, "tube": self.tube or None, "note": self.note or None}
 
 
 @dataclass
@@ -72,28 +73,106 @@ class PavingResult:
 
 
 def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_note: str = "",
-                    lin_opts=None, opts: PavingOptions | None = None) -> PavingResult:
-    """Refine the linearised tube of ``formula`` over a paving of X₀ (module docstring).
+                    lin_opts=None, opts: PavingOptions | None = None, *, tubes=None) -> PavingResult:
+    """Refine the tube proofs of ``formula`` over a paving of X₀ (module docstring).
     ``root_delta`` is the linearised method's verified δ from X₀'s whole hull (None when it
-    proved nothing, with ``root_note`` saying why)."""
+    proved nothing, with ``root_note`` saying why).
+
+    ``tubes`` names the tubes a cell may be proved by, in order (default ``("linearised",
+    "tvlin")`` where the time-varying tube applies, see :func:`tube_kinds`): each cell's δ is the
+    largest any of them verifies from it.  The first is searched from the parent's δ; a later
+    one only when it holds at the best δ so far times ``1 + min_gain`` (one tube proof), and
+    then it is searched from there."""
     from .linearised import LinearisedOptions, TubeRobustness, _Context, interval_ends, largest_delta
     from .sets import cells_outside
 
     opts = opts or PavingOptions()
     lin_opts = lin_opts or LinearisedOptions()
     t0 = time.perf_counter()
+    kinds = tuple(tubes) if tubes is not None else tube_kinds(task)
+    horizon = float(ir.horizon(formula))
     try:
-        ctx = _Context(task, 0.0, float(ir.horizon(formula)), lin_opts, points=interval_ends(formula))
+        lin_ctx = _Context(task, 0.0, horizon, lin_opts, points=interval_ends(formula))
     except ValueError as exc:
         return PavingResult(None, str(exc))
     names = task.state_names
-    lo0, hi0 = ctx.initial
+    lo0, hi0 = lin_ctx.initial
     scale = np.where(task.domain.hi > task.domain.lo, task.domain.hi - task.domain.lo, 1.0)
-    if not np.any(hi0 > lo0):
-        return PavingResult(None, "X₀ is a single point: there is nothing to pave")
     rob = TubeRobustness(task, formula)
-    cells = [Cell(lo0, hi0, root_delta, "" if root_delta is not None else root_note)]
-    searched, checks, dropped, splits = 1, 0, 0, 0
+    contexts: dict[str, Any] = {"linearised": lin_ctx}
+    defect = [0.0]                 # the largest reference defect of a time-varying tube built
+    unusable: dict[str, str] = {}
+
+    def context(kind: str, lo, hi):
+        """The tube context of ``kind`` set to the box [lo, hi] (None when it cannot be built)."""
+        if kind in unusable:
+            return None
+        if kind == "tvlin" and np.array_equal(0.5 * (np.asarray(lo) + np.asarray(hi)), lin_ctx.xs):
+            # a reference from x* stays there: it would linearise where the first tube does
+            return None
+        ctx = contexts.get(kind)
+        if ctx is None:
+            from .tvlin import tv_context
+            try:
+                ctx = contexts[kind] = tv_context(task, formula, lin_opts, initial=(lo, hi))
+            except ValueError as exc:
+                unusable[kind] = str(exc)
+                return None
+        else:
+            ctx.set_initial(lo, hi)
+        if kind == "tvlin" and not ctx.failed:
+            defect[0] = max(defect[0], float(np.max(ctx.eta)))
+        return ctx
+
+    checks = 0
+
+    def holds(lo, hi, delta: float) -> str | None:
+        """The first tube that proves the formula from [lo, hi] at δ (one proof each), or None."""
+        nonlocal checks
+        for kind in kinds:
+            ctx = context(kind, lo, hi)
+            if ctx is None:
+                continue
+            checks += 1
+            tb = ctx.tube(delta)
+            if tb.ok and rob.proves(rob.bounds(ctx, tb)[0]):
+                return kind
+        return None
+
+    def search(lo, hi, start: float, first: tuple[float | None, str] | None = None) -> Cell:
+        """The cell [lo, hi] with the best δ any tube verifies (``first``: the first tube's
+        result, already known)."""
+        nonlocal checks
+        best: float | None = None
+        how, note = "", ""
+        for i, kind in enumerate(kinds):
+            if i == 0 and first is not None:
+                best, note = first
+                how = kind if best is not None else ""
+                continue
+            ctx = context(kind, lo, hi)
+            if ctx is None:
+                continue
+            if best is None:
+                s = largest_delta(ctx, rob, lin_opts, start=start, rel_tol=opts.rel_tol, grow_from_start=opts.grow)
+            else:
+                target = best * (1 + opts.min_gain)
+                checks += 1
+                tb = ctx.tube(target)
+                if not (tb.ok and rob.proves(rob.bounds(ctx, tb)[0])):
+                    continue
+                s = largest_delta(ctx, rob, lin_opts, start=target, rel_tol=opts.rel_tol, grow_from_start=opts.grow)
+            checks += s.checks
+            d = s.delta if s.delta is not None and s.delta > 0 else None
+            if d is not None and (best is None or d > best):
+                best, how, note = d, kind, ""
+            elif best is None and not note:
+                note = s.note
+        return Cell(lo, hi, best, note if best is None else "", 0, how)
+
+    root = search(lo0, hi0, 0.0, first=(root_delta, "" if root_delta is not None else root_note))
+    cells = [root]
+    searched, dropped, splits = 1, 0, 0
     history = [cells[0].key()]
     stop = ""
     while True:
@@ -125,26 +204,16 @@ def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_no
         # one tube proof per half (a search costs ten), so a paving that cannot help stops cheaply
         target = 0.0 if binding.delta is None else binding.delta * (1 + opts.min_gain)
         if binding.delta is not None:
-            probe_ok = True
-            for lo, hi in kept:
-                ctx.set_initial(lo, hi)
-                checks += 1
-                tb = ctx.tube(target)
-                if not (tb.ok and rob.proves(rob.bounds(ctx, tb)[0])):
-                    probe_ok = False
-                    break
-            if not probe_ok:
+            if not all(holds(lo, hi, target) for lo, hi in kept):
                 stop = (f"splitting the binding cell cannot raise its δ by {opts.min_gain:.1%}: a half fails at "
                         f"δ = {target:.6g}, so the spread of X₀ is not what limits δ")
                 break
         kids = []
         for lo, hi in kept:
-            ctx.set_initial(lo, hi)
-            s = largest_delta(ctx, rob, lin_opts, start=target, rel_tol=opts.rel_tol, grow_from_start=opts.grow)
-            checks += s.checks
+            c = search(lo, hi, target)
+            c.depth = binding.depth + 1
             searched += 1
-            d = s.delta if s.delta is not None and s.delta > 0 else None
-            kids.append(Cell(lo, hi, d, s.note if d is None else "", binding.depth + 1))
+            kids.append(c)
         cells.remove(binding)
         cells.extend(kids)
         splits += 1
@@ -154,6 +223,9 @@ def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_no
     detail: dict[str, Any] = {
         "cells": len(cells), "searched": searched, "splits": splits, "dropped_outside_X0": dropped,
         "tube_checks": checks, "stopped": stop or "every cell was dropped",
+        "tubes": list(kinds), "tubes_unusable": dict(unusable) or None,
+        "reference_defect_max": defect[0] if "tvlin" in contexts else None,
+        "cells_by_tube": {kd: sum(1 for c in cells if c.tube == kd) for kd in kinds},
         "delta_by_split": [None if not math.isfinite(v) else v for v in history],
         "time_s": time.perf_counter() - t0}
     if not cells:
@@ -167,4 +239,13 @@ def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_no
     return PavingResult(binding.delta, "", cells, detail)
 
 
-__all__ = ["PavingOptions", "PavingResult", "Cell", "pave_linearised"]
+def tube_kinds(task) -> tuple[str, ...]:
+    """The tubes a paving's cells are proved by: the linearised tube at x*, and the tube
+    linearised along each cell's own reference trajectory (:mod:`stlc.certify.tvlin`) unless
+    Df_cl is constant (an affine loop, where it proves what the first does, at more cost)."""
+    from .tvlin import jacobian_is_constant
+
+    return ("linearised",) if jacobian_is_constant(task) else ("linearised", "tvlin")
+
+
+__all__ = ["PavingOptions", "PavingResult", "Cell", "pave_linearised", "tube_kinds"]

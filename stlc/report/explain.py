@@ -25,7 +25,7 @@ _TUBES = {
     "lognorm": "log-norm tube",
     "contraction": "contraction tube",
     "linearised": "linearised tube",
-    "paved": "linearised tube over a paving of X₀",
+    "paved": "tubes over a paving of X₀ (linearised at x* or along each cell's reference)",
     "constant": "constant formula",
 }
 _REGIONS = {

@@ -1,5 +1,7 @@
-"""The linearised tube over an adaptive paving of X₀: δ = min over cells, each cell's δ proved
-by its own tube (see :mod:`stlc.certify.paving`)."""
+"""The tube proofs over an adaptive paving of X₀: δ = min over cells, each cell's δ proved by
+its own tube — the linearised tube at x* or the tube linearised along the cell's reference
+trajectory, whichever proves more (see :mod:`stlc.certify.paving` and
+:mod:`stlc.certify.tvlin`)."""
 
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ from ...results import Assumption, Evidence
 from ..protocol import SOUND, MethodBase, MethodResult
 from .linearised import Linearised
 
-THEOREM = "Theorem 2 (linearised tube over a paving of X₀, sound)"
+THEOREM = "Theorem 2 (linearised tubes over a paving of X₀, sound)"
 
 
 @dataclass(frozen=True)
@@ -30,6 +32,10 @@ class PavedEvidence(Evidence):
     splits: int = 0
     dropped_outside_X0: int = 0
     tube_checks: int = 0
+    tubes: Any = None
+    tubes_unusable: Any = None
+    cells_by_tube: Any = None
+    reference_defect_max: float | None = None
     delta_by_split: Any = None
     stopped: str | None = None
     time_s: float = 0.0
@@ -48,7 +54,10 @@ class Paved(MethodBase):
             return "turned off in the options"
         box = ctx.task.initial.box
         if not (box.hi > box.lo).any():
-            return "X₀ is a single point: there is nothing to pave"
+            from ..paving import tube_kinds
+
+            if len(tube_kinds(ctx.task)) == 1:
+                return "X₀ is a single point and Df_cl is constant: there is nothing to pave or relinearise"
         return None
 
     def run(self, conj, ctx) -> MethodResult:
@@ -80,10 +89,21 @@ class Paved(MethodBase):
         if value is not None:
             lin = root.detail or {}
             eq = ", ".join(f"{k} = {v:.4g}" for k, v in (lin.get("equilibrium") or {}).items())
+            by = d.get("cells_by_tube") or {}
+            tv = by.get("tvlin", 0)
+            rate = (f"linearisation at x* = ({eq}); the remainder f_cl(x) - A(x - x*) bounded by an interval "
+                    "enclosure of Df_cl - A on each step's box of each cell's tube; e^(At) enclosed rigorously")
+            if tv:
+                rate = (f"{by.get('linearised', 0)} cells by the linearisation at x* = ({eq}), {tv} by the linearisation "
+                        "along the cell's reference trajectory; each remainder bounded by an interval enclosure of "
+                        "Df_cl - A on each step's box; the transition matrices enclosed rigorously")
+            integration = "no numerical integration: each tube bounds the exact solution by variation of constants"
+            if tv:
+                integration = ("each reference is a polyline through integrated nodes; its defect (<= "
+                               f"{d.get('reference_defect_max') or 0:.3g}, interval arithmetic per segment) enters its "
+                               "tube as a forcing term, so the tube bounds the exact solution")
             assumptions = (
-                Assumption("rate", "verified",
-                           f"linearisation at x* = ({eq}); the remainder f_cl(x) - A(x - x*) bounded by an interval "
-                           "enclosure of Df_cl - A on each step's box of each cell's tube; e^(At) enclosed rigorously"),
+                Assumption("rate", "verified", rate),
                 Assumption("invariance", "verified",
                            f"each cell's componentwise reach tube closes (first-exit argument) and stays in the "
                            f"domain X up to the horizon ({d.get('searched')} tube searches, {d.get('tube_checks')} "
@@ -91,8 +111,7 @@ class Paved(MethodBase):
                 Assumption("initial set covered", "verified",
                            f"{d.get('cells')} cells cover X₀'s proven hull; {d.get('dropped_outside_X0', 0)} dropped "
                            "as provably outside X₀'s constraints (interval evaluation)"),
-                Assumption("integration", "verified",
-                           "no numerical integration: each tube bounds the exact solution by variation of constants"),
+                Assumption("integration", "verified", integration),
                 Assumption("sampling", "verified",
                            "window ends on the tube's step grid; each step's literal bound (interval arithmetic "
                            f"over the step's box) holds on the whole step; δ = min over cells = {value:.6g}"),

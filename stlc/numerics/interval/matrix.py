@@ -304,7 +304,8 @@ def interval_matrix(exprs: Sequence[Sequence[ir.Expr]], boxes: Mapping[str, BoxV
 
 def expm_enclosure(A: NDArray, taus: NDArray, *, order: int = 16) -> Interval:
     """Rigorous enclosures of ``e^{A τ}`` for a float matrix ``A`` (n, n) and times ``τ ≥ 0``
-    (N,): an :class:`Interval` of shape ``(N, n, n)`` with ``e^{Aτ_k} ∈ [lo[k], hi[k]]``.
+    (N,): an :class:`Interval` of shape ``(N, n, n)`` with ``e^{Aτ_k} ∈ [lo[k], hi[k]]``.  A
+    batch of matrices ``A`` (N, n, n) with times (N,) (or one time) gives ``e^{A_k τ_k}``.
 
     Scaling and squaring in interval arithmetic.  With ``X = Aτ/2^s`` enclosed by outward
     rounding and ``s`` chosen so that ``ν ≥ ‖X‖_∞`` is at most 1/2,
@@ -319,11 +320,13 @@ def expm_enclosure(A: NDArray, taus: NDArray, *, order: int = 16) -> Interval:
     """
     A = np.asarray(A, dtype=np.float64)
     taus = np.asarray(taus, dtype=np.float64).reshape(-1)
-    if A.ndim != 2 or A.shape[0] != A.shape[1]:
+    if A.ndim == 3 and A.shape[1] == A.shape[2] and (A.shape[0] == taus.shape[0] or taus.shape[0] == 1):
+        taus = np.broadcast_to(taus, (A.shape[0],))     # a batch: e^{A_k τ_k}
+    elif A.ndim != 2 or A.shape[0] != A.shape[1]:
         raise UsageError(f"expm_enclosure needs a square matrix, got shape {A.shape}")
     if np.any(~np.isfinite(A)) or np.any(~np.isfinite(taus)) or np.any(taus < 0):
         raise UsageError("expm_enclosure needs a finite matrix and finite times τ ≥ 0")
-    n = A.shape[0]
+    n = A.shape[-1]
     N = taus.shape[0]
     X = imul(_as_interval(np.broadcast_to(A, (N, n, n)).copy()),
              _as_interval(np.broadcast_to(taus[:, None, None], (N, n, n)).copy()))
