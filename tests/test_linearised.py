@@ -215,6 +215,53 @@ def test_convolution_matches_a_plain_double_loop():
     np.testing.assert_allclose(fast, slow, rtol=1e-12)
 
 
+def test_fft_convolution_is_an_upper_bound_of_the_exact_sums_and_tight():
+    """The FFT path (long horizons) against the exact sums in rational arithmetic: never below,
+    and within 1e-9 relative plus its stated absolute error."""
+    from fractions import Fraction
+
+    from stlc.certify.linearised import _FFTConvolution
+
+    rng = np.random.default_rng(11)
+    N1, n = 300, 2
+    decay = np.exp(-np.linspace(0, 6, N1))
+    cols = rng.random((N1, n, n)) * decay[:, None, None] * 1e-2
+    g = rng.random((N1, n)) * 1e-3
+    g[:40] = 0.0                                 # zeros and tiny values as in a tube
+    g[40:45] = 1e-300
+    conv = _FFTConvolution(cols)
+    fast = conv(g)
+    exact = np.zeros((N1, n))
+    C = [[[Fraction(float(cols[m, i, j])) for j in range(n)] for i in range(n)] for m in range(N1)]
+    G = [[Fraction(float(g[m, j])) for j in range(n)] for m in range(N1)]
+    for k in range(N1):
+        for i in range(n):
+            acc = Fraction(0)
+            for m in range(k + 1):
+                for j in range(n):
+                    acc += C[m][i][j] * G[k - m][j]
+            exact[k, i] = float(acc)
+    assert np.all(fast >= exact)
+    bound = conv.rel * np.sum(cols, axis=0) @ np.sqrt(np.sum(g * g, axis=0))
+    assert np.all(fast - exact <= 1e-9 * exact + 2 * bound[None, :])
+
+
+def test_the_long_tube_convolves_by_fft_and_certifies_what_the_direct_one_does(monkeypatch):
+    """The same task with the FFT threshold below and above its step count: the same δ to the
+    bisection's precision (the FFT path's bound is a hair larger)."""
+    import stlc.certify.linearised as L
+
+    task = load_task("predicate p = 1.5 - abs(x) >= 0\ninitial x in [-1, 1]\nspec = G[0,3] p\n",
+                     model_from_text(DECAY_1D, source="decay1.yaml"))
+    monkeypatch.setattr(L, "FFT_MIN_STEPS", 10 ** 9)
+    direct = certify_linearised(task, task.spec.formula, LinearisedOptions(h=0.002))
+    monkeypatch.setattr(L, "FFT_MIN_STEPS", 100)
+    fft = certify_linearised(task, task.spec.formula, LinearisedOptions(h=0.002))
+    assert direct.detail["steps"] == 1500
+    assert fft.delta == pytest.approx(direct.delta, rel=2e-4)
+    assert fft.delta <= direct.delta * (1 + 2e-4)
+
+
 def test_offset_initial_set_uses_the_asymmetric_linear_part():
     """ẋ = −x + d from x₀ ∈ [0.9, 1] with G[0,2] (x + 0.5 ≥ 0): the worst case is x₀ = 0.9 and
     d = −δ, x(2) = 0.9e⁻² − δ(1 − e⁻²), so δ* = (0.5 + 0.9e⁻²)/(1 − e⁻²).  A tube symmetric

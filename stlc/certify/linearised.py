@@ -163,6 +163,7 @@ class _Context:
         self._E = E
         self._Sm = np.maximum(iv._up(S - np.eye(n)), 0.0)                       # ≥ |e^{As} − I|
         self.conv_factor = 1.0 + 4.0 * (N + 2) * _U
+        self._fft = _FFTConvolution(self.Uh) if N + 1 >= FFT_MIN_STEPS else None
         self.evaluations = 0
         # x₀ ranges over the proven box hull of X₀ (its constraints included: a ball X₀ starts
         # from the ball's box); a paving sets one cell at a time (set_initial)
@@ -227,12 +228,15 @@ class _Context:
         convolution per (i, j), O(N²) operations each and O(N) memory (no (N+1)² Toeplitz
         matrix).  All terms are non-negative, so every summation order is within γ_{N+2} of the
         exact sum: the factor 1 + 4(N + 2)u and an upward rounding of each partial result cover
-        it."""
+        it.  From ``FFT_MIN_STEPS`` steps on, by FFT with its error bound instead
+        (:class:`_FFTConvolution`): O(N log N)."""
         N1 = self.N + 1
         z = np.zeros((1, self.n))
         # steps k−m and k−m−1, and k−m−2 for the ulp by which float grid times t_k − t_{m+1}
         # may fall below t_{k−m−1}
         gh = np.maximum.reduce([g, np.concatenate([z, g[:-1]]), np.concatenate([z, z, g[:-2]])[:g.shape[0]]])
+        if self._fft is not None:
+            return self._fft(gh)
         # raise subnormal bounds (one-ulp roundings of exact zeros) to 1e-290: still upper
         # bounds, and subnormal operands make the products two orders of magnitude slower
         gh = np.where((gh > 0) & (gh < _TINY), _TINY, gh)
@@ -289,14 +293,60 @@ class _Context:
                     f"the tube iteration did not close in {self.opts.max_iter} steps")
 
 
+#: from this many steps on the tube convolves by FFT (below, directly: O(N²) is cheaper there)
+FFT_MIN_STEPS = 2048
+
+
+class _FFTConvolution:
+    """``out[:, i] = Σ_j (g_j ∗ c_ij)[:N₁]`` for fixed non-negative columns c_ij (N₁,), by FFT, as
+    an upper bound of the exact sums.
+
+    **Error bound.**  With L a power of two ≥ 2N₁ (no wrap-around) and the unnormalised DFT
+    F, ``g ∗ c = F⁻¹(Fg · Fc)``.  For a radix-2 FFT whose twiddle factors are accurate to μ,
+    Higham (*Accuracy and Stability of Numerical Algorithms*, 2nd ed., Thm 24.2) gives
+    ``‖F̂x − Fx‖₂ ≤ ε ‖Fx‖₂`` with ``ε = log₂L · η / (1 − log₂L · η)``, ``η = μ + γ₄(√2 + μ)``.
+    ``‖Fg‖₂ = √L‖g‖₂``, ``‖Fc‖_∞ ≤ ‖c‖₁``, and the pointwise complex product adds a relative
+    γ₄·√2 ≤ η, so the spectrum's error is at most ``(2ε + ε² + η(1 + ε)²) √L ‖g‖₂‖c‖₁``; the
+    inverse transform (norm 1/√L, error ε) then bounds every entry's error by
+    ``E = ((1 + ε)(2ε + ε² + η(1 + ε)²) + ε(1 + ε)²) ‖g‖₂‖c‖₁``, summed over j.  We take
+    μ = 8u (pocketfft computes its twiddles to about u) and add 2E (a factor of two for the
+    real-input transforms' extra pass) to each entry, after clipping the computed value at 0
+    (the exact one is ≥ 0).  E is about 10⁻¹³ ‖g‖₂‖c‖₁ for N₁ in the thousands — far below
+    the tube's radii, which contain δ·h·ρ per step."""
+
+    def __init__(self, cols: NDArray) -> None:
+        self.N1, self.n = cols.shape[0], cols.shape[1]
+        L = 1 << max(1, int(math.ceil(math.log2(2 * self.N1))))
+        self.L = L
+        self.spec = np.fft.rfft(cols, n=L, axis=0)                          # (L/2+1, n, n)
+        self.c1 = np.sum(cols, axis=0) * (1.0 + 4.0 * (self.N1 + 2) * _U)  # ≥ ‖c_ij‖₁, (n, n)
+        mu = 8 * _U
+        g4 = 4 * _U / (1 - 4 * _U)
+        eta = mu + g4 * (math.sqrt(2) + mu)
+        lg = math.log2(L) * eta
+        eps = lg / (1 - lg)
+        self.rel = 2.0 * ((1 + eps) * (2 * eps + eps * eps + eta * (1 + eps) ** 2) + eps * (1 + eps) ** 2)
+
+    def __call__(self, g: NDArray) -> NDArray:
+        G = np.fft.rfft(g, n=self.L, axis=0)                                   # (L/2+1, n)
+        prod = self.spec[:, :, 0] * G[:, 0:1]
+        for j in range(1, self.n):
+            prod = prod + self.spec[:, :, j] * G[:, j:j + 1]
+        out = np.fft.irfft(prod, n=self.L, axis=0)[:self.N1]
+        g2 = np.sqrt(np.sum(g * g, axis=0)) * (1.0 + 4.0 * (self.N1 + 2) * _U) * (1 + 4 * _U)   # ≥ ‖g_j‖₂
+        err = iv._up(iv._up(self.c1 @ g2) * (self.rel * (1 + 8 * self.n * _U)))             # (n,)
+        return iv._up(np.maximum(out, 0.0) + err[None, :])
+
+
 #: rough cost of one multiply-add of the tube's convolution, for the time-budget estimate only
 TUBE_SECONDS_PER_MAC = 5e-10
 
 
 def preflight(task, a: float, b: float, opts) -> float:
     """Refuse, before any stage runs, a tube whose convolution would exceed the memory or time
-    budget: its step count N = b/h (h as :class:`_Context` chooses it) costs N² memory per
-    Toeplitz product and about n²N² multiply-adds per iteration (~6 iterations per δ, ~22
+    budget: its step count N = b/h (h as :class:`_Context` chooses it) costs O(N) memory per
+    convolution and about n²N² multiply-adds per iteration (n²N log N by FFT from
+    ``FFT_MIN_STEPS`` steps on) (~6 iterations per δ, ~22
     bisection steps).  Returns the estimated seconds (0 when no tube can be built)."""
     from ..parallel import estimate_and_check
     from .windows import aligned_dt
@@ -317,7 +367,8 @@ def preflight(task, a: float, b: float, opts) -> float:
         return 0.0
     N = int(round(b / h)) + 1
     n = len(task.state_names)
-    macs = float(n) * n * N * N
+    # direct convolution: n²N² multiply-adds; by FFT (long tubes): about n²·L·log₂L, L ≈ 2N
+    macs = float(n) * n * N * N if N < FFT_MIN_STEPS else float(n) * n * 4 * N * math.log2(4 * N) * 4
     est = estimate_and_check(N, 8.0 * N + 64.0 * n * n, what=f"the linearised tube of [{a:g}, {b:g}] "
                              f"({N:,} steps of {h:.3g} s)", total_points=int(6 * lin.bisect_iters * macs),
                              seconds_per_point=TUBE_SECONDS_PER_MAC, time_budget_seconds=opts.time_budget_s,
