@@ -200,3 +200,30 @@ def test_a_point_initial_state_far_from_equilibrium_is_certified_through_the_ref
     assert paved["evidence"]["cells"][0]["tube"] == "tvlin"
     mc = validate(task, delta=paved["value"], trials=200, seed=5, family="adversarial")
     assert mc["satisfied"] == mc["trials"]
+
+
+@pytest.mark.slow
+def test_serial_and_process_pool_pavings_are_equal():
+    """The halves of each split are searched on worker processes that rebuild the task from its
+    recipe: the cells, their δ, their tubes and the counters equal the serial run's (==)."""
+    from stlc.parallel import get_executor
+
+    task = load_task(str(ROOT / "examples" / "vanderpol.stl"))
+    f = task.spec.formula.args[1]
+    opts = PavingOptions(max_cells=6)
+    with blas_threads(1):
+        serial = pave_linearised(task, f, None, "", None, opts)
+        ex = get_executor(2)
+        try:
+            pooled = pave_linearised(task, f, None, "", None, opts, executor=ex)
+        finally:
+            ex.shutdown()
+
+    def cells(r):
+        return [(c.lo.tolist(), c.hi.tolist(), c.delta, c.tube, c.depth, c.note) for c in r.cells]
+
+    assert serial.delta == pooled.delta and cells(serial) == cells(pooled)
+    drop = ("time_s",)
+    assert {k: v for k, v in serial.detail.items() if k not in drop} == \
+        {k: v for k, v in pooled.detail.items() if k not in drop}
+    assert serial.detail["cells_by_tube"]["tvlin"] > 0

@@ -41,7 +41,7 @@ from ..spec import ir
 @dataclass(frozen=True)
 class PavingOptions:
     max_cells: int = 12            # tube searches (cells certified), the root included
-    time_budget_s: float = 10.0    # wall-clock cap of the refinement (a cap: it says it stopped)
+    time_budget_s: float = 120.0   # a wall-clock cap (it says it stopped); the cell budget decides normally
     min_gain: float = 5e-3         # a split must raise its cell's δ by this much (relative)
     rel_tol: float = 1e-3          # each cell's δ to this relative precision (bisection)
     grow: float = 1.1              # a cell's search starts at its parent's δ and grows by this
@@ -72,105 +72,151 @@ class PavingResult:
     detail: dict = field(default_factory=dict)
 
 
+class CellProver:
+    """Proves cells of X₀: :meth:`search` (a cell's best δ over the tubes) and :meth:`holds`
+    (does some tube prove the cell at δ).  Every answer depends only on the cell and the
+    arguments, never on the cells proved before (each tube context is reset to the cell), so a
+    worker process that rebuilds the prover (:func:`_search_chunk`) computes exactly what this
+    process would."""
+
+    def __init__(self, task, formula: ir.Formula, kinds: tuple[str, ...], lin_opts, opts: PavingOptions):
+        from .linearised import TubeRobustness, _Context, interval_ends
+
+        self.task, self.formula, self.kinds = task, formula, kinds
+        self.lin_opts, self.opts = lin_opts, opts
+        self.lin_ctx = _Context(task, 0.0, float(ir.horizon(formula)), lin_opts, points=interval_ends(formula))
+        self.rob = TubeRobustness(task, formula)
+        self.contexts: dict[str, Any] = {"linearised": self.lin_ctx}
+        self.unusable: dict[str, str] = {}
+        self.defect = 0.0              # the largest reference defect of a time-varying tube built
+        self.checks = 0
+
+    def context(self, kind: str, lo, hi):
+        """The tube context of ``kind`` set to the box [lo, hi] (None when it cannot be built for
+        this box; the first reason is kept in ``unusable``, and the next box tries again, so that
+        no answer depends on which boxes came before)."""
+        if kind == "tvlin" and np.array_equal(0.5 * (np.asarray(lo) + np.asarray(hi)), self.lin_ctx.xs):
+            # a reference from x* stays there: it would linearise where the first tube does
+            return None
+        ctx = self.contexts.get(kind)
+        if ctx is None:
+            from .tvlin import tv_context
+            try:
+                ctx = self.contexts[kind] = tv_context(self.task, self.formula, self.lin_opts, initial=(lo, hi))
+            except ValueError as exc:
+                self.unusable.setdefault(kind, str(exc))
+                return None
+        else:
+            ctx.set_initial(lo, hi)
+        if kind == "tvlin" and not ctx.failed:
+            self.defect = max(self.defect, float(np.max(ctx.eta)))
+        return ctx
+
+    def _proves(self, ctx, delta: float) -> bool:
+        self.checks += 1
+        tb = ctx.tube(delta)
+        return bool(tb.ok and self.rob.proves(self.rob.bounds(ctx, tb)[0]))
+
+    def holds(self, lo, hi, delta: float) -> str | None:
+        """The first tube that proves the formula from [lo, hi] at δ (one proof each), or None."""
+        for kind in self.kinds:
+            ctx = self.context(kind, lo, hi)
+            if ctx is not None and self._proves(ctx, delta):
+                return kind
+        return None
+
+    def search(self, lo, hi, start: float, first: tuple[float | None, str] | None = None) -> Cell:
+        """The cell [lo, hi] with the best δ any tube verifies, each searched from ``start`` (a
+        later tube only when it holds at the best so far times 1 + min_gain, then from there);
+        ``first`` is the first tube's result when already known."""
+        from .linearised import largest_delta
+
+        opts = self.opts
+        best: float | None = None
+        how, note = "", ""
+        for i, kind in enumerate(self.kinds):
+            if i == 0 and first is not None:
+                best, note = first
+                how = kind if best is not None else ""
+                continue
+            ctx = self.context(kind, lo, hi)
+            if ctx is None:
+                continue
+            if best is None:
+                s = largest_delta(ctx, self.rob, self.lin_opts, start=start, rel_tol=opts.rel_tol,
+                                  grow_from_start=opts.grow)
+            else:
+                target = best * (1 + opts.min_gain)
+                if not self._proves(ctx, target):
+                    continue
+                s = largest_delta(ctx, self.rob, self.lin_opts, start=target, rel_tol=opts.rel_tol,
+                                  grow_from_start=opts.grow)
+            self.checks += s.checks
+            d = s.delta if s.delta is not None and s.delta > 0 else None
+            if d is not None and (best is None or d > best):
+                best, how, note = d, kind, ""
+            elif best is None and not note:
+                note = s.note
+        return Cell(np.asarray(lo, float), np.asarray(hi, float), best, note if best is None else "", 0, how)
+
+
+_PROVERS = None   # WorkerCache of provers rebuilt in worker processes
+
+
+def _search_chunk(chunk_index: int, payload: tuple) -> tuple:
+    """Worker function of the paving: ``payload = (key, blob, lo, hi, start)`` with ``blob =
+    pickle((task recipe, formula, kinds, lin_opts, opts))``; the prover is rebuilt once per
+    process.  Returns the cell's (δ, note, tube) and the prover's counters, which the caller
+    adds up."""
+    import pickle
+
+    from ..parallel import WorkerCache
+    from ..task import task_from_recipe
+
+    global _PROVERS
+    if _PROVERS is None:
+        _PROVERS = WorkerCache()
+    key, blob, lo, hi, start = payload
+
+    def build():
+        recipe, formula, kinds, lin_opts, opts = pickle.loads(blob)
+        return CellProver(task_from_recipe(recipe), formula, kinds, lin_opts, opts)
+
+    prover = _PROVERS.get(key, build)
+    checks0 = prover.checks
+    prover.unusable = {}
+    c = prover.search(lo, hi, start)
+    return c.delta, c.note, c.tube, prover.checks - checks0, prover.defect, dict(prover.unusable)
+
+
 def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_note: str = "",
-                    lin_opts=None, opts: PavingOptions | None = None, *, tubes=None) -> PavingResult:
+                    lin_opts=None, opts: PavingOptions | None = None, *, tubes=None, executor=None) -> PavingResult:
     """Refine the tube proofs of ``formula`` over a paving of X₀ (module docstring).
     ``root_delta`` is the linearised method's verified δ from X₀'s whole hull (None when it
     proved nothing, with ``root_note`` saying why).
 
     ``tubes`` names the tubes a cell may be proved by, in order (default ``("linearised",
     "tvlin")`` where the time-varying tube applies, see :func:`tube_kinds`): each cell's δ is the
-    largest any of them verifies from it.  The first is searched from the parent's δ; a later
-    one only when it holds at the best δ so far times ``1 + min_gain`` (one tube proof), and
-    then it is searched from there."""
-    from .linearised import LinearisedOptions, TubeRobustness, _Context, interval_ends, largest_delta
+    largest any of them verifies from it (:class:`CellProver`).  The halves of each split are
+    searched through ``executor`` (:func:`stlc.parallel.map_chunks`; None: in this process),
+    with the same result on every executor."""
+    from .linearised import LinearisedOptions
     from .sets import cells_outside
 
     opts = opts or PavingOptions()
     lin_opts = lin_opts or LinearisedOptions()
     t0 = time.perf_counter()
     kinds = tuple(tubes) if tubes is not None else tube_kinds(task)
-    horizon = float(ir.horizon(formula))
     try:
-        lin_ctx = _Context(task, 0.0, horizon, lin_opts, points=interval_ends(formula))
+        prover = CellProver(task, formula, kinds, lin_opts, opts)
     except ValueError as exc:
         return PavingResult(None, str(exc))
     names = task.state_names
-    lo0, hi0 = lin_ctx.initial
+    lo0, hi0 = prover.lin_ctx.initial
     scale = np.where(task.domain.hi > task.domain.lo, task.domain.hi - task.domain.lo, 1.0)
-    rob = TubeRobustness(task, formula)
-    contexts: dict[str, Any] = {"linearised": lin_ctx}
-    defect = [0.0]                 # the largest reference defect of a time-varying tube built
-    unusable: dict[str, str] = {}
-
-    def context(kind: str, lo, hi):
-        """The tube context of ``kind`` set to the box [lo, hi] (None when it cannot be built)."""
-        if kind in unusable:
-            return None
-        if kind == "tvlin" and np.array_equal(0.5 * (np.asarray(lo) + np.asarray(hi)), lin_ctx.xs):
-            # a reference from x* stays there: it would linearise where the first tube does
-            return None
-        ctx = contexts.get(kind)
-        if ctx is None:
-            from .tvlin import tv_context
-            try:
-                ctx = contexts[kind] = tv_context(task, formula, lin_opts, initial=(lo, hi))
-            except ValueError as exc:
-                unusable[kind] = str(exc)
-                return None
-        else:
-            ctx.set_initial(lo, hi)
-        if kind == "tvlin" and not ctx.failed:
-            defect[0] = max(defect[0], float(np.max(ctx.eta)))
-        return ctx
-
-    checks = 0
-
-    def holds(lo, hi, delta: float) -> str | None:
-        """The first tube that proves the formula from [lo, hi] at δ (one proof each), or None."""
-        nonlocal checks
-        for kind in kinds:
-            ctx = context(kind, lo, hi)
-            if ctx is None:
-                continue
-            checks += 1
-            tb = ctx.tube(delta)
-            if tb.ok and rob.proves(rob.bounds(ctx, tb)[0]):
-                return kind
-        return None
-
-    def search(lo, hi, start: float, first: tuple[float | None, str] | None = None) -> Cell:
-        """The cell [lo, hi] with the best δ any tube verifies (``first``: the first tube's
-        result, already known)."""
-        nonlocal checks
-        best: float | None = None
-        how, note = "", ""
-        for i, kind in enumerate(kinds):
-            if i == 0 and first is not None:
-                best, note = first
-                how = kind if best is not None else ""
-                continue
-            ctx = context(kind, lo, hi)
-            if ctx is None:
-                continue
-            if best is None:
-                s = largest_delta(ctx, rob, lin_opts, start=start, rel_tol=opts.rel_tol, grow_from_start=opts.grow)
-            else:
-                target = best * (1 + opts.min_gain)
-                checks += 1
-                tb = ctx.tube(target)
-                if not (tb.ok and rob.proves(rob.bounds(ctx, tb)[0])):
-                    continue
-                s = largest_delta(ctx, rob, lin_opts, start=target, rel_tol=opts.rel_tol, grow_from_start=opts.grow)
-            checks += s.checks
-            d = s.delta if s.delta is not None and s.delta > 0 else None
-            if d is not None and (best is None or d > best):
-                best, how, note = d, kind, ""
-            elif best is None and not note:
-                note = s.note
-        return Cell(lo, hi, best, note if best is None else "", 0, how)
-
-    root = search(lo0, hi0, 0.0, first=(root_delta, "" if root_delta is not None else root_note))
+    search_halves = _half_searcher(prover, task, formula, kinds, lin_opts, opts, executor)
+    extra_checks = [0]
+    root = prover.search(lo0, hi0, 0.0, first=(root_delta, "" if root_delta is not None else root_note))
     cells = [root]
     searched, dropped, splits = 1, 0, 0
     history = [cells[0].key()]
@@ -204,16 +250,14 @@ def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_no
         # one tube proof per half (a search costs ten), so a paving that cannot help stops cheaply
         target = 0.0 if binding.delta is None else binding.delta * (1 + opts.min_gain)
         if binding.delta is not None:
-            if not all(holds(lo, hi, target) for lo, hi in kept):
+            if not all(prover.holds(lo, hi, target) for lo, hi in kept):
                 stop = (f"splitting the binding cell cannot raise its δ by {opts.min_gain:.1%}: a half fails at "
                         f"δ = {target:.6g}, so the spread of X₀ is not what limits δ")
                 break
-        kids = []
-        for lo, hi in kept:
-            c = search(lo, hi, target)
+        kids = search_halves(kept, target, extra_checks)
+        for c in kids:
             c.depth = binding.depth + 1
-            searched += 1
-            kids.append(c)
+        searched += len(kids)
         cells.remove(binding)
         cells.extend(kids)
         splits += 1
@@ -222,9 +266,9 @@ def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_no
         history.append(min(c.key() for c in cells))
     detail: dict[str, Any] = {
         "cells": len(cells), "searched": searched, "splits": splits, "dropped_outside_X0": dropped,
-        "tube_checks": checks, "stopped": stop or "every cell was dropped",
-        "tubes": list(kinds), "tubes_unusable": dict(unusable) or None,
-        "reference_defect_max": defect[0] if "tvlin" in contexts else None,
+        "tube_checks": prover.checks + extra_checks[0], "stopped": stop or "every cell was dropped",
+        "tubes": list(kinds), "tubes_unusable": dict(prover.unusable) or None,
+        "reference_defect_max": prover.defect if "tvlin" in kinds else None,
         "cells_by_tube": {kd: sum(1 for c in cells if c.tube == kd) for kd in kinds},
         "delta_by_split": [None if not math.isfinite(v) else v for v in history],
         "time_s": time.perf_counter() - t0}
@@ -237,6 +281,35 @@ def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_no
     if binding.delta is None:
         return PavingResult(None, f"a cell is not proved even at δ = 0 ({binding.note})", cells, detail)
     return PavingResult(binding.delta, "", cells, detail)
+
+
+def _half_searcher(prover: CellProver, task, formula, kinds, lin_opts, opts, executor):
+    """``search(halves, start, counter) -> [Cell]``: the halves' searches in this process, or
+    one chunk per half on the executor (its counters and notes merged into ``prover``)."""
+    from ..parallel import is_serial, map_chunks
+
+    if is_serial(executor):
+        return lambda halves, start, counter: [prover.search(lo, hi, start) for lo, hi in halves]
+    import hashlib
+    import pickle
+
+    from ..task import task_recipe
+
+    blob = pickle.dumps((task_recipe(task), formula, kinds, lin_opts, opts), protocol=pickle.HIGHEST_PROTOCOL)
+    key = hashlib.sha256(blob).digest()
+
+    def search(halves, start, counter):
+        parts = map_chunks(_search_chunk, [(key, blob, lo, hi, start) for lo, hi in halves], executor)
+        cells = []
+        for (lo, hi), (delta, note, tube, checks, defect, unusable) in zip(halves, parts):
+            counter[0] += checks
+            prover.defect = max(prover.defect, defect)
+            for k, v in unusable.items():
+                prover.unusable.setdefault(k, v)
+            cells.append(Cell(np.asarray(lo, float), np.asarray(hi, float), delta, note, 0, tube))
+        return cells
+
+    return search
 
 
 def tube_kinds(task) -> tuple[str, ...]:

@@ -73,7 +73,8 @@ class Paved(MethodBase):
         from ...parallel import blas_threads
 
         with blas_threads(1):
-            res = pave_linearised(ctx.task, conj.formula, root.delta, root.note, lin_opts, pav_opts)
+            res = pave_linearised(ctx.task, conj.formula, root.delta, root.note, lin_opts, pav_opts,
+                                  executor=opts.executor)
         d = dict(res.detail)
         names = ctx.task.state_names
         cells = [c.to_json(names) for c in sorted(res.cells, key=lambda c: c.key())[:MAX_CELLS_RECORDED]]
