@@ -10,6 +10,9 @@ memory), so the tube of b = 8 should cost far less than the (8/2)² = 16× of a 
 product; the issue's aim is ≤ 4.5×, memory within 1.5×.  The certified δ of each horizon is
 printed with it.
 
+**Paving with the reference tube.**  Van der Pol's ``F[3,5] near`` with budgets 1, 4, 8, 12:
+δ, time and how many cells each tube proved.
+
 **Paving.**  The double integrator's ``G[2,3] settle`` (``examples/double_integrator.stl``)
 with cell budgets 1 (the single tube), 4, 8, 16 and 32: time, δ and cells; time per tube search
 is the slope.  Each δ is at least the previous budget's (checked).
@@ -103,6 +106,32 @@ def paving_rows(budgets=(1, 4, 8, 16, 32)) -> list[dict]:
     return rows
 
 
+def tv_paving_rows(budgets=(1, 4, 8, 12)) -> list[dict]:
+    """The Van der Pol example's binding conjunct ``F[3,5] near``, where the cells away from x*
+    are proved by the tube linearised along their reference (``tvlin``): δ, time and the cells
+    each tube proved, per cell budget, in this process."""
+    from stlc.certify import CertifyOptions, certify_task
+    from stlc.certify.paving import PavingOptions
+    from stlc.task import load_task
+
+    text = (ROOT / "examples" / "vanderpol.stl").read_text()
+    text = text.replace("spec = G[0,5] stay & F[3,5] near", "spec = F[3,5] near")
+    if "spec = F[3,5] near" not in text:
+        raise SystemExit("examples/vanderpol.stl changed: its spec line is not the one this benchmark rewrites")
+    task = load_task(text, ROOT / "examples" / "vanderpol.yaml")
+    rows = []
+    for n in budgets:
+        opts = CertifyOptions(methods=("linearised", "paved"), cache=False,
+                              paving=PavingOptions(max_cells=n) if n > 1 else False)
+        t0 = time.perf_counter()
+        (c,) = certify_task(task, opts).conjuncts
+        secs = time.perf_counter() - t0
+        ev = ({m["method"]: m for m in c.methods}.get("paved") or {}).get("evidence") or {}
+        rows.append({"budget": n, "seconds": secs, "delta": c.certified, "method": c.method,
+                     "searched": ev.get("searched", 1), "by_tube": ev.get("cells_by_tube") or {}})
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -124,6 +153,13 @@ def main(argv=None) -> int:
     per = [(r["paving_seconds"] or 0) / max(r["searched"] - 1, 1) for r in rows if r["budget"] > 1 and r["searched"] > 1]
     if per:
         print(f"\ntime per tube search of the paving: median {statistics.median(per) * 1e3:.0f} ms")
+    print()
+    print("| paving with the reference tube, Van der Pol F[3,5] near | budget | tube searches | time | δ | cells: linearised / tvlin |")
+    print("|---|---|---|---|---|---|")
+    for r in tv_paving_rows():
+        by = r["by_tube"]
+        print(f"| {r['method']} | {r['budget']} | {r['searched']} | {r['seconds']:.2f} s | {r['delta']:.6g} | "
+              f"{by.get('linearised', '–')} / {by.get('tvlin', '–')} |")
     return 0
 
 

@@ -28,6 +28,7 @@ reported δ is the minimum over the final cells, every one verified.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -160,7 +161,9 @@ class CellProver:
         return Cell(np.asarray(lo, float), np.asarray(hi, float), best, note if best is None else "", 0, how)
 
 
-_PROVERS = None   # WorkerCache of provers rebuilt in worker processes
+#: provers rebuilt in workers, one cache per thread: a prover's tube contexts are reset to each
+#: cell, so two threads of one worker (a threaded Dask cluster) must never share one
+_PROVERS = threading.local()
 
 
 def _search_chunk(chunk_index: int, payload: tuple) -> tuple:
@@ -173,16 +176,16 @@ def _search_chunk(chunk_index: int, payload: tuple) -> tuple:
     from ..parallel import WorkerCache
     from ..task import task_from_recipe
 
-    global _PROVERS
-    if _PROVERS is None:
-        _PROVERS = WorkerCache()
+    cache = getattr(_PROVERS, "cache", None)
+    if cache is None:
+        cache = _PROVERS.cache = WorkerCache()
     key, blob, lo, hi, start = payload
 
     def build():
         recipe, formula, kinds, lin_opts, opts = pickle.loads(blob)
         return CellProver(task_from_recipe(recipe), formula, kinds, lin_opts, opts)
 
-    prover = _PROVERS.get(key, build)
+    prover = cache.get(key, build)
     checks0 = prover.checks
     prover.unusable = {}
     c = prover.search(lo, hi, start)
