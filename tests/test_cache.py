@@ -611,3 +611,30 @@ def test_keys_with_ir_are_stable_across_runs(cache_dir):
     c = _ctx(load_task(spec, model_from_text(model)), cells=7)
     assert a._disk_key("rates") != c._disk_key("rates")
     assert a._disk_key(("x", object())) is None
+
+
+def test_a_cached_tube_result_is_re_proved_before_it_is_used():
+    """The linearised and paved methods re-prove a result read from disk: the true result is
+    accepted, one whose δ was inflated (a stale or tampered entry) is rejected, and so is a
+    paving whose cells no longer tile X₀."""
+    from dataclasses import replace
+
+    from stlc.certify import CertifyOptions
+    from stlc.certify.context import Context
+    from stlc.certify.methods import by_name
+    from stlc.spec.fragments import classify
+    from stlc.task import load_task
+
+    task = load_task("model double_integrator\ninitial p in [-0.2, 0.2]\ninitial v in [-0.2, 0.2]\n"
+                     "spec = G[2,3] (0.5 - abs(p) >= 0)\n")
+    ctx = Context.make(task, CertifyOptions(methods=("linearised", "paved"), cache=False))
+    (conj,) = classify(task.spec.formula)
+    for name in ("linearised", "paved"):
+        m = by_name(name)
+        res = m.run(conj, ctx)
+        assert res.value is not None and m.verify(res, conj, ctx)
+        assert not m.verify(replace(res, value=res.value * 1.5), conj, ctx)
+    res = by_name("paved").run(conj, ctx)
+    cells = [dict(c) for c in res.evidence.cells]
+    cells[0] = {**cells[0], "box": {k: [a, (a + b) / 2] for k, (a, b) in cells[0]["box"].items()}}
+    assert not by_name("paved").verify(replace(res, evidence=replace(res.evidence, cells=cells)), conj, ctx)

@@ -90,4 +90,23 @@ class Linearised(MethodBase):
                            time_s=time.perf_counter() - t0)
 
 
+    def verify(self, result, conj, ctx) -> bool:
+        """A result read from the disk cache is used only if its tube still closes and proves
+        the conjunct at its δ (one tube proof, a few per cent of the search)."""
+        if result.value is None or result.unbounded:
+            return True
+        from ..linearised import LinearisedOptions, TubeRobustness, _Context, interval_ends
+        from ...spec import ir
+
+        opts = ctx.delta1.linearised if isinstance(ctx.delta1.linearised, LinearisedOptions) else LinearisedOptions()
+        f = conj.formula
+        try:
+            lc = _Context(ctx.task, 0.0, float(ir.horizon(f)), opts, points=interval_ends(f))
+        except ValueError:
+            return False
+        rob = TubeRobustness(ctx.task, f)
+        tb = lc.tube(float(result.value))
+        return bool(tb.ok and rob.proves(rob.bounds(lc, tb)[0]))
+
+
 METHOD = Linearised("linearised", SOUND, THEOREM, cost=2)

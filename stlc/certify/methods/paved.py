@@ -121,4 +121,54 @@ class Paved(MethodBase):
                            time_s=time.perf_counter() - t0)
 
 
+    def verify(self, result, conj, ctx) -> bool:
+        """A result read from the disk cache is used only if every cell is recorded, the cells
+        tile X₀'s proven hull (each inside it, volumes summing to its volume) and each cell's
+        tube still proves the conjunct at the cell's δ (one tube proof per cell)."""
+        import math
+
+        import numpy as np
+
+        ev = result.evidence
+        if result.value is None or ev is None or not getattr(ev, "cells", None):
+            return result.value is None
+        cells = list(ev.cells)
+        if len(cells) < int(getattr(ev, "cells_by_tube", None) and sum(ev.cells_by_tube.values()) or len(cells)):
+            return False            # more cells than the certificate records: cannot re-prove them all
+        from ..linearised import LinearisedOptions
+        from ..paving import CellProver, PavingOptions
+        from ..sets import initial_hull
+
+        names = ctx.task.state_names
+        lo0, hi0 = initial_hull(ctx.task)
+        width = np.where(hi0 > lo0, hi0 - lo0, 1.0)
+        vol = 0.0
+        boxes = []
+        for c in cells:
+            box = c.get("box") or {}
+            lo = np.array([box[nm][0] for nm in names], float)
+            hi = np.array([box[nm][1] for nm in names], float)
+            if np.any(lo < lo0) or np.any(hi > hi0) or np.any(lo > hi):
+                return False
+            vol += math.prod(((hi - lo) / width)[hi0 > lo0]) if np.any(hi0 > lo0) else 1.0
+            boxes.append((lo, hi, c.get("delta"), c.get("tube") or "linearised"))
+        dropped = int(getattr(ev, "dropped_outside_X0", 0) or 0)
+        if not dropped and abs(vol - 1.0) > 1e-9:
+            return False
+        opts = ctx.delta1.linearised if isinstance(ctx.delta1.linearised, LinearisedOptions) else LinearisedOptions()
+        pav = ctx.options.paving if isinstance(ctx.options.paving, PavingOptions) else PavingOptions()
+        kinds = tuple(getattr(ev, "tubes", None) or ("linearised",))
+        try:
+            prover = CellProver(ctx.task, conj.formula, kinds, opts, pav)
+        except ValueError:
+            return False
+        for lo, hi, delta, kind in boxes:
+            if delta is None or delta < result.value or kind not in kinds:
+                return False
+            kc = prover.context(kind, lo, hi)
+            if kc is None or not prover._proves(kc, float(delta)):
+                return False
+        return True
+
+
 METHOD = Paved("paved", SOUND, THEOREM, cost=3)
