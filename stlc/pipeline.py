@@ -161,6 +161,7 @@ def model_summary(model) -> dict[str, Any]:
         "inputs": [{"name": i.name, "min": i.lo, "max": i.hi, "unit": getattr(i, "unit", None)}
                    for i in getattr(model, "inputs", ())],
         "equations": {name: print_expr(e) for name, e in (getattr(model, "dynamics", None) or ())},
+        "disturbance": model_channel(model).to_json(),
     }
     if ctrl is not None:
         eig = getattr(ctrl, "eigenvalues", None)
@@ -172,6 +173,14 @@ def model_summary(model) -> dict[str, Any]:
             "law": {k: print_expr(v) for k, v in (ctrl.law or ())},
         }
     return out
+
+
+def model_channel(model):
+    """The model's disturbance channel (the paper's identity for an object without one)."""
+    from .numerics.channel import identity_channel
+
+    ch = getattr(model, "channel", None)
+    return ch if ch is not None else identity_channel(len(model.states))
 
 
 def default_dt(task) -> float:

@@ -92,6 +92,15 @@ class Task:
     def state_names(self) -> tuple[str, ...]:
         return self.domain.names
 
+    @property
+    def channel(self):
+        """The disturbance channel ``B_d`` and its norm (:class:`stlc.numerics.channel.Channel`):
+        the model's, or the paper's identity with the 2-norm."""
+        from .numerics.channel import identity_channel
+
+        ch = getattr(self.model, "channel", None)
+        return ch if ch is not None else identity_channel(len(self.domain.names))
+
     def predicate_expr(self, p: ir.Pred) -> ir.Expr:
         """The predicate's function of the states alone: the kernels' closed-loop IR (inputs
         replaced by the saturated law, parameters by their values), or the same substitution

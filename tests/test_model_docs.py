@@ -71,7 +71,7 @@ def test_docs_have_an_example_of_everything():
     assert any("controller" not in yaml.safe_load(t) for _, t in VALID)      # and an autonomous one
     text = DOC.read_text(encoding="utf-8")
     for heading in ("## Units", "## The equilibrium", "## Inputs and saturation", "## Parameters",
-                    "## Python models", "## Entry points", "## Disturbance channel (planned)"):
+                    "## Python models", "## Entry points", "## Disturbance channel"):
         assert heading in text
     # every top-level key the loader knows is documented in the key table
     for key in S.TOP_KEYS:

@@ -31,6 +31,44 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..results import Assumption
+
+def through_channel(method: Any, result: Any, channel: Any) -> Any:
+    """A method's result under the task's disturbance channel.
+
+    A method that is ``channel_aware`` used ``B_d`` and the norm in its own proof, and its result
+    is returned as it is; so is every result under the default channel (B_d = I, 2-norm).  The
+    other methods proved a bound δ_w on a state-space disturbance ``w`` with ``‖w(t)‖₂ ≤ δ_w``;
+    since ``w = B_d d`` has ``‖w‖₂ ≤ g ‖d‖_p`` with ``g ≥ ‖B_d‖_{p→2}``
+    (:meth:`stlc.numerics.channel.Channel.gain`), their proof covers every ``‖d‖_p ≤ δ_w / g``
+    (rounded down).  ``g = 0`` (B_d = 0) means that no disturbance reaches the state: a method
+    that proved the task at any δ_w ≥ 0 proves it for every δ (unbounded).  The step is stated
+    as an assumption of the result, so that no certificate hides it."""
+    from dataclasses import replace as _replace
+
+    if channel is None or channel.default or getattr(method, "channel_aware", False) or result is None:
+        return result
+    if result.unbounded or result.value is None or not np.isfinite(result.value):
+        return result
+    g = channel.gain()
+    nm = "‖d‖₂" if channel.norm == "2" else "‖d‖∞"
+    if g == 0.0:
+        a = Assumption("disturbance channel", "verified",
+                       f"B_d = 0: the disturbance never reaches the state, and the method proved the task at "
+                       f"δ = {result.value:.6g} ≥ 0 for a state disturbance, so it holds for every δ")
+        return _replace(result, value=None, unbounded=True, assumptions=tuple(result.assumptions) + (a,))
+    from ..numerics import interval as iv
+
+    v = float(iv.round_down(np.float64(result.value) / np.float64(g)))
+    v = max(v, 0.0)
+    a = Assumption("disturbance channel", "verified",
+                   f"this method bounds a disturbance w entering every state with ‖w‖₂ ≤ {result.value:.6g}; "
+                   f"w = B_d d has ‖w‖₂ ≤ {g:.6g}·{nm} (an upper bound of ‖B_d‖ from the {channel.norm}-norm to "
+                   f"the 2-norm), so δ = {result.value:.6g}/{g:.6g} = {v:.6g}; the method itself does not use "
+                   "the channel's shape")
+    return _replace(result, value=v, assumptions=tuple(result.assumptions) + (a,))
+
+
 #: per use, the constant its generator was seeded with before --seed reached it (seed 0 keeps it)
 SEED_OFFSETS = {"ellipsoid": 7, "delta_refine": 12345, "metric": 0}
 
@@ -161,7 +199,7 @@ class Context:
 
         def build():
             fresh.append(True)
-            return method.run(conj, self)
+            return through_channel(method, method.run(conj, self), self.task.channel)
 
         result = self.cached(("method", method.name, conj.formula), build, persist=True,
                              verify=None if verify is None else (lambda r: verify(r, conj, self)))

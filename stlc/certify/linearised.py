@@ -24,7 +24,10 @@ of a grid ``t_k = k h``:
 * ``U_m ≥ |e^{Aτ}|`` for every ``τ ∈ [t_m, t_{m+1}]``: ``e^{Aτ} = e^{At_m} e^{A(τ − t_m)}`` and
   ``|e^{As}| ≤ e^{|A|s}`` entrywise (compare the series), so ``U_m = |[e^{At_m}]| · e^{|A|h}``
   with both exponentials enclosed rigorously (:func:`stlc.numerics.interval.expm_enclosure`);
-* ``ρ_m,i = ‖row_i U_m‖₂ ≥ ‖row_i e^{Aτ}‖₂``, so ``|(e^{Aτ} d)_i| ≤ ρ_m,i δ`` (Cauchy–Schwarz);
+* ``ρ_m,i = ‖row_i U_m‖₂ ≥ ‖row_i e^{Aτ}‖₂``, so ``|(e^{Aτ} d)_i| ≤ ρ_m,i δ`` (Cauchy–Schwarz).
+  Under a disturbance channel (``d`` replaced by ``B_d d`` with ``‖d‖_p ≤ δ``, see
+  :mod:`stlc.numerics.channel`), ``|(e^{Aτ} B_d d)_i| ≤ Σ_k (U_m |B_d|)_{ik} |d_k|
+  ≤ ‖row_i(U_m |B_d|)‖_q δ`` (Hölder, q the dual exponent), which is ρ_m,i instead;
 * ``ĝ_j = max(g on steps j, j − 1, j − 2)``: for τ in step m and t in step k the time
   ``t − τ`` lies in steps ``k − m − 1`` and ``k − m`` (and, by the rounding of the float grid
   times, possibly an ulp into step ``k − m − 2``);
@@ -158,7 +161,14 @@ class _Context:
         U = iv._sum_up(iv._up(magE[:, :, :, None] * S[None, None, :, :]), 2)   # (N+1, n, n)
         self.U = U
         self.Uh = iv._up(U * hp)
-        rho = iv._up(np.sqrt(iv._sum_up(iv._up(U * U), 2)))                   # (N+1, n)
+        # ρ_m,i ≥ max_{‖d‖_p ≤ 1} |(e^{Aτ} B_d d)_i|: ‖row_i U_m‖₂ for the default channel, else the
+        # dual norm ‖row_i(U_m) |B_d|‖_q (:meth:`stlc.numerics.channel.Channel.support_of_magnitudes`)
+        channel = task.channel
+        if channel.default:
+            rho = iv._up(np.sqrt(iv._sum_up(iv._up(U * U), 2)))               # (N+1, n)
+        else:
+            rho = channel.support_of_magnitudes(U)                             # (N+1, n)
+        self.channel = channel
         self.cum_rho = _cumsum_up(iv._up(rho * hp))                               # δ-term, (N+1, n)
         self._E = E
         self._Sm = np.maximum(iv._up(S - np.eye(n)), 0.0)                       # ≥ |e^{As} − I|

@@ -98,6 +98,9 @@ class MethodBase:
     theorem: str
     cost: int = 1
     notes: tuple[str, ...] = field(default=())
+    #: does the proof use the disturbance channel B_d and its norm?  If not, the context divides
+    #: the value by ‖B_d‖_{p→2} (:func:`stlc.certify.context.through_channel`)
+    channel_aware: bool = False
 
     def result(self, **kw: Any) -> MethodResult:
         return MethodResult(method=self.name, role=self.role, theorem=self.theorem, **kw)

@@ -316,6 +316,7 @@ def python_model(obj: Any, *, origin: str, default_name: str = "python_model") -
         raise ModelError("jacobian: expected a callable jacobian(X) or nothing", where=f"{origin}: jacobian")
 
     _probe(f, jac, states, origin)
+    disturbance = _python_channel(_get(obj, "disturbance"), len(states), origin)
     name = _get(obj, "name") or default_name
     return Model(
         name=str(name),
@@ -328,7 +329,33 @@ def python_model(obj: Any, *, origin: str, default_name: str = "python_model") -
         kind="python",
         jacobian_source="user" if jac is not None else "finite-difference",
         python=_PyCallables(f, jac),
+        disturbance=disturbance,
     )
+
+
+def _python_channel(raw: Any, n: int, origin: str):
+    """A Python model's ``disturbance``: None (the paper's channel), or a mapping
+    ``{"matrix": n×m nested sequence, "norm": 2 | "inf"}`` validated like the YAML key (the same
+    code: the mapping is checked as the YAML key ``disturbance`` would be)."""
+    if raw is None:
+        return None
+    from .schema import _Ctx, _disturbance
+
+    if not isinstance(raw, dict):
+        raise ModelError("disturbance: expected a mapping {'matrix': [[...], ...], 'norm': 2 or 'inf'}",
+                         where=f"{origin}: disturbance")
+
+    def plain(v):
+        if hasattr(v, "tolist"):
+            v = v.tolist()
+        if isinstance(v, (list, tuple)):
+            return [plain(x) for x in v]
+        return v
+
+    data = {k: plain(v) for k, v in raw.items()}
+    if isinstance(data.get("norm"), float) and data["norm"] == float("inf"):
+        data["norm"] = "inf"
+    return _disturbance(_Ctx(origin, ""), data, n)
 
 
 class _PyCallables:

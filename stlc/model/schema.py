@@ -13,6 +13,7 @@ A model file describes the closed loop ``ẋ = f(x, sat(k(x)))``::
              or {type: linear, K: [[...]], equilibrium: {...}}
              or {type: pd, position: [...], velocity: [...], Kp: [...], Kd: [...], equilibrium: {...}}
              or {type: expression, <input>: "<expression in states and parameters>", ...}
+    disturbance: {matrix: [[0], [1]], norm: 2}           # optional: ẋ = f_cl(x) + B_d d, ‖d‖_p ≤ δ
 
 ``docs/models.md`` documents every key; ``stlc/schema/model-1.json`` is its JSON Schema.
 
@@ -34,9 +35,12 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..errors import ModelError, Span, SpecError, did_you_mean
+from ..numerics.channel import MAX_INPUTS, Channel, identity_channel
 from ..spec import ir
 
-TOP_KEYS = ("name", "description", "source", "states", "inputs", "parameters", "dynamics", "controller")
+TOP_KEYS = ("name", "description", "source", "states", "inputs", "parameters", "dynamics", "controller",
+            "disturbance")
+DISTURBANCE_KEYS = ("matrix", "norm")
 STATE_KEYS = ("name", "min", "max", "unit")
 INPUT_KEYS = ("name", "min", "max", "unit")
 CONTROLLER_TYPES = ("lqr", "linear", "pd", "expression")
@@ -154,6 +158,13 @@ class Model:
     kind: str = "yaml"
     jacobian_source: str = "symbolic"
     python: Any = field(default=None, compare=False, repr=False)
+    #: the declared disturbance channel B_d (None: the paper's, d enters every state, 2-norm)
+    disturbance: Channel | None = None
+
+    @property
+    def channel(self) -> Channel:
+        """The disturbance channel: the declared one, or the identity with the 2-norm."""
+        return self.disturbance if self.disturbance is not None else identity_channel(self.n)
 
     @property
     def n(self) -> int:
@@ -569,6 +580,7 @@ def model_from_text(text: str, *, source: str = "<string>", origin: str | None =
                                             state_names + input_names + param_names)))
 
     controller = _controller(ctx, data.get("controller"), states, inputs, dict(params), dynamics)
+    disturbance = _disturbance(ctx, data["disturbance"], len(states)) if "disturbance" in data else None
     return Model(
         name=name,
         description=description.strip(),
@@ -581,7 +593,60 @@ def model_from_text(text: str, *, source: str = "<string>", origin: str | None =
         controller=controller,
         kind="yaml",
         jacobian_source="symbolic",
+        disturbance=disturbance,
     )
+
+
+def _disturbance(ctx: _Ctx, raw: Any, n: int) -> Channel:
+    """``disturbance: {matrix: [[...], ...], norm: 2 | inf}``: B_d with one row per state (n×m,
+    1 ≤ m ≤ MAX_INPUTS, finite entries) and the norm of d.  Both keys are optional: the matrix
+    defaults to the identity and the norm to 2; ``matrix`` may also be one list per row of a
+    single column written flat (``[0, 1]`` for n = 2 means ``[[0], [1]]``)."""
+    path = ("disturbance",)
+    raw = _mapping(ctx, path, raw)
+    _check_keys(ctx, path, raw, DISTURBANCE_KEYS, "the disturbance channel")
+    if "matrix" in raw and raw["matrix"] is not None:
+        v = raw["matrix"]
+        lst = _list(ctx, path + ("matrix",), v)
+        if len(lst) != n:
+            raise ctx.error(path + ("matrix",), f"expected {n} rows (one per state), got {len(lst)}",
+                            hint="B_d is n×m: row i says how each disturbance input enters state i, e.g. "
+                                 "[[0], [1]] for a disturbance on the second of two states")
+        rows = [r if isinstance(r, list) else [r] for r in lst]
+        m = len(rows[0]) if isinstance(lst[0], list) else 1
+        if m < 1:
+            raise ctx.error(path + ("matrix", 0), "a row of the disturbance matrix is empty",
+                            hint="each row has m ≥ 1 numbers, one per disturbance input")
+        if m > MAX_INPUTS:
+            raise ctx.error(path + ("matrix", 0), f"{m} disturbance inputs; at most {MAX_INPUTS} are allowed")
+        B = np.zeros((n, m))
+        for i, (r, orig) in enumerate(zip(rows, lst)):
+            if isinstance(orig, list) != isinstance(lst[0], list):
+                raise ctx.error(path + ("matrix", i), "mixed rows: write every row as a list, or every "
+                                "row as one number", hint="e.g. [[0], [1]]")
+            if len(r) != m:
+                raise ctx.error(path + ("matrix", i), f"expected {m} columns (as in row 0), got {len(r)}",
+                                hint="every row of B_d has one entry per disturbance input")
+            for j, x in enumerate(r):
+                p = path + ("matrix", i, j) if isinstance(orig, list) else path + ("matrix", i)
+                if isinstance(x, float) and math.isnan(x):
+                    raise ctx.error(p, "expected a finite number, got NaN",
+                                    hint="every entry of B_d is a finite real number")
+                B[i, j] = _number(ctx, p, x)
+        matrix = tuple(tuple(float(x) for x in row) for row in B)
+    else:
+        matrix = identity_channel(n).matrix
+    norm = raw.get("norm", 2)
+    text = {2: "2", "2": "2", "inf": "inf", ".inf": "inf", "infinity": "inf"}.get(
+        norm if isinstance(norm, (int, str)) and not isinstance(norm, bool) else None, None)
+    if isinstance(norm, float) and math.isinf(norm) and norm > 0:
+        text = "inf"
+    elif isinstance(norm, float) and norm == 2.0:
+        text = "2"
+    if text is None:
+        raise ctx.error(path + ("norm",), f"unknown disturbance norm {_show(norm)}",
+                        hint="one of: 2 (‖d‖₂ ≤ δ, the default) or inf (|d_j| ≤ δ for every input j)")
+    return Channel(matrix, text, default=False)
 
 
 def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],

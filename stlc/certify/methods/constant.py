@@ -66,4 +66,4 @@ class Constant(MethodBase):
                            reason=f"the task fails for every δ: its robustness is {rho:g} whatever the state")
 
 
-METHOD = Constant("constant", SOUND, "a constant formula (no state dependence)", cost=0)
+METHOD = Constant("constant", SOUND, "a constant formula (no state dependence)", cost=0, channel_aware=True)

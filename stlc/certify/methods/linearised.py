@@ -90,4 +90,4 @@ class Linearised(MethodBase):
                            time_s=time.perf_counter() - t0)
 
 
-METHOD = Linearised("linearised", SOUND, THEOREM, cost=2)
+METHOD = Linearised("linearised", SOUND, THEOREM, cost=2, channel_aware=True)

@@ -101,4 +101,4 @@ class Paved(MethodBase):
                            time_s=time.perf_counter() - t0)
 
 
-METHOD = Paved("paved", SOUND, THEOREM, cost=3)
+METHOD = Paved("paved", SOUND, THEOREM, cost=3, channel_aware=True)
