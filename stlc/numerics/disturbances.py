@@ -57,6 +57,8 @@ __all__ = [
     "MixedDisturbance",
     "HeldTable",
     "make_family",
+    "InNormBall",
+    "in_norm_ball",
     "DRAWS_VERSION",
     "philox4x64",
     "draw_key",
@@ -589,6 +591,8 @@ class _Adversarial:
 
     def __call__(self, t: float, X: NDArray[np.float64]) -> NDArray[np.float64]:
         X = np.asarray(X, dtype=np.float64)
+        if self.fam.channel is not None and not self.fam.channel.identity:
+            return self._through_channel(X)
         N = X.shape[0]
         preds = self.fam.predicates
         with np.errstate(all="ignore"):
@@ -607,6 +611,24 @@ class _Adversarial:
             D[ok] = -self.fam.delta * (G[ok] / n[ok, None])
         return project_to_ball(D, self.fam.delta)
 
+    def _through_channel(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Under a channel: ``d = argmin_{‖d‖_p ≤ δ} ∇h_{j*}·B_d d`` in ℝᵐ
+        (:meth:`stlc.numerics.channel.Channel.steepest`)."""
+        ch = self.fam.channel
+        N = X.shape[0]
+        preds = self.fam.predicates
+        with np.errstate(all="ignore"):
+            H = np.empty((N, len(preds)))
+            for j, (h, _) in enumerate(preds):
+                H[:, j] = np.asarray(h(X), dtype=np.float64).reshape(N)
+            H = np.where(np.isnan(H), np.inf, H)
+            which = np.argmin(H, axis=1)
+            G = np.zeros((N, ch.n))
+            for j in np.unique(which):
+                rows = which == j
+                G[rows] = np.asarray(preds[int(j)][1](X[rows]), dtype=np.float64).reshape(-1, ch.n)
+            return ch.steepest(G, self.fam.delta)
+
 
 class AdversarialDisturbance(DisturbanceFamily):
     """Greedy state feedback: ``d(x) = −δ ∇h_{j*}(x)/‖∇h_{j*}(x)‖₂``, ``j* = argmin_j h_j(x)``.
@@ -618,11 +640,15 @@ class AdversarialDisturbance(DisturbanceFamily):
     predicate can feel, rather than an arbitrary direction.  No randomness: trials are ignored.
 
     ``predicates``: a sequence of ``(h, grad_h)``, ``h(X) -> (N,)``, ``grad_h(X) -> (N, n)``.
+    With a ``channel`` (:mod:`stlc.numerics.channel`) it returns ``d ∈ ℝᵐ`` (bind it with
+    ``dim = m``; the simulator applies B_d): ``−δ B_dᵀ∇h/‖B_dᵀ∇h‖₂`` for the 2-norm and
+    ``−δ sign(B_dᵀ∇h)`` for the ∞-norm, the minimiser of ``∇h·B_d d`` over the ball.
     """
 
     name = "adversarial"
 
-    def __init__(self, delta: float, predicates: Sequence[tuple[HFunc, HFunc]]) -> None:
+    def __init__(self, delta: float, predicates: Sequence[tuple[HFunc, HFunc]], channel=None) -> None:
+        self.channel = channel
         self.delta = _check_delta(delta)
         preds = list(predicates)
         if not preds:
@@ -707,6 +733,50 @@ class MixedDisturbance(DisturbanceFamily):
                     b = fam.bind(trials[rows], dim, t0, t_end)
                 groups.append((rows, b))
         return _Mixed(groups, trials.size, dim)
+
+
+class _Radial:
+    """A bound family's draws mapped from the 2-ball onto the channel's p-ball."""
+
+    def __init__(self, bound, channel, delta: float) -> None:
+        self.bound = bound
+        self.channel = channel
+        self.delta = delta
+        self.state_feedback = getattr(bound, "state_feedback", False)
+        self.piecewise_constant = getattr(bound, "piecewise_constant", False)
+
+    def breakpoints(self) -> NDArray[np.float64]:
+        return self.bound.breakpoints()
+
+    def __call__(self, t: float, X: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        return self.channel.from_unit_2ball(np.asarray(self.bound(t, X), dtype=np.float64), self.delta)
+
+
+class InNormBall(DisturbanceFamily):
+    """A random family (constant, piecewise, smooth) drawn in the 2-ball of ℝᵐ, mapped onto the
+    p-ball of a disturbance channel by :meth:`stlc.numerics.channel.Channel.from_unit_2ball`
+    (the radial map ``d ↦ d ‖d‖₂/‖d‖_∞`` for the ∞-norm): the same counter-based draws, so
+    trial i still depends on (seed, i) only.  Use :func:`in_norm_ball`, which returns the
+    family itself for the 2-norm."""
+
+    def __init__(self, family: DisturbanceFamily, channel) -> None:
+        self.family = family
+        self.channel = channel
+        self.name = family.name
+        self.delta = family.delta
+        self.needs_x0 = getattr(family, "needs_x0", False)
+
+    def bind(self, trials, dim, t0=0.0, t_end=0.0, x0=None):
+        b = (self.family.bind(trials, dim, t0, t_end, x0=x0) if self.needs_x0
+             else self.family.bind(trials, dim, t0, t_end))
+        return _Radial(b, self.channel, self.delta)
+
+
+def in_norm_ball(family: DisturbanceFamily, channel) -> DisturbanceFamily:
+    """``family`` with its draws in the channel's p-ball (unchanged for the 2-norm or no channel)."""
+    if channel is None or channel.norm == "2":
+        return family
+    return InNormBall(family, channel)
 
 
 def make_family(name: str, delta: float, *, seed: object = None,

@@ -337,16 +337,44 @@ class _Recorder:
             self.push(k, np.ascontiguousarray(Y[:, k, :]))
 
 
-def _bind(disturbance, trials, n, t0, t_end, X0=None):
+def _bind(disturbance, trials, n, t0, t_end, X0=None, channel=None):
+    """The bound disturbance; with a (non-identity) ``channel`` the family is bound in ℝᵐ and
+    its values are mapped to the state space by ``B_d`` (:class:`_Through`)."""
     if disturbance is None:
         return None
+    through = channel is not None and not channel.identity
+    if through and channel.n != n:
+        raise UsageError(f"the disturbance channel has {channel.n} rows, the model {n} states")
+    m = channel.m if through else n
     if hasattr(disturbance, "bind"):
         if getattr(disturbance, "needs_x0", False):
-            return disturbance.bind(trials, n, t0, t_end, x0=X0)
-        return disturbance.bind(trials, n, t0, t_end)
-    if callable(disturbance):
-        return disturbance
-    raise UsageError("disturbance must be a disturbance family (with .bind) or a callable d(t, X)")
+            b = disturbance.bind(trials, m, t0, t_end, x0=X0)
+        else:
+            b = disturbance.bind(trials, m, t0, t_end)
+    elif callable(disturbance):
+        b = disturbance
+    else:
+        raise UsageError("disturbance must be a disturbance family (with .bind) or a callable d(t, X)")
+    return _Through(b, channel, len(trials)) if through else b
+
+
+class _Through:
+    """A bound disturbance in ℝᵐ seen through the channel: ``B_d d(t, X)`` ``(N, n)``."""
+
+    def __init__(self, bound, channel, N: int) -> None:
+        self.bound = bound
+        self.channel = channel
+        self.N = N
+        self.state_feedback = getattr(bound, "state_feedback", True)
+        self.piecewise_constant = getattr(bound, "piecewise_constant", False)
+
+    def breakpoints(self):
+        bp = getattr(self.bound, "breakpoints", None)
+        return bp() if bp is not None else np.empty(0)
+
+    def __call__(self, t: float, X: FArray | None = None) -> FArray:
+        N = self.N if X is None else X.shape[0]
+        return self.channel.apply(_eval_d(self.bound, t, X, N, self.channel.m))
 
 
 def _eval_d(d, t: float, X: FArray, N: int, n: int) -> FArray:
@@ -373,7 +401,7 @@ def _check_f(F: Any, N: int, n: int) -> FArray:
 def simulate(f_cl: FCl, x0: FArray, t_final: float, dt: float, *, disturbance: Any = None,
              domain: tuple[FArray, FArray] | None = None, record: Any = "full",
              trials: Sequence[int] | NDArray[np.int64] | None = None, t0: float = 0.0,
-             max_abs: float | None = None) -> SimResult:
+             max_abs: float | None = None, channel: Any = None) -> SimResult:
     """Integrate ``ẋ = f_cl(x) + d_k`` with classical RK4 on the batch ``x0`` ``(N, n)``.
 
     One step, with ``d_k = d(t_k, x_k)`` held in all four stages (module docstring)::
@@ -384,7 +412,10 @@ def simulate(f_cl: FCl, x0: FArray, t_final: float, dt: float, *, disturbance: A
 
     ``disturbance``: None, a family from :mod:`stlc.numerics.disturbances` (bound to
     ``trials``, default ``0..N-1``, so a chunk passes its global indices and gets the same
-    draws as the whole batch), or a callable ``d(t, X) -> (N, n)``.
+    draws as the whole batch), or a callable ``d(t, X) -> (N, n)``.  With a ``channel``
+    (:class:`stlc.numerics.channel.Channel`, not the identity) the family is bound in ℝᵐ (a
+    callable returns ``(N, m)``) and ``d_k = B_d·d(t_k, x_k)``; the identity channel changes
+    nothing.
 
     ``record``: ``"full"`` (states at every sample), ``"none"``, an int stride s (samples
     ``0, s, 2s, …`` and the last), a callable ``observe(k, t, X)`` called at every sample with
@@ -399,7 +430,7 @@ def simulate(f_cl: FCl, x0: FArray, t_final: float, dt: float, *, disturbance: A
         raise UsageError("f_cl must be a callable mapping (N, n) -> (N, n)")
     X, N, n, T, times, tr, box, max_abs = _prepare(x0, t_final, dt, t0, trials, domain, max_abs)
     dt = float(dt)
-    d = _bind(disturbance, tr, n, float(times[0]), float(times[-1]), X)
+    d = _bind(disturbance, tr, n, float(times[0]), float(times[-1]), X, channel)
     rec = _Recorder(record, N, n, T, times)
     exit_index = np.full(N, -1, dtype=np.int64)
     blowup = np.full(N, -1, dtype=np.int64)
@@ -488,7 +519,7 @@ def simulate_scipy(f_cl: FCl, x0: FArray, t_final: float, dt: float, *, disturba
                    domain: tuple[FArray, FArray] | None = None, record: Any = "full",
                    trials: Sequence[int] | NDArray[np.int64] | None = None, t0: float = 0.0,
                    max_abs: float | None = None, method: str = "DOP853", rtol: float = 1e-10,
-                   atol: float = 1e-12, hold: str = "auto") -> SimResult:
+                   atol: float = 1e-12, hold: str = "auto", channel: Any = None) -> SimResult:
     """Adaptive per-trial reference: ``scipy.integrate.solve_ivp`` on each trial, sampled on the
     same grid ``t_k`` (dense output), same outputs as :func:`simulate`.
 
@@ -505,6 +536,7 @@ def simulate_scipy(f_cl: FCl, x0: FArray, t_final: float, dt: float, *, disturba
       discontinuous in x).
     * ``"sample"``: hold every disturbance per step as RK4 does (an exact reference for RK4).
 
+    ``channel``: as in :func:`simulate` (the family is bound in ℝᵐ, its values mapped by B_d).
     A plain callable is called with a ``(1, n)`` batch and must therefore be row-wise and
     trial-independent; use a family for per-trial random draws.  Blow-up: a solver failure
     (``status = -1``) or a non-finite state flags the trial from the first sample past the
@@ -528,12 +560,12 @@ def simulate_scipy(f_cl: FCl, x0: FArray, t_final: float, dt: float, *, disturba
     for r in range(N):
         x = X0[r]
         if hasattr(disturbance, "bind"):
-            d = _bind(disturbance, tr[r:r + 1], n, float(times[0]), float(times[-1]), X0[r:r + 1])
+            d = _bind(disturbance, tr[r:r + 1], n, float(times[0]), float(times[-1]), X0[r:r + 1], channel)
             held = hold == "sample" or bool(d.state_feedback)
         elif disturbance is None:
             d, held = None, False
         elif callable(disturbance):
-            d, held = disturbance, True
+            d, held = _bind(disturbance, tr[r:r + 1], n, 0.0, 0.0, None, channel), True
         else:
             raise UsageError("disturbance must be a disturbance family (with .bind) or a callable d(t, X)")
         if not np.all(np.isfinite(x)):

@@ -26,7 +26,9 @@ evenly); the mean is fictitious play on that inner game.  An ∨ at a target's e
 pure strategies, one target per disjunct pushed alone (``Target.focus``).
 
 **Pontryagin's principle.**  With the Hamiltonian ``λᵀ(f_cl(x) + d)``, the minimising d is
-``d(t) = −δ λ(t)/‖λ(t)‖``; the costate obeys ``λ̇ = −Df_cl(x)ᵀ λ`` between samples with jumps
+``d(t) = −δ λ(t)/‖λ(t)‖`` (under a disturbance channel, ``ẋ = f_cl + B_d d``: the minimiser
+of ``λᵀB_d d`` over the p-ball, ``−δ B_dᵀλ/‖B_dᵀλ‖₂`` or ``−δ sign(B_dᵀλ)``, and the tables
+hold d ∈ ℝᵐ); the costate obeys ``λ̇ = −Df_cl(x)ᵀ λ`` between samples with jumps
 ``λ(t_k⁻) = λ(t_k⁺) + Σ_μ w_{μ,k} ∇h_μ(x(t_k))`` and ``λ(T⁺) = 0`` (for one point weight at T′ it
 is the textbook ``λ(T′) = ∇h(x(T′))``); ``∂J/∂x₀ = λ(0⁻)``.  A *sweep* is a forward simulation
 with the current table D, the backward costate along it (Heun), and the update
@@ -368,7 +370,7 @@ class Sweeper:
     """Forward simulation, predicate values, costates and updates for batches of rows."""
 
     def __init__(self, f_cl: Callable, jac: Callable, kernels: list, graph: FormulaGraph, dt: float,
-                 T: int, domain: tuple[FArray, FArray], n: int, scorer=None) -> None:
+                 T: int, domain: tuple[FArray, FArray], n: int, scorer=None, channel=None) -> None:
         self.f_cl = f_cl
         self.jac = jac
         self.kernels = kernels
@@ -379,6 +381,21 @@ class Sweeper:
         self.domain = domain
         self.n = n
         self.scorer = scorer
+        #: the disturbance channel (None or the identity: d ∈ ℝⁿ enters every state, 2-norm);
+        #: otherwise the tables hold d ∈ ℝᵐ (``m`` columns) and the simulation applies B_d
+        self.channel = None if channel is None or channel.identity else channel
+        self.m = n if self.channel is None else self.channel.m
+
+    def slope(self, Lam: FArray) -> FArray:
+        """``S = ∫ max_{‖d‖_p ≤ 1} (−λᵀB_d d) dt = ∫ ‖B_dᵀλ(t)‖_q dt`` per row (``‖λ‖₂`` by
+        default): −dJ/dδ at the adversary's optimum."""
+        if self.channel is None:
+            return self.dt * np.sqrt(np.sum(Lam * Lam, axis=2)).sum(axis=1)
+        return self.dt * self.channel.support(Lam).sum(axis=1)
+
+    def update(self, D: FArray, Lam: FArray, delta: FArray, alpha: float) -> FArray:
+        """:func:`update_tables` through this sweeper's channel."""
+        return update_tables(D, Lam, delta, alpha, channel=self.channel)
 
     # -- simulation and linearisation -------------------------------------------------------
     def simulate(self, X0: FArray, D: FArray | None, budget: Budget | None) -> Any:
@@ -389,7 +406,7 @@ class Sweeper:
             budget.charge(X0.shape[0])
         dist = None if D is None or self.T == 0 else HeldTable(D, 0.0, self.dt)
         return simulate(self.f_cl, X0, self.H, self.dt, disturbance=dist, domain=self.domain,
-                        record="full")
+                        record="full", channel=self.channel)
 
     def along(self, S: FArray, derivatives: bool = True) -> tuple[FArray, FArray | None, FArray | None]:
         """``H`` ``(N, P, T+1)``, ``G`` ``(N, P, T+1, n)`` and ``A`` ``(N, T+1, n, n)`` along states
@@ -475,10 +492,35 @@ def unit_rows(V: FArray) -> tuple[FArray, NDArray[np.bool_]]:
     return U, ok
 
 
-def update_tables(D: FArray, Lam: FArray, delta: FArray, alpha: float) -> FArray:
+def update_tables(D: FArray, Lam: FArray, delta: FArray, alpha: float, channel=None) -> FArray:
     """``D ← δ·normalise(D + α(D* − D))``, ``D* = −δ Λ/‖Λ‖``; where Λ = 0 the old direction is
-    kept (scaled to δ).  Rows are projected into their balls."""
+    kept (scaled to δ).  Rows are projected into their balls.
+
+    Under a ``channel`` (not the identity) the tables hold d ∈ ℝᵐ and ``D*`` minimises
+    ``λᵀB_d d`` over the p-ball: ``−δ B_dᵀλ/‖B_dᵀλ‖₂`` (2-norm, then normalised as above) or
+    ``−δ sign(B_dᵀλ)`` (∞-norm: the convex mix ``D + α(D* − D)`` stays in the box, clipped)."""
     from ..numerics.disturbances import project_to_ball
+
+    if channel is not None and not channel.identity:
+        N, T, n = Lam.shape
+        star = channel.steepest(Lam.reshape(N * T, n), 1.0).reshape(N, T, channel.m)
+        if channel.norm == "2":
+            Dstar = delta[:, None, None] * star
+            has = np.any(star != 0.0, axis=-1)
+            old, _ = unit_rows(D)
+            Dold = delta[:, None, None] * old
+            Dstar = np.where(has[..., None], Dstar, Dold)
+            mix, mok = unit_rows(Dold + alpha * (Dstar - Dold))
+            out = np.where(mok[..., None], delta[:, None, None] * mix, Dstar)
+        else:
+            Dstar = delta[:, None, None] * star
+            has = np.any(star != 0.0, axis=-1)
+            Dstar = np.where(has[..., None], Dstar, D)
+            out = D + alpha * (Dstar - D)
+        for d in np.unique(delta):
+            rows = delta == d
+            out[rows] = channel.project(out[rows], float(d))
+        return out
 
     U, ok = unit_rows(Lam)
     Dstar = -delta[:, None, None] * U
@@ -544,7 +586,7 @@ class OptimalControlFamily(DisturbanceFamily):
     def tables(self, X0: FArray, trials) -> FArray:
         """``(N, T, n)`` held tables, one per trial and initial state."""
         sw = self.sweeper
-        N, n, T = X0.shape[0], sw.n, sw.T
+        N, n, T = X0.shape[0], sw.m, sw.T
         if N == 0 or T == 0 or self.delta == 0.0:
             return np.zeros((N, T, n))
         conj = self.conjunct_of(trials)
@@ -561,14 +603,14 @@ class OptimalControlFamily(DisturbanceFamily):
                 continue
             v, W = sw.graph.weights(vals, tg)
             Lam, _ = sw.costate(A, G, W)
-            S = sw.dt * np.sqrt(np.sum(Lam * Lam, axis=2)).sum(axis=1)
+            S = sw.slope(Lam)
             pred = np.where(np.isfinite(v) & mine, v - self.delta * S, np.inf)
             better = pred < best_pred
             if better.any():
                 best_pred[better] = pred[better]
                 chosen[better] = t_i
-                Dbest[better] = update_tables(np.zeros((int(better.sum()), T, n)), Lam[better],
-                                              delta[better], 1.0)
+                Dbest[better] = sw.update(np.zeros((int(better.sum()), T, n)), Lam[better],
+                                          delta[better], 1.0)
         D = Dbest
         keep = D.copy()
         keep_v = np.full(N, np.inf)
@@ -591,7 +633,7 @@ class OptimalControlFamily(DisturbanceFamily):
                 break
             Wbar = W if Wbar is None else Wbar + average_step(sweep) * (W - Wbar)
             Lam, _ = sw.costate(A, G, Wbar)
-            D = update_tables(D, Lam, delta, damping(sweep))
+            D = sw.update(D, Lam, delta, damping(sweep))
         # the least aggressive violating scale s·D, s ∈ {1/8, …, 1}: a violation just past the
         # boundary (which tends to stay in the model's domain), not the deepest one at δ
         s = np.arange(1, _SCALES + 1) / _SCALES
@@ -614,7 +656,7 @@ class OptimalControlFamily(DisturbanceFamily):
         if abs(float(t_end) - float(t0) - self.sweeper.H) > 1e-9 * max(1.0, self.sweeper.H):
             raise UsageError("the adversarial family was built for another horizon")
         ok = np.isfinite(X0).all(axis=1)
-        D = np.zeros((X0.shape[0], self.sweeper.T, self.sweeper.n))
+        D = np.zeros((X0.shape[0], self.sweeper.T, self.sweeper.m))
         if ok.any():
             D[ok] = self.tables(X0[ok], np.asarray(trials, dtype=np.int64)[ok])
         return HeldTable(D, float(t0), self.sweeper.dt)

@@ -121,6 +121,10 @@ class _Problem:
         self.scorer = Scorer(task)
         self.f_cl = task.kernels.f_cl
         self.n = len(task.state_names)
+        ch = getattr(task, "channel", None)
+        #: the disturbance channel (None: the paper's, d ∈ ℝⁿ, 2-norm); the tables D hold d ∈ ℝᵐ
+        self.channel = None if ch is None or ch.identity else ch
+        self.m = self.n if self.channel is None else self.channel.m
         self.dt = dt
         self.H = self.scorer.horizon
         self.T = n_steps(self.H, dt)
@@ -131,7 +135,7 @@ class _Problem:
         check_windows(self.scorer.formula, self.times)
         self.graph = FormulaGraph(nnf(self.scorer.formula), self.scorer.preds, self.times)
         self.sweeper = Sweeper(self.f_cl, task.kernels.jac_f_cl, self.scorer.kernels, self.graph,
-                               dt, self.T, self.domain, self.n)
+                               dt, self.T, self.domain, self.n, channel=self.channel)
         self.targets = self.graph.targets() if self.scorer.kernels else []
         self.found: list[_Cand] = []
         self.methods: dict[str, float | None] = {m: None for m in METHODS}
@@ -145,7 +149,8 @@ class _Problem:
         self.budget.charge(X0.shape[0])
         dist = None if D is None or self.T == 0 else HeldTable(D, 0.0, self.dt)
         rec = "full" if states else self.scorer.record()
-        res = simulate(self.f_cl, X0, self.H, self.dt, disturbance=dist, domain=self.domain, record=rec)
+        res = simulate(self.f_cl, X0, self.H, self.dt, disturbance=dist, domain=self.domain, record=rec,
+                       channel=self.channel)
         rho, sat = self._score(res, states)
         return rho, sat, res
 
@@ -171,7 +176,7 @@ class _Problem:
         mine = min((c.delta for c in self.found if c.method == method), default=math.inf)
         if best is not None and best.delta <= delta and mine <= delta:
             return None
-        D = project_to_ball(D, delta)
+        D = project_to_ball(D, delta) if self.channel is None else self.channel.project(D, delta)
         x0 = np.minimum(np.maximum(np.asarray(x0, dtype=np.float64), self.set.lo), self.set.hi)
         if not self.set.contains(x0[None])[0]:
             return None
@@ -195,7 +200,7 @@ class _Problem:
             for c in sorted((c for c in self.found if c.method == m), key=lambda c: c.delta):
                 dist = None if self.T == 0 else HeldTable(c.D[None].copy(), 0.0, self.dt)
                 res = simulate(self.f_cl, c.x0[None].copy(), self.H, self.dt, disturbance=dist,
-                               domain=self.domain, record=self.scorer.record())
+                               domain=self.domain, record=self.scorer.record(), channel=self.channel)
                 rho, sat = self._score(res, False)
                 if sat[0] or not np.isfinite(rho[0]) or res.blew_up[0]:
                     continue
@@ -223,7 +228,7 @@ class _Problem:
 
 def _slope(P: _Problem, Lam: FArray) -> FArray:
     """``S = ∫‖λ(t)‖dt`` per row: −dJ/dδ at the adversary's optimum."""
-    return P.dt * np.sqrt(np.sum(Lam * Lam, axis=2)).sum(axis=1)
+    return P.sweeper.slope(Lam)
 
 
 def _screen(P: _Problem, starts: FArray, targets: list[Target], pool, cap: float, keep: int):
@@ -265,12 +270,12 @@ def _screen(P: _Problem, starts: FArray, targets: list[Target], pool, cap: float
     N = len(order)
     X0 = np.empty((N, P.n))
     delta = np.empty(N)
-    D = np.zeros((N, P.T, P.n))
+    D = np.zeros((N, P.T, P.m))
     tg: list[Target] = []
     for r, (s_i, t_i) in enumerate(order):
         Lam, lam0 = lams[t_i]
         delta[r] = min(cap, max(crit[s_i, t_i], cap * 1e-9))
-        D[r] = update_tables(np.zeros((1, P.T, P.n)), Lam[s_i:s_i + 1], delta[r:r + 1], 1.0)[0]
+        D[r] = P.sweeper.update(np.zeros((1, P.T, P.m)), Lam[s_i:s_i + 1], delta[r:r + 1], 1.0)[0]
         X0[r] = P.move_x0(starts[s_i:s_i + 1], lam0[s_i:s_i + 1], pool)[0]
         tg.append(targets[t_i])
     return X0, delta, D, tg
@@ -332,7 +337,7 @@ def _iterate(P: _Problem, X0: FArray, delta: FArray, D: FArray, targets: list[Ta
         settled = (np.abs(d_new - d_old) <= 1e-4 * d_old) & (not fixed)
         gone = (d_old >= cap) & (v > 0) & (not fixed)
         alpha = damping(sweep)
-        D[idx] = update_tables(D[idx], Lam, d_new, alpha)
+        D[idx] = P.sweeper.update(D[idx], Lam, d_new, alpha)
         delta[idx] = d_new
         X0[idx] = P.move_x0(X0[idx], lam0, pool)
         active[idx[settled | gone | ~np.isfinite(v)]] = False
@@ -353,7 +358,7 @@ def _ray(P: _Problem, x0: FArray, U: FArray, guess: float, cap: float, rounds: i
         X = np.repeat(x0[None], points, axis=0)
         D = ds[:, None, None] * U[None]
         for r in range(points):
-            D[r] = project_to_ball(D[r], float(ds[r]))
+            D[r] = project_to_ball(D[r], float(ds[r])) if P.channel is None else P.channel.project(D[r], float(ds[r]))
         rho, sat, res = P.simulate(X, D)
         viol = np.flatnonzero(~sat & np.isfinite(rho) & ~res.blew_up)
         if viol.size == 0:
@@ -470,10 +475,10 @@ def _greedy_attack(P: _Problem, delta: float, starts: FArray) -> tuple[bool, flo
 
     N = starts.shape[0]
     P.budget.charge(N)
-    fam = AdversarialDisturbance(delta, [(k.h, k.grad_h) for k in P.scorer.kernels])
-    rec = _Recorded(fam.bind(np.arange(N), P.n, 0.0, P.H), N, P.T, P.n, P.dt)
+    fam = AdversarialDisturbance(delta, [(k.h, k.grad_h) for k in P.scorer.kernels], channel=P.channel)
+    rec = _Recorded(fam.bind(np.arange(N), P.m, 0.0, P.H), N, P.T, P.m, P.dt)
     res = simulate(P.f_cl, starts, P.H, P.dt, disturbance=rec if P.T else None, domain=P.domain,
-                   record=P.scorer.record())
+                   record=P.scorer.record(), channel=P.channel)
     rho, sat = P._score(res, False)
     key = np.where(np.isfinite(rho), rho, np.inf)
     i = int(np.argmin(key))
@@ -524,17 +529,19 @@ def _pieces_to_table(P: _Problem, V: FArray, delta: float, K: int) -> FArray:
     from ..numerics.disturbances import project_to_ball
 
     M = V.shape[0]
-    V = V.reshape(M, K, P.n)
+    V = V.reshape(M, K, P.m)
+    piece = np.minimum((np.arange(P.T) * K) // max(P.T, 1), K - 1)
+    if P.channel is not None and P.channel.norm == "inf":
+        return P.channel.project(delta * V[:, piece, :], delta)   # [−1, 1]ᵐ is the unit box
     nrm = np.sqrt(np.sum(V * V, axis=2, keepdims=True))
     Dp = delta * V / np.maximum(1.0, nrm)
-    piece = np.minimum((np.arange(P.T) * K) // max(P.T, 1), K - 1)
     return project_to_ball(Dp[:, piece, :], delta)
 
 
 def _table_to_pieces(P: _Problem, D: FArray, delta: float, K: int) -> FArray:
     """A held table (T, n) → K piece vectors (the per-piece mean direction, on the sphere)."""
     piece = np.minimum((np.arange(P.T) * K) // max(P.T, 1), K - 1)
-    out = np.zeros((K, P.n))
+    out = np.zeros((K, P.m))
     for j in range(K):
         m = piece == j
         if m.any():
@@ -551,7 +558,7 @@ def _de_attack(P: _Problem, delta: float, warm: list[_Cand], starts: FArray, key
     K = _PIECES if P.T >= _PIECES else max(1, P.T)
     n, sv = P.n, P.set
     width = np.where(sv.hi > sv.lo, sv.hi - sv.lo, 1.0)
-    dim = n + K * n
+    dim = n + K * P.m
     M = int(min(48, max(16, 2 * dim)))
 
     def draws(gen: int, stream: int, count: int) -> FArray:
@@ -563,7 +570,7 @@ def _de_attack(P: _Problem, delta: float, warm: list[_Cand], starts: FArray, key
         init.append(np.r_[np.clip(u, 0, 1), _table_to_pieces(P, c.D, delta, K)])
     for x in starts[:4]:
         u = np.clip(np.where(sv.hi > sv.lo, (x - sv.lo) / width, 0.5), 0, 1)
-        init.append(np.r_[u, _table_to_pieces(P, warm[0].D, delta, K) if warm else np.zeros(K * n)])
+        init.append(np.r_[u, _table_to_pieces(P, warm[0].D, delta, K) if warm else np.zeros(K * P.m)])
     R = draws(0, 0, max(0, M - len(init)) * dim).reshape(-1, dim)
     R[:, n:] = 2.0 * R[:, n:] - 1.0
     pop = np.vstack([np.array(init).reshape(-1, dim), R])[:M]
@@ -788,7 +795,7 @@ def falsify(task, *, seed: int = 0, evaluations: int = DEFAULT_EVALUATIONS,
         if (~sat0).any():
             order = np.argsort(np.where(np.isfinite(rho0), rho0, -np.inf), kind="stable")
             for i in order[:4]:
-                if not sat0[i] and P.accept(G0[i], np.zeros((P.T, P.n)), 0.0, "nominal") is not None:
+                if not sat0[i] and P.accept(G0[i], np.zeros((P.T, P.m)), 0.0, "nominal") is not None:
                     nominal_hit = True
                     break
         if not nominal_hit:
@@ -830,7 +837,10 @@ def falsify(task, *, seed: int = 0, evaluations: int = DEFAULT_EVALUATIONS,
         "horizon": P.H,
         "stopped": stopped,
         "rtol": rtol,
-        "semantics": "d(t) = disturbance[k] held on [t_k, t_{k+1}), t_k = k·dt; ‖d‖₂ ≤ δ per row",
+        "semantics": ("d(t) = disturbance[k] held on [t_k, t_{k+1}), t_k = k·dt; ‖d‖₂ ≤ δ per row"
+                      if P.channel is None else
+                      "d(t) = disturbance[k] ∈ ℝ^%d held on [t_k, t_{k+1}), t_k = k·dt, entering as B_d d; "
+                      "‖d‖%s ≤ δ per row" % (P.m, "₂" if P.channel.norm == "2" else "∞")),
     }
 
 
@@ -842,14 +852,16 @@ def _report(P: _Problem, c: _Cand) -> dict:
     from ..numerics.simulate import simulate, simulate_scipy
 
     dist = None if P.T == 0 else HeldTable(c.D[None], 0.0, P.dt)
-    res = simulate(P.f_cl, c.x0[None].copy(), P.H, P.dt, disturbance=dist, domain=P.domain, record="full")
+    res = simulate(P.f_cl, c.x0[None].copy(), P.H, P.dt, disturbance=dist, domain=P.domain, record="full",
+                   channel=P.channel)
     rho, sat = P._score(res, True)
     S = res.states[0]
     ref_rho = None
     try:
         if P.T:
             rr = simulate_scipy(P.f_cl, c.x0[None], P.H, P.dt, disturbance=HeldTable(c.D[None], 0.0, P.dt),
-                                domain=P.domain, record="full", rtol=1e-9, atol=1e-12, hold="sample")
+                                domain=P.domain, record="full", rtol=1e-9, atol=1e-12, hold="sample",
+                                channel=P.channel)
             Hh = P.scorer.h_all(rr.states[0])
             r2, _ = P.scorer.score(rr.times, {j: Hh[:, j][None] for j in range(Hh.shape[1])})
             ref_rho = float(r2[0]) if np.isfinite(r2[0]) else None
@@ -865,7 +877,10 @@ def _report(P: _Problem, c: _Cand) -> dict:
         if pred is not None and k >= 0:
             binding = {"predicate": P.scorer.name_of(pred), "time": float(res.times[k]),
                        "value": float(Hs[k, P.scorer.preds.index(pred)])}
-    norms = np.sqrt(np.sum(c.D * c.D, axis=1)) if c.D.size else np.zeros(0)
+    if P.channel is not None and P.channel.norm == "inf":
+        norms = np.max(np.abs(c.D), axis=1) if c.D.size else np.zeros(0)
+    else:
+        norms = np.sqrt(np.sum(c.D * c.D, axis=1)) if c.D.size else np.zeros(0)
     return {
         "x0": x0_dict(P.task.state_names, c.x0),
         "delta": c.delta,

@@ -74,14 +74,23 @@ def _sweeper(task_like, scorer: Scorer, dt: float, H: float):
     graph = FormulaGraph(nnf(scorer.formula), scorer.preds, dt * np.arange(T + 1))
     domain = (task_like.domain.lo, task_like.domain.hi)
     sw = Sweeper(task_like.kernels.f_cl, task_like.kernels.jac_f_cl, scorer.kernels, graph, dt, T,
-                 domain, len(task_like.domain.lo))
+                 domain, len(task_like.domain.lo), channel=_channel(task_like))
     return sw, graph.targets()
+
+
+def _channel(task_like):
+    """The task's disturbance channel, or None for the paper's (identity, 2-norm)."""
+    ch = getattr(task_like, "channel", None)
+    return None if ch is None or ch.identity else ch
 
 
 def _family(name: str, delta: float, seed: int, scorer: Scorer, task_like=None, dt: float = 0.01,
             H: float = 0.0):
+    """The family by name, drawing d ∈ ℝᵐ in the channel's p-ball (the simulator applies B_d):
+    the random families through :func:`~stlc.numerics.disturbances.in_norm_ball`, the
+    optimal-control adversary through its sweeper's channel."""
     from ..numerics.disturbances import (ConstantDisturbance, MixedDisturbance, PiecewiseDisturbance,
-                                         SmoothDisturbance)
+                                         SmoothDisturbance, in_norm_ball)
     from .adversary import OptimalControlFamily
 
     if name not in FAMILIES:
@@ -92,8 +101,9 @@ def _family(name: str, delta: float, seed: int, scorer: Scorer, task_like=None, 
         raise UsageError("the adversarial family needs at least one predicate in the formula")
     simple = {"constant": ConstantDisturbance, "piecewise": PiecewiseDisturbance,
               "smooth": SmoothDisturbance}
+    ch = _channel(task_like)
     if name in simple:
-        return simple[name](delta, seed=seed)
+        return in_norm_ball(simple[name](delta, seed=seed), ch)
     adv = None
     if scorer.kernels and task_like is not None:
         sw, targets = _sweeper(task_like, scorer, dt, H)
@@ -103,8 +113,9 @@ def _family(name: str, delta: float, seed: int, scorer: Scorer, task_like=None, 
         if adv is None:
             raise UsageError("the adversarial family needs a task with a time horizon and predicates")
         return adv
-    fams = [ConstantDisturbance(delta, seed=seed), PiecewiseDisturbance(delta, seed=seed),
-            SmoothDisturbance(delta, seed=seed)]
+    fams = [in_norm_ball(f, ch) for f in (ConstantDisturbance(delta, seed=seed),
+                                          PiecewiseDisturbance(delta, seed=seed),
+                                          SmoothDisturbance(delta, seed=seed))]
     if adv is not None:
         fams.append(adv)
     return MixedDisturbance(fams, assignment="cycle")
@@ -138,6 +149,7 @@ class _Context:
     H: float
     dt: float
     sim: Callable
+    channel: Any = None   # the disturbance channel (None: the paper's); the family draws d ∈ ℝᵐ
 
 
 @dataclass(frozen=True)
@@ -168,7 +180,7 @@ def _simulate_chunk(ctx: _Context, start: int, X0c: np.ndarray) -> _Part:
     idx = np.arange(start, start + X0c.shape[0], dtype=np.int64)
     P = len(scorer.kernels)
     res = ctx.sim(f_cl, X0c, ctx.H, ctx.dt, disturbance=ctx.fam, domain=ctx.domain,
-                  record="full", trials=idx)
+                  record="full", trials=idx, channel=ctx.channel)
     # the predicate signals in one kernel call per predicate on every sample of the chunk
     # (states time-major, (T+1, B, n): no per-sample Python work during the integration)
     S = res.states.transpose(1, 0, 2)
@@ -213,7 +225,7 @@ def _worker_context(recipe: bytes, params: tuple) -> _Context:
         task = task_from_recipe(recipe)
         scorer = Scorer(SimpleNamespace(spec=task.spec, kernels=task.kernels))
         fam = _family(family, delta, seed, scorer, task, dt, H)
-        return _Context(scorer, task.kernels.f_cl, fam, domain, H, dt, _sim(integrator))
+        return _Context(scorer, task.kernels.f_cl, fam, domain, H, dt, _sim(integrator), _channel(task))
 
     return _CONTEXTS.get(key, build)
 
@@ -301,7 +313,7 @@ def validate(task, *, delta: float, trials: int = 1000, seed: int = 0, family: s
 
     starts = range(0, trials, chunk)
     if is_serial(executor):
-        ctx = _Context(scorer, f_cl, fam, domain, H, dt, sim)
+        ctx = _Context(scorer, f_cl, fam, domain, H, dt, sim, _channel(task))
         for s in starts:
             absorb(_simulate_chunk(ctx, s, X0[s:min(trials, s + chunk)]))
     else:
@@ -439,10 +451,10 @@ def _representatives(task, scorer, fam, X0, rho, left, H, dt, sim, keep, domain)
                     picks.append(("typical", i))
     trials = np.array([p if p >= 0 else -1 for _, p in picks], dtype=np.int64)
     X = np.array([X0[p if p >= 0 else -1 - p] for _, p in picks])
-    n = X.shape[1]
-    d = _Batch(fam, trials, X, n, H)
+    ch = _channel(task)
+    d = _Batch(fam, trials, X, X.shape[1] if ch is None else ch.m, H)
     res = sim(task.kernels.f_cl, X, H, dt, disturbance=d, domain=domain, record="full",
-              trials=np.maximum(trials, 0))
+              trials=np.maximum(trials, 0), channel=ch)
     out = []
     for r, (label, p) in enumerate(picks):
         S = res.states[r]
