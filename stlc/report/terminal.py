@@ -86,6 +86,9 @@ def format_summary(cert: Any, *, color: bool = False, source_name: str | None = 
             if verbose:
                 lines.extend(f"      - {x}" for x in r["all"][1:])
     lines.append("  " + explain.certified_set_line(doc, plain=True))
+    channel = _v.disturbance_view(doc)
+    if not channel["default"]:   # a declared channel; the paper's default goes unsaid
+        lines.append("  disturbance: " + channel["text"])
     region = explain.certified_region_line(doc, plain=True)
     if region:
         lines.append("  " + region)

@@ -730,6 +730,26 @@ def _falsification_view(doc: Mapping) -> dict:
     return {"available": True, "why": "", "rows": rows, "line": falsification_line(fals), "counterexample": cview}
 
 
+def disturbance_view(doc: Mapping) -> dict:
+    """The disturbance channel of the certificate (``model.disturbance``): ``text`` one line,
+    ``matrix`` B_d as rows of numbers, ``norm`` (``"2"`` or ``"inf"``), ``default``.  A certificate
+    written before channels existed has none: the paper's channel (identity, 2-norm) is meant."""
+    d = _map(_map(doc.get("model")).get("disturbance"))
+    rows = [[float(v) for v in r] for r in _list(d.get("matrix")) if isinstance(r, list)]
+    norm = "inf" if str(d.get("norm")) == "inf" else "2"
+    default = bool(d.get("default", True)) if d else True
+    nm = "‖d‖₂" if norm == "2" else "‖d‖∞"
+    n, m = len(rows), (len(rows[0]) if rows else 0)
+    ident = (not rows) or (n == m and all(v == (1.0 if i == j else 0.0) for i, r in enumerate(rows)
+                                          for j, v in enumerate(r)))
+    if ident:
+        text = f"d enters every state (B_d = I), {nm} ≤ δ" + (" (the default)" if default else "")
+    else:
+        mat = "; ".join(" ".join(num(v, 4, plain=True) for v in r) for r in rows)
+        text = f"ẋ = f_cl(x) + B_d d, B_d = [{mat}] ({n}×{m}), {nm} ≤ δ"
+    return {"text": text, "matrix": rows, "norm": norm, "default": default, "identity": ident}
+
+
 def _model_view(doc: Mapping) -> dict:
     model = _map(doc.get("model"))
     states = [{"name": str(s.get("name")), "math": math_tokens(str(s.get("name"))),
@@ -752,7 +772,7 @@ def _model_view(doc: Mapping) -> dict:
                       "eigenvalues": eigenvalues_text(ctl.get("eigenvalues")), "P": _matrix(ctl.get("P"))}
     return {"name": _str(model.get("name")) or "unnamed model", "description": _str(model.get("description")) or "",
             "source": _str(model.get("source")) or "", "states": states, "inputs": inputs,
-            "equations": equations, "controller": controller,
+            "equations": equations, "controller": controller, "disturbance": disturbance_view(doc),
             "why_equations": "" if equations else "not available: the certificate records no equations"}
 
 
