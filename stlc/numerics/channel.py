@@ -172,16 +172,26 @@ class Channel:
         V = np.asarray(V, dtype=np.float64)
         if self.default:
             return np.sqrt(np.add.reduce(V * V, axis=-1))
-        return self.support_of_magnitudes(np.abs(V))
+        # g = V B_d in floating point, then |g_j| ≤ |fl(g_j)| + γ (|V||B_d|)_j with
+        # γ = 2(n + 2)u ≥ γ_n (Higham, §3.1: any summation order of n products), rounded up
+        g = V @ self.B
+        err = self.support_bound_terms(np.abs(V))
+        G = np.where(err == 0.0, np.abs(g), _up(np.abs(g) + _up(err * (2.0 * (self.n + 2) * _U))))
+        if self.norm == "2":
+            r = np.sqrt(_sum_up(_prod_up(G, G), -1))
+            return np.where(r == 0.0, 0.0, _up(r))
+        return _sum_up(G, -1)
+
+    def support_bound_terms(self, M: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``M |B_d|`` per row (..., m), every product and partial sum rounded up (exact zeros
+        kept)."""
+        return _sum_up(_prod_up(np.asarray(M, dtype=np.float64)[..., :, None], np.abs(self.B)), -2)
 
     def support_of_magnitudes(self, M: NDArray[np.float64]) -> NDArray[np.float64]:
         """An upper bound of ``‖B_dᵀ vᵀ‖_q`` over every row v with ``|v| ≤ M`` entrywise (rows of
         ``M``, shape (..., n)): ``‖M |B_d|‖_q`` per row, rounded up.  For a tube with
         ``U_m ≥ |e^{Aτ}|``, ``|(e^{Aτ} B_d d)_i| ≤ δ · support_of_magnitudes(U_m)[i]``."""
-        M = np.asarray(M, dtype=np.float64)
-        absB = np.abs(self.B)
-        # entries of M|B|: products rounded up, partial sums rounded up (sum_up)
-        P = _sum_up(_prod_up(M[..., :, None], absB), -2)
+        P = self.support_bound_terms(M)
         if self.norm == "2":
             r = np.sqrt(_sum_up(_prod_up(P, P), -1))
             return np.where(r == 0.0, 0.0, _up(r))
@@ -196,6 +206,8 @@ class Channel:
         if self.default or self.identity:
             return 1.0
         absB = np.abs(self.B)
+        if not absB.any():
+            return 0.0
         if self.norm == "inf":
             row = _sum_up(absB, 1)
             return float(_up(np.sqrt(_sum_up(_up(row * row), 0))))
