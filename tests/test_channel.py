@@ -213,6 +213,20 @@ def test_d_on_x2_only_leaves_x1_tasks_limited_by_the_domain():
     assert full is not None and 0.97 * full_state <= full <= full_state
 
 
+def test_theorem1_uses_the_channel_and_a_zero_rate_is_every_delta():
+    """Theorem 1 with the channel: the CBF quotient (∇h·f + α(h))/‖B_dᵀ∇h‖_q.  For h = 1 − x₁ and
+    B_d = [0; 1], B_dᵀ∇h = 0: under `assume invariant` the disturbance cannot move h at all, and the
+    task holds for every δ.  With the faces of X as barriers (proved invariance) the faces
+    x₂ = ±2 bind: ∇h·f = x₂ on x₂ = 2 (and γh = 0 there), so δ⁰ = 2 (the γ → ∞ limit)."""
+    inv = SPEC_X1.replace("spec =", "assume invariant\nspec =")
+    r = certify_task(_task(inv, _plane("{matrix: [[0], [1]]}")), CertifyOptions(methods=("delta0_region",)))
+    assert r.unbounded and r.certified
+    meth = [m for m in r.conjuncts[0].methods if m.get("method") == "delta0_region"][0]
+    assert any(a["name"] == "disturbance channel" for a in meth["assumptions"])
+    faces = certify_task(_task(SPEC_X1, _plane("{matrix: [[0], [1]]}")), CertifyOptions(methods=("delta0_region",)))
+    assert faces.delta is not None and 0.95 * 2.0 <= faces.delta <= 2.0
+
+
 def test_d_on_x2_gives_the_full_state_radius_on_x2():
     chan = _linearised(_task(SPEC_X2, _plane("{matrix: [[0], [1]]}")))
     full = _linearised(_task(SPEC_X2, PLANE))

@@ -682,9 +682,11 @@ def _sound_min(b: Barrier, gamma: float, region: sound.Region, task, opts: Delta
     if b.h_expr is None or b.grad_expr is None or task.kernels.f_cl_expr is None:
         return None
     alpha_x = _subst_h(b.alpha_expr, b.h_expr) if b.alpha_expr is not None else None
+    ch = getattr(task, "channel", None)
+    d_expr = None if ch is None or ch.default else sound.channel_support_expr(b.grad_expr, ch)
     return sound.min_quotient(b.grad_expr, b.h_expr, task.kernels.f_cl_expr, gamma, region,
                               tol=opts.tol, max_boxes=opts.max_boxes, alpha_of_x=alpha_x,
-                              g_grad=_g_gradient(b, task))
+                              g_grad=_g_gradient(b, task), d_expr=d_expr)
 
 
 def _g_gradient(b: Barrier, task) -> tuple[ir.Expr, ...] | None:

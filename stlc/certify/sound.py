@@ -180,8 +180,12 @@ def min_quotient(grad: Sequence[ir.Expr], h: ir.Expr, f: Sequence[ir.Expr], gamm
                  region: Region, *, tol: float, max_boxes: int = 400_000,
                  extra: Mapping[str, tuple[float, float]] | None = None,
                  sample_fn: Callable | None = None, alpha_of_x: ir.Expr | None = None,
-                 g_grad: Sequence[ir.Expr] | None = None) -> Bound:
+                 g_grad: Sequence[ir.Expr] | None = None, d_expr: ir.Expr | None = None) -> Bound:
     """A sound lower bound on ``min_{x ∈ region} (∇h·f + γ h)/‖∇h‖`` (the δ⁰ objective, α = γh).
+
+    ``d_expr`` replaces the denominator ‖∇h‖₂ (IR over the states): under a disturbance channel
+    it is ``‖B_dᵀ∇h‖_q`` (:func:`channel_support_expr`), the largest rate at which a disturbance
+    of the p-ball moves h.
 
     On a box B that meets the region (where h ≥ 0), with [G] ⊇ ∇h·f, [H] ⊇ h, [D] ⊇ ‖∇h‖:
     N = G + γ max(H, 0) ≥ G_lo + γ max(H_lo, 0) =: N_lo on B ∩ region, and
@@ -205,7 +209,8 @@ def min_quotient(grad: Sequence[ir.Expr], h: ir.Expr, f: Sequence[ir.Expr], gamm
         g_expr = terms[0]
         for t in terms[1:]:
             g_expr = ir.BinOp("+", g_expr, t)
-    d_expr = ir.Call("norm", tuple(grad))
+    if d_expr is None:
+        d_expr = ir.Call("norm", tuple(grad))
     exprs = [g_expr, h, d_expr] + ([alpha_of_x] if alpha_of_x is not None else [])
     n_alpha = len(exprs)
     centred = g_grad is not None
@@ -271,6 +276,33 @@ def min_quotient(grad: Sequence[ir.Expr], h: ir.Expr, f: Sequence[ir.Expr], gamm
 
     r = iv.bound_min_fn(fn, region.box(), tol=tol, max_boxes=max_boxes, sample_fn=sample_fn)
     return _to_bound(r, False)
+
+
+def channel_support_expr(grad: Sequence[ir.Expr], channel) -> ir.Expr:
+    """``‖B_dᵀ∇h‖_q`` as IR (q = 2: ``norm(s_1, …, s_m)``, q = 1: ``Σ_j abs(s_j)``, with
+    ``s_j = Σ_i B_ij ∂h/∂x_i``, zero entries of B_d left out), so that interval arithmetic
+    encloses it soundly; ``‖∇h‖₂`` for the default channel."""
+    if channel is None or channel.default:
+        return ir.Call("norm", tuple(grad))
+    B = channel.B
+    cols: list[ir.Expr] = []
+    for j in range(channel.m):
+        terms = [ir.BinOp("*", ir.Num(float(B[i, j])), g) for i, g in enumerate(grad) if B[i, j] != 0.0
+                 and not (isinstance(g, ir.Num) and g.value == 0.0)]
+        if not terms:
+            continue
+        s = terms[0]
+        for t in terms[1:]:
+            s = ir.BinOp("+", s, t)
+        cols.append(s)
+    if not cols:
+        return ir.Num(0.0)
+    if channel.norm == "2":
+        return ir.Call("norm", tuple(cols))
+    out: ir.Expr = ir.Call("abs", (cols[0],))
+    for c in cols[1:]:
+        out = ir.BinOp("+", out, ir.Call("abs", (c,)))
+    return out
 
 
 def regular_value_margin(grad: Sequence[ir.Expr], h: ir.Expr, region: Region, *,

@@ -9,7 +9,7 @@ import time
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from ...results import Evidence
+from ...results import Assumption, Evidence
 from ..protocol import SOUND, MethodBase, MethodResult
 
 
@@ -43,8 +43,26 @@ class Delta0Region(MethodBase):
         ev = Delta0RegionEvidence(value=d["value"], region=det.get("region"), certified_set=det.get("certified_set"),
                                   barriers=det.get("barriers"), ellipsoid=det.get("ellipsoid"),
                                   regions_tried=det.get("regions_tried"))
-        return self.result(value=d["value"], evidence=ev, reason=d["reason"], assumptions=tuple(d["assumptions"]),
+        value, unbounded = d["value"], False
+        if value is not None and value == float("inf"):
+            # every barrier's ‖B_dᵀ∇h‖ vanishes where the CBF condition binds: the disturbance
+            # cannot move h there, so Theorem 1 holds for every δ
+            value, unbounded = None, True
+        return self.result(value=value, unbounded=unbounded, evidence=ev, reason=d["reason"],
+                           assumptions=tuple(d["assumptions"]) + channel_assumption(ctx.task),
                            time_s=time.perf_counter() - t0)
 
 
-METHOD = Delta0Region("delta0_region", SOUND, "Theorem 1 (delta0)", cost=4)
+def channel_assumption(task) -> tuple:
+    """Under a declared channel, the step of Theorem 1 that uses it, stated."""
+    ch = getattr(task, "channel", None)
+    if ch is None or ch.default:
+        return ()
+    q = "2" if ch.norm == "2" else "1"
+    return (Assumption("disturbance channel", "verified",
+                       f"the CBF condition ∇h·(f_cl + B_d d) + α(h) ≥ 0 for every ‖d‖_{ch.norm} ≤ δ is "
+                       f"∇h·f_cl + α(h) ≥ δ‖B_dᵀ∇h‖_{q} (Hölder, with equality); the sound minimum bounds "
+                       f"the quotient with ‖B_dᵀ∇h‖_{q} enclosed by interval arithmetic"),)
+
+
+METHOD = Delta0Region("delta0_region", SOUND, "Theorem 1 (delta0)", cost=4, channel_aware=True)
