@@ -147,6 +147,27 @@ def test_steepest_and_projection_stay_in_the_ball():
         assert ok.all()
 
 
+def test_pontryagin_update_through_the_channel():
+    """The PMP adversary's best response d* = argmin λᵀB_d d over the p-ball:
+    −δ B_dᵀλ/‖B_dᵀλ‖₂ (2-norm), −δ sign(B_dᵀλ) (∞-norm); the default keeps the old update."""
+    from stlc.validate.adversary import update_tables
+
+    rng = np.random.default_rng(2)
+    Lam = rng.normal(size=(3, 5, 2))                 # (rows, steps, n)
+    delta = np.array([0.5, 0.5, 1.5])
+    B = np.array([[0.3, -1.0], [2.0, 0.5]])
+    g = Lam @ B                                       # B_dᵀλ per step, (3, 5, m)
+    two = update_tables(np.zeros((3, 5, 2)), Lam, delta, 1.0, channel=Channel(tuple(map(tuple, B)), "2"))
+    assert np.allclose(two, -delta[:, None, None] * g / np.linalg.norm(g, axis=2, keepdims=True))
+    inf = update_tables(np.zeros((3, 5, 2)), Lam, delta, 1.0, channel=Channel(tuple(map(tuple, B)), "inf"))
+    assert np.array_equal(inf, -delta[:, None, None] * np.sign(g))
+    # a half step from the old table stays in the box
+    half = update_tables(inf[:, ::-1].copy(), Lam, delta, 0.5, channel=Channel(tuple(map(tuple, B)), "inf"))
+    assert np.all(np.abs(half) <= delta[:, None, None])
+    assert np.array_equal(update_tables(np.zeros((3, 5, 2)), Lam, delta, 1.0),
+                          update_tables(np.zeros((3, 5, 2)), Lam, delta, 1.0, channel=identity_channel(2)))
+
+
 # --------------------------------------------------------------------------- the model key
 
 

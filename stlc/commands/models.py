@@ -125,6 +125,8 @@ def _show(ref: str) -> int:
             lines.append(f"  d{s}/dt = {print_expr(e)}")
     else:
         lines.append(f"dynamics: a Python callable f_cl(X); Jacobian: {m.jacobian_source}")
+    if m.disturbance is not None:
+        lines.append("disturbance: " + m.channel.describe())
     c = m.controller
     lines.append("")
     lines.append(f"controller: {c.type}")

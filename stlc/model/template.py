@@ -79,6 +79,11 @@ controller:
   #   type: lqr          Q: [1, 1]   R: [1]           LQR of the linearisation at the equilibrium
   #   type: linear       K: [8.0, 4.0]                u = u_eq - K (x - x_eq)
   #   type: expression   u: "-8*p - 4*v"              any law in the states and parameters
+
+# Where the disturbance enters (optional; without it d enters every state with ‖d‖₂ ≤ δ):
+# disturbance:
+#   matrix: [[0], [1]]   # B_d, one row per state: here a force, on dv/dt only
+#   norm: 2              # or inf: each disturbance input bounded by δ on its own
 """)
 
 

@@ -1,7 +1,12 @@
 """Disturbance families for batched simulation: seeded, chunking-independent, and inside the ball.
 
 The disturbance model is the paper's (Akella & Ames, §II): ``ẋ = f_cl(x) + d(t)`` with
-``d(t) ∈ ℝⁿ`` entering every state and ``‖d(t)‖₂ ≤ δ`` for all t.
+``d(t) ∈ ℝⁿ`` entering every state and ``‖d(t)‖₂ ≤ δ`` for all t.  Under a disturbance channel
+(:mod:`stlc.numerics.channel`, ``ẋ = f_cl(x) + B_d d``, ``‖d‖_p ≤ δ``) a family is bound with
+``dim = m`` and draws ``d ∈ ℝᵐ``; the simulator applies ``B_d``
+(:func:`stlc.numerics.simulate.simulate`'s ``channel``).  The random families draw in the
+2-ball and :func:`in_norm_ball` maps them onto the ∞-ball when ``p = ∞``; the greedy adversary
+takes the channel itself.
 
 A *family* is a recipe (``δ``, options, a seed).  ``family.bind(trials, dim, t0, t_end)`` turns
 it into a :class:`BoundDisturbance`, a callable ``d(t, X) -> (N, n)`` for the batch whose rows

@@ -11,7 +11,9 @@ that experiment, reproducible and chunked:
   into the JSON as ``draws_version``); the ``adversarial`` family is the falsifier's
   optimal-control adversary run from the trial's own random x₀ at the fixed radius δ
   (:class:`~stlc.validate.adversary.OptimalControlFamily`), so it finds violations wherever δ
-  exceeds the true radius by a margin, not only where greedy feedback would.
+  exceeds the true radius by a margin, not only where greedy feedback would.  Under the model's
+  disturbance channel (``ẋ = f_cl + B_d d``, ``‖d‖_p ≤ δ``) every family draws ``d ∈ ℝᵐ`` in
+  the p-ball and the simulator applies ``B_d``; the default channel changes no draw.
 * **Simulation**: RK4 (or ``solve_ivp``) from t = 0 to the spec's horizon ``hrz(φ)``
   (:func:`stlc.spec.ir.horizon`), disturbance held per step, on a grid whose step puts a sample
   on every window end of the spec (:func:`._common.grid_dt`; ``dt`` is the step used,
