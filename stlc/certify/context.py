@@ -53,14 +53,17 @@ def through_channel(method: Any, result: Any, channel: Any) -> Any:
     g = channel.gain()
     nm = "‖d‖₂" if channel.norm == "2" else "‖d‖∞"
     if g == 0.0:
+        if result.value < 0.0:
+            return result    # not proved even without a disturbance: B_d = 0 cannot help
         a = Assumption("disturbance channel", "verified",
                        f"B_d = 0: the disturbance never reaches the state, and the method proved the task at "
                        f"δ = {result.value:.6g} ≥ 0 for a state disturbance, so it holds for every δ")
         return _replace(result, value=None, unbounded=True, assumptions=tuple(result.assumptions) + (a,))
     from ..numerics import interval as iv
 
-    v = float(iv.round_down(np.float64(result.value) / np.float64(g)))
-    v = max(v, 0.0)
+    v = float(iv.round_down(np.float64(result.value) / np.float64(g)))   # keeps the sign (g > 0)
+    if result.value >= 0.0 and v < 0.0:
+        v = 0.0     # the downward rounding of a tiny non-negative value: 0 is still proved
     a = Assumption("disturbance channel", "verified",
                    f"this method bounds a disturbance w entering every state with ‖w‖₂ ≤ {result.value:.6g}; "
                    f"w = B_d d has ‖w‖₂ ≤ {g:.6g}·{nm} (an upper bound of ‖B_d‖ from the {channel.norm}-norm to "
