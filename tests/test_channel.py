@@ -301,6 +301,11 @@ def test_infinity_norm_validation_and_falsifier_bracket_the_exact_radius():
     D = np.array(f["counterexample"]["disturbance"])
     assert np.all(np.abs(D) <= f["delta_upper"])                    # the ∞-ball, not the 2-ball
     assert np.max(np.sqrt(np.sum(D * D, axis=1))) > f["delta_upper"] * 1.2   # it uses the corners
+    # the report's disturbance plot shows the norm δ bounds (‖d‖∞ here), never above δ_upper
+    from stlc.pipeline import model_summary
+    from stlc.report.figdata import counterexample_data
+    fig = counterexample_data({"model": model_summary(task.model), "falsification": f})
+    assert max(v for v in fig["d_norm"] if v is not None) == pytest.approx(np.max(np.abs(D)))
 
 
 # --------------------------------------------------------------------------- the default changes nothing

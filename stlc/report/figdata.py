@@ -615,9 +615,12 @@ def counterexample_data(doc: Mapping) -> dict:
         rows = _matrix(d)
         if len(rows) > len(times):
             raise ValueError("more disturbance samples than time samples")
+        # the norm δ bounds: the model's channel says which (a certificate without one: the 2-norm)
+        inf = str(_map(_map(doc.get("model")).get("disturbance")).get("norm")) == "inf"
         for k, r in enumerate(rows):
             d_times.append(times[k])
-            d_norm.append(math.sqrt(sum(q * q for q in r)) if all(q is not None for q in r) else None)
+            ok = all(q is not None for q in r)
+            d_norm.append(None if not ok else max(abs(q) for q in r) if inf else math.sqrt(sum(q * q for q in r)))
         # the last value is held until the next sample (or the horizon): a step plot needs its end
         d_end = times[len(rows)] if len(rows) < len(times) else horizon
         d_times.append(d_end)
