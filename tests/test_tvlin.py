@@ -227,3 +227,40 @@ def test_serial_and_process_pool_pavings_are_equal():
     assert {k: v for k, v in serial.detail.items() if k not in drop} == \
         {k: v for k, v in pooled.detail.items() if k not in drop}
     assert serial.detail["cells_by_tube"]["tvlin"] > 0
+
+
+def test_the_reference_tube_honours_a_disturbance_channel():
+    """Van der Pol with d on x₂ only (B_d = [[0], [1]]): the reference tube of the off-equilibrium
+    cell proves at least the full-state δ, and trajectories disturbed through the channel at
+    that δ stay inside it."""
+    task = load_task("initial x1 in [-0.4, -0.2]\ninitial x2 in [-0.4, -0.2]\n"
+                     "spec = G[0,2] (1 - abs(x1) >= 0)\n",
+                     model_from_text(VDP + "disturbance: {matrix: [[0], [1]]}\n", source="vanderpol.yaml"))
+    assert not task.channel.default
+    rob = TubeRobustness(task, task.spec.formula)
+    with blas_threads(1):
+        ctx = tv_context(task, task.spec.formula, LinearisedOptions())
+        full = tv_context(load_task("initial x1 in [-0.4, -0.2]\ninitial x2 in [-0.4, -0.2]\n"
+                                    "spec = G[0,2] (1 - abs(x1) >= 0)\n",
+                                    model_from_text(VDP, source="vanderpol.yaml")),
+                          task.spec.formula, LinearisedOptions())
+        s_ch = largest_delta(ctx, rob, LinearisedOptions())
+        s_full = largest_delta(full, rob, LinearisedOptions())
+    assert s_ch.delta >= s_full.delta
+    delta = s_ch.delta
+    tb = ctx.tube(delta)
+    lo, hi = ctx.absolute(tb)
+    rng = np.random.default_rng(7)
+    cl, ch = ctx.initial
+    X0 = rng.uniform(cl, ch, size=(16, 2))
+    dt = ctx.h / 20
+    steps = int(round((ctx.times[-1] + ctx.h) / dt))
+    sign = np.where(rng.random((16, steps // 25 + 1)) < 0.5, -1.0, 1.0)[:, np.arange(steps) // 25]
+    D = np.zeros((16, steps, 2))
+    D[:, :, 1] = delta * sign
+    S = rk4(task.kernels.f_cl, X0, D, dt)
+    k = np.minimum((np.arange(steps + 1) * dt / ctx.h).astype(int), ctx.N)
+    kp = np.maximum(k - 1, 0)
+    inside = ((S >= lo[k][None] - 1e-9) & (S <= hi[k][None] + 1e-9)).all(-1)
+    inside |= ((S >= lo[kp][None] - 1e-9) & (S <= hi[kp][None] + 1e-9)).all(-1)
+    assert inside.all()

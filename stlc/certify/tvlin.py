@@ -48,7 +48,9 @@ Then, componentwise on step k,
 
     e(t) ∈ L_k ± r_k,    r_k = δ Σ_{m ≤ k} h' ρ(k, m) + Σ_{m ≤ k} h' U(k, m) (q̂_m + η̂_m),
 
-* ``ρ(k, m)_i = ‖row_i U(k, m)‖₂ ≥ ‖row_i Φ(t, s)‖₂`` (Cauchy–Schwarz against ‖d‖₂ ≤ δ);
+* ``ρ(k, m)_i = ‖row_i U(k, m)‖₂ ≥ ‖row_i Φ(t, s)‖₂`` (Cauchy–Schwarz against ‖d‖₂ ≤ δ); under a
+  disturbance channel (d ∈ ℝᵐ entering as B_d d, ‖d‖_p ≤ δ) ``‖row_i U(k, m) |B_d|‖_q`` instead
+  (Hölder, q the dual exponent);
 * ``L_k ∋ Φ(t, 0) e₀`` for t in step k and e₀ in X₀'s box minus c: with P_k = [Φ(t_k, 0)] e₀
   (an interval matrix–vector product), ``e^{A_k σ} P_k`` over each piece p of the step lies in
   ``[e^{A_k σ_p}] (P_k ± (e^{|A_k| h'/P} − I)|P_k|)``; L_k is the hull over the pieces.
@@ -104,7 +106,7 @@ class _TVContext:
     :func:`largest_delta`, :class:`TubeRobustness` and the paving use it unchanged."""
 
     def __init__(self, task, b: float, opts: LinearisedOptions, *, points: tuple[float, ...] | None = None,
-                 rows: Any = None, initial: tuple[NDArray, NDArray] | None = None):
+                 initial: tuple[NDArray, NDArray] | None = None):
         K = task.kernels
         self.task = task
         self.names = task.state_names
@@ -113,7 +115,6 @@ class _TVContext:
         self.opts = opts
         self.b = float(b)
         self.points = tuple(points) if points is not None else (b,)
-        self.rows = rows              # per-row disturbance gain (None: the 2-norm of each row)
         self.extra = SaturationSlopes(K.saturation, dict(getattr(task.model, "parameters", ()) or ()))
         self.f = K.f_cl
         self.jac = K.jac_f_cl
@@ -243,10 +244,13 @@ class _TVContext:
         # the product five times slower; tiny entries are raised to 1e-290, still upper bounds)
         Uh = np.where(U > 0, np.maximum(iv._up(U * hp), _TINY), 0.0)
         self.Uh = np.ascontiguousarray(Uh.transpose(0, 2, 1, 3).reshape(N1 * n, N1 * n))
-        if self.rows is None:
+        # ρ(k, m)_i ≥ max_{‖d‖_p ≤ 1} |(Φ(t, s) B_d d)_i|: ‖row_i U(k, m)‖₂ for the default
+        # channel, else ‖row_i U(k, m) |B_d|‖_q (Hölder; :mod:`stlc.numerics.channel`)
+        channel = getattr(self.task, "channel", None)
+        if channel is None or channel.default:
             rho = iv._up(np.sqrt(iv._sum_up(iv._up(U * U), 3)))                       # (N1, N1, n)
         else:
-            rho = self.rows(U)
+            rho = channel.support_of_magnitudes(U)
         self.cum_rho = iv._sum_up(iv._up(rho * hp), 1)                                  # (N1, n)
         self.conv_factor = 1.0 + 4.0 * (N1 * n + 2) * _U
         # ---- the linear part Φ(t, 0) e₀ over each step, e₀ ∈ box − c
@@ -390,11 +394,11 @@ def _matmul_up(a: NDArray, b: NDArray) -> NDArray:
     return iv._up(np.matmul(a, b) * (1.0 + 4.0 * (n + 2) * _U))
 
 
-def tv_context(task, formula: ir.Formula, opts: LinearisedOptions | None, rows: Any = None,
+def tv_context(task, formula: ir.Formula, opts: LinearisedOptions | None,
                initial: tuple[NDArray, NDArray] | None = None) -> _TVContext:
     """The tube context of ``formula`` from X₀'s proven hull (or the box ``initial``)."""
     return _TVContext(task, float(ir.horizon(formula)), opts or LinearisedOptions(), points=interval_ends(formula),
-                      rows=rows, initial=initial)
+                      initial=initial)
 
 
 def jacobian_is_constant(task) -> bool:

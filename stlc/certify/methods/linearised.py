@@ -109,4 +109,4 @@ class Linearised(MethodBase):
         return bool(tb.ok and rob.proves(rob.bounds(lc, tb)[0]))
 
 
-METHOD = Linearised("linearised", SOUND, THEOREM, cost=2)
+METHOD = Linearised("linearised", SOUND, THEOREM, cost=2, channel_aware=True)

@@ -171,4 +171,4 @@ class Paved(MethodBase):
         return True
 
 
-METHOD = Paved("paved", SOUND, THEOREM, cost=3)
+METHOD = Paved("paved", SOUND, THEOREM, cost=3, channel_aware=True)
