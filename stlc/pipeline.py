@@ -250,6 +250,16 @@ def _run_check(spec, model, opts, progress) -> Certificate:
             validation["diagnostic"] = _diagnostic(validation)
         timings["validation"] = time.perf_counter() - t0
 
+    # ------------------------------------------------------------------ the phase-plane figure's data
+    phase = None
+    if opts.trials > 0 and cres.delta is not None:
+        from .validate.phase import phase_plane
+
+        t0 = time.perf_counter()
+        phase = phase_plane(task, [c.to_json() for c in conjuncts], float(cres.delta), seed=opts.seed,
+                            dt=default_dt(task))
+        timings["phase_plane"] = time.perf_counter() - t0
+
     # ------------------------------------------------------------------ falsification
     falsification = None
     if opts.falsify:
@@ -316,7 +326,7 @@ def _run_check(spec, model, opts, progress) -> Certificate:
         meets_requirement=meets, validation=validation, falsification=falsification,
         settings=settings, timings=timings, versions=_versions(), seed=opts.seed,
         kernel={"sha256": task.kernels.sha256, "source": task.kernels.source},
-        command=opts.command, certified_region=region)
+        command=opts.command, certified_region=region, phase_plane=phase)
 
 
 def _diagnostic(val: dict) -> str:

@@ -27,7 +27,9 @@ the linearised tube — from ``details`` into that evidence; see the README's "T
      "versions": {package: version},
      "seed": int,
      "kernel": {"sha256": str, "source": str},
-     "command": str | null}
+     "command": str | null,
+     "certified_region": {...} | null,   # with --at-delta D: cells of X₀ certified at δ = D
+     "phase_plane": {...} | null}        # the phase-plane figure's data (stlc.validate.phase)
 
 Each conjunct::
 
@@ -198,6 +200,7 @@ class Certificate:
     kernel: Mapping[str, str] = field(default_factory=dict)
     command: str | None = None
     certified_region: Mapping[str, Any] | None = None
+    phase_plane: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if self.verdict not in VERDICTS:

@@ -122,7 +122,10 @@ def test_certified_report_has_every_figure_as_inline_svg():
     figs = _figures(rendered("certified"))
     expected = ["fig-interval", "fig-histogram", "fig-trajectories", "fig-landscape-1", "fig-delta0-gamma-1",
                 "fig-robustness-map-0", "fig-counterexample"]
-    assert sorted(figs) == sorted(expected)
+    # the hand-made certificate has no paving, certified region or phase-plane data: notes, not charts
+    assert sorted(figs) == sorted(expected + ["fig-region", "fig-phase-plane"])
+    for fid in ("fig-region", "fig-phase-plane"):
+        assert not list(figs[fid].iter(f"{SVG}svg")) and "not available" in "".join(figs[fid].itertext())
     for fid in expected:
         svgs = list(figs[fid].iter(f"{SVG}svg"))
         assert len(svgs) == 1, fid
@@ -153,7 +156,7 @@ def test_linearised_certificate_shows_its_tube():
     assert "fig-tube-1" in figs
     svgs = list(figs["fig-tube-1"].iter(f"{SVG}svg"))
     assert len(svgs) == 1 and len(list(svgs[0].iter(f"{SVG}path"))) > 10
-    assert "Linearised reach tube of conjunct 1" in text
+    assert "Reach tube of conjunct 1" in text
     # a certificate whose tube is malformed gets a note, not a crash
     bad = _with_tube(load("certified"), {"t": [0.0], "lower": {"x": "oops"}, "upper": {"x": "oops"}})
     text = report_html.render_html(bad, source_name="t.json")

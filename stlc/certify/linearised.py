@@ -439,7 +439,7 @@ def _certify_linearised(task, formula: ir.Formula, opts: LinearisedOptions | Non
         "time_s": time.perf_counter() - t0})
     if s.delta <= 0.0:
         return LinearisedResult(None, f"no δ > 0 verified ({s.note} at δ = {s.fails_at:.3g})", detail)
-    detail["tube"] = tube_summary(ctx, s.tube)
+    detail["tube"] = tube_summary(ctx, s.tube, s.delta)
     return LinearisedResult(s.delta, "", detail)
 
 
@@ -513,14 +513,22 @@ def largest_delta(ctx: _Context, rob: TubeRobustness, opts: LinearisedOptions, s
     return Search(lo, good_tb, hi, fail_note, rho0, checks)
 
 
-def tube_summary(ctx: _Context, tube: Tube, points: int = 200) -> dict:
-    """The proved tube at the certified δ for the report, at most ``points`` samples: each is
-    the hull of the boxes of a run of consecutive steps, so the band drawn still contains every
-    trajectory (it is the tube of a coarser time grid)."""
-    lo = ctx.xs + tube.lo
-    hi = ctx.xs + tube.hi
+#: the most boxes a tube written to the certificate keeps (hulls of consecutive steps beyond)
+TUBE_MAX_BOXES = 300
+
+
+def tube_summary(ctx: _Context, tube: Tube, delta: float, max_boxes: int = TUBE_MAX_BOXES) -> dict:
+    """The proved tube at ``delta`` for the report: ``{t, lo, hi, states, delta, initial}``.
+
+    Box j, ``[lo[j], hi[j]]`` (states in model order), holds every trajectory from the tube's
+    initial box ``initial`` under every disturbance with ‖d‖ ≤ ``delta`` on the time interval
+    ``[t[j], t[j+1]]`` (``len(t) = len(lo) + 1``).  With more than ``max_boxes`` steps, box j is
+    the hull of the boxes of a run of ``g`` consecutive steps (the tube of a coarser time grid),
+    so the drawn tube still contains the proven one.  The boxes are the proof's own, rounded
+    outward (``x* + [lo_k, hi_k]``)."""
+    lo, hi = ctx._boxes(tube.lo, tube.hi)                 # x* + offsets, rounded outward
     N1 = lo.shape[0]
-    g = max(1, math.ceil(N1 / points))
+    g = max(1, math.ceil(N1 / max_boxes))
     m = math.ceil(N1 / g)
 
     def grouped(a: NDArray, red) -> NDArray:
@@ -528,9 +536,8 @@ def tube_summary(ctx: _Context, tube: Tube, points: int = 200) -> dict:
         return red(pad.reshape(m, g, -1), axis=1)
 
     glo, ghi = grouped(lo, np.min), grouped(hi, np.max)
-    t = ctx.times[::g][:m]
-    return {"t": [float(v) for v in t], "step": float(ctx.h * g),
-            "centre": {nm: float(v) for nm, v in zip(ctx.names, ctx.xs)},
-            "lower": {nm: [float(v) for v in glo[:, i]] for i, nm in enumerate(ctx.names)},
-            "upper": {nm: [float(v) for v in ghi[:, i]] for i, nm in enumerate(ctx.names)},
-            "domain": {nm: [float(a), float(b)] for nm, a, b in zip(ctx.names, ctx.domain.lo, ctx.domain.hi)}}
+    # step k covers [k h, (k + 1) h]: group j covers steps j g … min((j + 1) g, N1) − 1
+    edges = [float(v) for v in np.minimum(np.arange(m + 1) * g, N1) * ctx.h]
+    a0, b0 = ctx.initial
+    return {"t": edges, "lo": glo.tolist(), "hi": ghi.tolist(), "states": list(ctx.names), "delta": float(delta),
+            "initial": {nm: [float(a), float(b)] for nm, a, b in zip(ctx.names, a0, b0)}}

@@ -76,7 +76,8 @@ def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_no
     """Refine the linearised tube of ``formula`` over a paving of X₀ (module docstring).
     ``root_delta`` is the linearised method's verified δ from X₀'s whole hull (None when it
     proved nothing, with ``root_note`` saying why)."""
-    from .linearised import LinearisedOptions, TubeRobustness, _Context, interval_ends, largest_delta
+    from .linearised import (LinearisedOptions, TubeRobustness, _Context, interval_ends, largest_delta,
+                             tube_summary)
     from .sets import cells_outside
 
     opts = opts or PavingOptions()
@@ -162,6 +163,13 @@ def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_no
                             [], detail)
     binding = min(cells, key=Cell.key)
     detail["binding_cell"] = binding.to_json(names)
+    if binding.delta is not None:
+        # the binding cell's tube at its δ, for the report (its search proved it; re-proved here
+        # because the search keeps only the value)
+        ctx.set_initial(binding.lo, binding.hi)
+        tb = ctx.tube(binding.delta)
+        if tb.ok:
+            detail["tube"] = tube_summary(ctx, tb, binding.delta)
     if binding.delta is None:
         return PavingResult(None, f"a cell is not proved even at δ = 0 ({binding.note})", cells, detail)
     return PavingResult(binding.delta, "", cells, detail)

@@ -444,7 +444,7 @@ def _fig(key: str, title: str, caption: str, plot: str, builder, doc: Mapping, c
     except (KeyError, IndexError, TypeError, ValueError) as exc:
         data, why = None, f"not available: {exc}"
     return {"key": key, "anchor": f"fig-{key}", "title": title, "caption": caption, "plot": plot, "data": data,
-            "why": why, "svg": "", "css": css}
+            "why": why, "svg": "", "css": css, "alt": title}
 
 
 def _verdict_css(row: Mapping) -> str:
@@ -536,7 +536,7 @@ def sweep_view(doc: Mapping) -> dict:
     else:
         fig = {"key": "sweep", "anchor": "fig-sweep", "title": "sweep", "caption": "", "plot": "", "data": None,
                "why": f"not available: a plot shows one or two parameters, this sweep has {n}", "svg": "",
-               "css": "fig wide"}
+               "css": "fig wide", "alt": "sweep"}
     names = " × ".join(display_name(a["name"]) for a in axes)
     return {"title": f"stlc sweep over {names}", "axes": [display_name(a["name"]) for a in axes],
             "axes_text": [f"{a['name']}: {len(_list(a.get('values')))} values from {num(_list(a['values'])[0])} to "

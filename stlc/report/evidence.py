@@ -59,9 +59,45 @@ def robustness_map(c: Mapping) -> Mapping:
     return _map(evidence(c, "delta1_paper").get("robustness_map")) or _map(_map(c.get("details")).get("robustness_map"))
 
 
+def _old_tube(t: Mapping) -> Mapping:
+    """A tube of the earlier form ``{t: starts, step, lower: {name: [...]}, upper: {...}}`` in the
+    current one (box k on [t_k, t_k + step])."""
+    lower, upper = _map(t.get("lower")), _map(t.get("upper"))
+    names = list(upper)
+    starts = t.get("t")
+    step = t.get("step")
+    if not names:
+        return {}
+    try:
+        if not isinstance(starts, list) or not starts or not isinstance(step, (int, float)):
+            raise TypeError("no start times or step")
+        lo = [list(r) for r in zip(*(lower[nm] for nm in names))]
+        hi = [list(r) for r in zip(*(upper[nm] for nm in names))]
+        edges = list(starts) + [starts[-1] + step]
+    except (KeyError, TypeError):
+        return {"t": starts, "lo": None, "hi": None, "states": names}    # malformed: the figure says so
+    return {"t": edges, "lo": lo, "hi": hi, "states": names}
+
+
 def tube(c: Mapping) -> Mapping:
-    """The proved linearised tube (downsampled) for the tube figure."""
-    return _map(linearised(c).get("tube"))
+    """The proven tube ``{t, lo, hi, states, delta, initial}`` of the method that decided the
+    conjunct's δ (any tube method: its evidence's ``tube``; for ``/1``, the linearised details
+    when that method decided); a tube
+    of the earlier ``{t, step, lower, upper}`` form (``/1`` certificates) is converted.
+    ``{}`` when no tube is recorded."""
+    t = _map(tube_method(c).get("tube"))
+    if not t:
+        return {}
+    return t if "lo" in t or "hi" in t else _old_tube(t)
+
+
+def tube_method(c: Mapping) -> Mapping:
+    """The evidence that holds :func:`tube`'s tube (``{}`` when none)."""
+    if methods(c):
+        ev = _map(chosen(c).get("evidence"))
+    else:  # /1: the linearised details, when that method decided
+        ev = linearised(c) if str(c.get("method") or "").endswith("linearised") else {}
+    return ev if _map(ev.get("tube")) else {}
 
 
 def delta0_paper(c: Mapping) -> Mapping:
@@ -69,4 +105,4 @@ def delta0_paper(c: Mapping) -> Mapping:
     return evidence(c, "delta0_paper") or _map(c.get("details"))
 
 
-__all__ = ["methods", "evidence", "chosen", "linearised", "landscape", "robustness_map", "tube", "delta0_paper"]
+__all__ = ["methods", "evidence", "chosen", "linearised", "landscape", "robustness_map", "tube", "tube_method", "delta0_paper"]

@@ -509,29 +509,329 @@ def delta0_gamma_caption(data: Mapping) -> str:
 # the linearised tube
 
 
-def tube_data(doc: Mapping, tube: Mapping) -> dict:
-    """The proved box tube per state, [lower, upper](t) held on [t_k, t_k + step], with the
-    domain's bounds and the equilibrium; labels with units."""
-    upper, lower = _map(tube.get("upper")), _map(tube.get("lower"))
-    names = list(upper)
-    if not names:
-        raise ValueError("the tube has no states")
+def tube_boxes(tube: Mapping) -> tuple[list[float], list[list[float]], list[list[float]], list[str]]:
+    """A recorded tube ``{t, lo, hi, states}`` checked: ``(t, lo, hi, states)`` with
+    ``len(t) = len(lo) + 1`` (box j on [t[j], t[j+1]]), finite, ``lo ≤ hi``, one column per state."""
+    states = [str(s) for s in _list(tube.get("states"))]
     t = _series(tube.get("t"))
-    step = _float_or_none(tube.get("step")) or 0.0
+    lo, hi = _matrix(tube.get("lo")), _matrix(tube.get("hi"))
+    if any(v is None for v in t) or any(b < a for a, b in zip(t, t[1:])):
+        raise ValueError("the tube's times must be finite and increasing")
+    if len(lo) != len(hi) or len(t) != len(lo) + 1:
+        raise ValueError(f"a tube of {len(lo)} boxes needs {len(lo) + 1} times, got {len(t)}")
+    if not states or len(lo[0]) != len(states) or len(hi[0]) != len(states):
+        raise ValueError("the tube's boxes need one column per state")
+    for ra, rb in zip(lo, hi):
+        if any(a is None or b is None or b < a for a, b in zip(ra, rb)):
+            raise ValueError("the tube's boxes must be finite with lo ≤ hi")
+    return [float(v) for v in t], lo, hi, states  # type: ignore[return-value]
+
+
+def _domain_of(doc: Mapping) -> dict[str, list[float]]:
+    dom = _map(_map(doc.get("certified_set")).get("domain"))
+    out = {str(k): [float(v[0]), float(v[1])] for k, v in dom.items()
+           if len(_list(v)) == 2 and all(_isnum(q) for q in v)}
+    for s in _list(_map(doc.get("model")).get("states")):
+        if isinstance(s, Mapping) and str(s.get("name")) not in out and _isnum(s.get("min")) and _isnum(s.get("max")):
+            out[str(s["name"])] = [float(s["min"]), float(s["max"])]
+    return out
+
+
+def tube_data(doc: Mapping, tube: Mapping, centre: Mapping | None = None) -> dict:
+    """The proved box tube per state, [lower, upper] held on each box's interval [t_j, t_{j+1}],
+    with the domain's bounds and, when the tube is a linearisation at an equilibrium
+    (``centre``), the equilibrium; labels with units."""
+    t, lo, hi, names = tube_boxes(tube)
     labels = state_labels(doc)
+    dom = _domain_of(doc)
+    centre = _map(centre)
     out = []
+    for j, nm in enumerate(names):
+        c = centre.get(nm)
+        out.append({"name": nm, "label": _label_of(labels, nm), "lower": [r[j] for r in lo],
+                    "upper": [r[j] for r in hi], "domain": dom.get(nm), "centre": float(c) if _isnum(c) else None})
+    return {"t": t, "states": out, "xlim": [0.0, t[-1]], "xlabel": "t (s)",
+            "delta": float(tube["delta"]) if _isnum(tube.get("delta")) else None}
+
+
+# ---------------------------------------------------------------------------------------------
+# the certified region: cells of X₀ on 2-D slices
+
+
+#: the margin around X₀'s box on the region figure's axes, as a fraction of the box's width (of
+#: the domain's width, in a dimension where X₀ has none)
+REGION_MARGIN = 0.05
+
+
+def binding_conjunct(doc: Mapping) -> tuple[int, Mapping] | None:
+    """(index, conjunct) of the conjunct that decided δᵀ: certified with the smallest value
+    (equal to the certificate's δ when certified); None when no conjunct has a value."""
+    vals = [(float(c["certified"]), i, c) for i, c in enumerate(_list(doc.get("conjuncts")))
+            if isinstance(c, Mapping) and _isnum(c.get("certified")) and not c.get("unbounded")]
+    if not vals:
+        return None
+    _, i, c = min(vals, key=lambda q: (q[0], q[1]))
+    return i, c
+
+
+def _box(b: Any, names: Sequence[str]) -> tuple[list[float], list[float]]:
+    b = _map(b)
+    lo, hi = [], []
     for nm in names:
-        lo, hi = _series(lower[nm]), _series(upper[nm])
-        if len(lo) != len(t) or len(hi) != len(t):
-            raise ValueError(f"tube of {nm} and t differ in length")
-        dom = _list(_map(tube.get("domain")).get(nm))
-        c = _map(tube.get("centre")).get(nm)
-        out.append({"name": nm, "label": _label_of(labels, nm), "lower": lo, "upper": hi,
-                    "domain": [float(q) for q in dom] if len(dom) == 2 and all(_isnum(q) for q in dom) else None,
-                    "centre": float(c) if _isnum(c) else None})
-    ft = _finite(t)
-    t_end = (ft[-1] + step) if ft else 1.0
-    return {"t": t, "step": step, "states": out, "xlim": [0.0, t_end], "xlabel": "t (s)"}
+        v = _list(b.get(nm))
+        if len(v) != 2 or not all(_isnum(q) for q in v) or v[1] < v[0]:
+            raise ValueError(f"a cell's box needs [lo, hi] for {nm}")
+        lo.append(float(v[0]))
+        hi.append(float(v[1]))
+    return lo, hi
+
+
+def _state_names(doc: Mapping) -> list[str]:
+    return [str(s.get("name")) for s in _list(_map(doc.get("model")).get("states")) if isinstance(s, Mapping)]
+
+
+def _initial_box(doc: Mapping, names: Sequence[str], cells: Sequence[tuple[list[float], list[float]]]):
+    ib = _map(_map(doc.get("certified_set")).get("initial_box"))
+    if ib and all(nm in ib for nm in names):
+        return _box(ib, names)
+    if not cells:
+        raise ValueError("no initial box and no cells")
+    return ([min(c[0][j] for c in cells) for j in range(len(names))],
+            [max(c[1][j] for c in cells) for j in range(len(names))])
+
+
+def region_layers(doc: Mapping) -> list[dict]:
+    """The cell sets the region figure can show: the paving of the conjunct that decided δᵀ
+    (``paving``: cells coloured by their δ) and the certified region at ``--at-delta``
+    (``region``: certified or not, with the reason)."""
+    names = _state_names(doc)
+    layers = []
+    b = binding_conjunct(doc)
+    if b is not None:
+        i, c = b
+        ev = _evidence.evidence(c, "paved")
+        cells = [x for x in _list(ev.get("cells")) if isinstance(x, Mapping)]
+        if cells:
+            out = []
+            for x in cells:
+                lo, hi = _box(x.get("box"), names)
+                out.append({"lo": lo, "hi": hi, "value": float(x["delta"]) if _isnum(x.get("delta")) else None,
+                            "note": x.get("note")})
+            bc = _map(ev.get("binding_cell"))
+            binding = _box(bc.get("box"), names) if bc else None
+            layers.append({"kind": "paving", "conjunct": i, "formula": c.get("formula"), "cells": out,
+                           "binding": binding, "chosen": _evidence.chosen(c).get("method") == "paved",
+                           "title": f"paving of X₀ for conjunct {i}: {c.get('formula')}"})
+    r = _map(doc.get("certified_region"))
+    cells = [x for x in _list(r.get("cells")) if isinstance(x, Mapping)]
+    if cells:
+        out = []
+        for x in cells:
+            lo, hi = _box(x.get("box"), names)
+            out.append({"lo": lo, "hi": hi, "certified": bool(x.get("certified")), "reason": x.get("reason")})
+        d = r.get("delta")
+        layers.append({"kind": "region", "delta": float(d) if _isnum(d) else None, "cells": out, "binding": None,
+                       "volume_fraction": r.get("volume_fraction") if _isnum(r.get("volume_fraction")) else None,
+                       "title": f"certified region at δ = {fmt(d)}" if _isnum(d) else "certified region"})
+    return layers
+
+
+def region_data(doc: Mapping) -> dict:
+    """The cells of X₀ on 2-D slices through the binding cell.
+
+    One row of panels per layer (:func:`region_layers`), one panel per pair of the (up to 3)
+    widest dimensions of X₀ (width relative to the domain's); a panel shows the cells whose
+    boxes contain the slice point ``through`` in the other dimensions.  The slice point is the
+    centre of the paving's binding cell, else of the region's first cell not certified, else of
+    X₀.  Paving cells carry their δ (``value``; None where not proved) on one colour scale
+    ``[vmin, vmax]``; region cells certified or not, with the reason.  Axis ranges are X₀'s box
+    with a margin of ``REGION_MARGIN`` of its width (of the domain's, in a dimension where X₀ is
+    a point).  The falsifier's counterexample x₀ is marked in every panel.  Raises ValueError
+    when there are no cells, or X₀ is a single point."""
+    names = _state_names(doc)
+    layers = region_layers(doc)
+    if not layers:
+        raise ValueError("the certificate records no paving of X₀ and no certified region")
+    all_cells = [(c["lo"], c["hi"]) for L in layers for c in L["cells"]]
+    lo0, hi0 = _initial_box(doc, names, all_cells)
+    dom = _domain_of(doc)
+    scale = [(dom[nm][1] - dom[nm][0]) if nm in dom and dom[nm][1] > dom[nm][0] else 1.0 for nm in names]
+    width = [(h - l) / s for l, h, s in zip(lo0, hi0, scale)]
+    wide = sorted((j for j in range(len(names)) if width[j] > 0), key=lambda j: (-width[j], j))[:3]
+    if not wide:
+        raise ValueError("X₀ is a single point: there is no region to draw")
+    dims = sorted(wide)
+    if len(dims) == 1:  # a line of X₀: pair it with the next state (a strip of zero height)
+        other = next(j for j in range(len(names)) if j != dims[0]) if len(names) > 1 else None
+        if other is None:
+            raise ValueError("a one-state model: the region is an interval, not a plane")
+        dims = sorted(dims + [other])
+    pairs = [(a, b) for k, a in enumerate(dims) for b in dims[k + 1:]]
+    paving = next((L for L in layers if L["kind"] == "paving"), None)
+    region = next((L for L in layers if L["kind"] == "region"), None)
+    if paving and paving["binding"]:
+        through, through_what = [0.5 * (a + b) for a, b in zip(*paving["binding"])], "the paving's binding cell"
+    elif region and any(not c["certified"] for c in region["cells"]):
+        c = next(c for c in region["cells"] if not c["certified"])
+        through, through_what = [0.5 * (a + b) for a, b in zip(c["lo"], c["hi"])], "the first cell not certified"
+    else:
+        through, through_what = [0.5 * (a + b) for a, b in zip(lo0, hi0)], "the centre of X₀"
+
+    def lim(j: int) -> list[float]:
+        w = hi0[j] - lo0[j]
+        pad = REGION_MARGIN * (w if w > 0 else scale[j])
+        return [lo0[j] - pad, hi0[j] + pad]
+
+    ce = _map(_map(doc.get("falsification")).get("counterexample"))
+    x0m = _map(ce.get("x0"))
+    x0 = [float(x0m[nm]) for nm in names] if x0m and all(_isnum(x0m.get(nm)) for nm in names) else None
+    labels = state_labels(doc)
+    panels = []
+    for li, L in enumerate(layers):
+        for a, b in pairs:
+            rest = [j for j in range(len(names)) if j not in (a, b)]
+            cells = []
+            for c in L["cells"]:
+                if all(c["lo"][j] - 1e-12 <= through[j] <= c["hi"][j] + 1e-12 for j in rest):
+                    cell = {"x": [c["lo"][a], c["hi"][a]], "y": [c["lo"][b], c["hi"][b]], "lo": c["lo"], "hi": c["hi"]}
+                    if L["kind"] == "paving":
+                        cell.update(value=c["value"], note=c.get("note"),
+                                    binding=L["binding"] is not None and c["lo"] == L["binding"][0]
+                                    and c["hi"] == L["binding"][1])
+                    else:
+                        cell.update(certified=c["certified"], reason=c["reason"], binding=False)
+                    cells.append(cell)
+            panels.append({"layer": li, "axes": [names[a], names[b]], "xlabel": _label_of(labels, names[a]),
+                           "ylabel": _label_of(labels, names[b]), "xlim": lim(a), "ylim": lim(b), "cells": cells,
+                           "x0": [x0[a], x0[b]] if x0 else None,
+                           "x0_box": [[lo0[a], hi0[a]], [lo0[b], hi0[b]]],
+                           "held": {names[j]: through[j] for j in rest}})
+    out_layers = []
+    for L in layers:
+        d = {k: v for k, v in L.items() if k not in ("cells", "binding")}
+        if L["kind"] == "paving":
+            vals = [c["value"] for c in L["cells"] if c["value"] is not None]
+            vmin, vmax = (min(vals), max(vals)) if vals else (0.0, 1.0)
+            if vmax <= vmin:
+                vmax = vmin + max(abs(vmin) * 1e-3, 1e-12)
+            d.update(vmin=vmin, vmax=vmax, cmap="viridis", cbar_label="cell's certified δ = sup ‖d(t)‖₂",
+                     n_cells=len(L["cells"]), unproved=sum(1 for c in L["cells"] if c["value"] is None))
+        else:
+            bad = [c for c in L["cells"] if not c["certified"]]
+            d.update(n_cells=len(L["cells"]), n_certified=len(L["cells"]) - len(bad),
+                     reasons=list(dict.fromkeys(str(c["reason"]) for c in bad if c["reason"]))[:3])
+        out_layers.append(d)
+    fals = _map(doc.get("falsification"))
+    du = fals.get("delta_upper") if _isnum(fals.get("delta_upper")) else ce.get("delta")
+    return {"layers": out_layers, "panels": panels, "ncols": len(pairs), "through": dict(zip(names, through)),
+            "through_what": through_what, "x0": dict(zip(names, x0)) if x0 else None,
+            "x0_label": "counterexample x₀" + (f" (violated at ‖d‖ = {fmt(du)})" if _isnum(du) else ""),
+            "x0_box": {nm: [lo0[j], hi0[j]] for j, nm in enumerate(names)}}
+
+
+def region_caption(data: Mapping) -> str:
+    parts = []
+    for L in data["layers"]:
+        if L["kind"] == "paving":
+            parts.append(f"Top{' row' if data['ncols'] > 1 else ''}: the {L['n_cells']} cells of the paving of X₀ "
+                         f"for conjunct {L['conjunct']} ({L['formula']}), coloured by the δ each cell's tube proves "
+                         f"(from {fmt(L['vmin'])} to {fmt(L['vmax'])}); the certified δ is their minimum, the "
+                         "binding cell's (outlined)"
+                         + (f"; {L['unproved']} cells not proved even at δ = 0 (grey, hatched)" if L["unproved"] else "")
+                         + ("" if L["chosen"] else "; this paving did not improve on the single-cell tube") + ".")
+        else:
+            text = (f"{'Bottom' if len(data['layers']) > 1 else 'The'}{' row' if data['ncols'] > 1 else ''}: the "
+                    f"certified region at δ = {fmt(L['delta'])}: {L['n_certified']} of {L['n_cells']} cells of X₀ "
+                    "certified (green), the others not (red)")
+            if _isnum(L.get("volume_fraction")):
+                text += f", {100 * L['volume_fraction']:.4g} % of X₀'s volume"
+            if L["reasons"]:
+                text += "; why not, e.g.: " + "; ".join(L["reasons"][:2])
+            parts.append(text + ".")
+    sliced = any(p["held"] for p in data["panels"])
+    if sliced:
+        parts.append("Each panel is a slice through " + data["through_what"] + ": it shows the cells whose boxes "
+                     "contain its centre in the other states.")
+    if data["x0"]:
+        parts.append(f"✕: the falsifier's {data['x0_label']}" + (", projected" if sliced else "") + ".")
+    parts.append("The axes span X₀'s box with a margin of "
+                 f"{100 * REGION_MARGIN:.0f} % of its width.")
+    return " ".join(parts)
+
+
+# ---------------------------------------------------------------------------------------------
+# the phase plane: the proven tube against the safe set, with Monte Carlo runs
+
+
+def phase_plane_data(doc: Mapping) -> dict:
+    """The proven tube of the conjunct that decided δᵀ, its boxes projected on the plane of two
+    states ``phase_plane.axes``, against the binding predicate's zero level set (the
+    certificate's grid of h in that plane, the other states held at ``phase_plane.held``), with
+    the Monte Carlo runs at δᵀ from the tube's initial box drawn over it.  Box j holds every
+    trajectory on [t_j, t_{j+1}]; ``runs[k].x/y`` are a run's samples.  The axis ranges are the
+    grid's (the tube's hull and the runs', with a margin, within the domain)."""
+    pp = _map(doc.get("phase_plane"))
+    if not pp:
+        raise ValueError("the certificate records no phase-plane data")
+    conj = _list(doc.get("conjuncts"))
+    i = pp.get("conjunct")
+    if not isinstance(i, int) or not 0 <= i < len(conj):
+        raise ValueError("phase_plane.conjunct is not a conjunct's index")
+    tube = _evidence.tube(_map(conj[i]))
+    t, lo, hi, states = tube_boxes(tube)
+    axes = [str(a) for a in _list(pp.get("axes"))]
+    if len(axes) != 2 or not all(a in states for a in axes):
+        raise ValueError("phase_plane.axes must name two of the tube's states")
+    a, b = states.index(axes[0]), states.index(axes[1])
+    boxes = [{"x": [lo[k][a], hi[k][a]], "y": [lo[k][b], hi[k][b]], "t": [t[k], t[k + 1]]} for k in range(len(lo))]
+    g = _map(pp.get("grid"))
+    gx, gy = _series(g.get("x")), _series(g.get("y"))
+    h = _matrix(g.get("h"))
+    if len(h) != len(gy) or len(h[0]) != len(gx) or any(v is None for v in gx + gy):
+        raise ValueError("phase_plane.grid.h must be len(y) × len(x)")
+    runs = []
+    for r in _list(pp.get("trajectories")):
+        r = _map(r)
+        S = _matrix(r.get("states"))
+        times = _series(r.get("times"))
+        if len(S) != len(times) or len(S[0]) != len(states):
+            raise ValueError("a run's states and times differ in length")
+        runs.append({"label": str(r.get("label") or ""), "times": times, "x": [row[a] for row in S],
+                     "y": [row[b] for row in S], "states": S})
+    labels = state_labels(doc)
+    fin = _finite([v for row in h for v in row])
+    held = {str(k): float(v) for k, v in _map(pp.get("held")).items() if _isnum(v)}
+    ib = _map(tube.get("initial"))
+    init = None
+    if axes[0] in ib and axes[1] in ib:
+        init = {"x": [float(q) for q in ib[axes[0]]], "y": [float(q) for q in ib[axes[1]]]}
+    return {"boxes": boxes, "runs": runs, "grid": {"x": gx, "y": gy, "h": h}, "axes": axes,
+            "xlabel": _label_of(labels, axes[0]), "ylabel": _label_of(labels, axes[1]),
+            "xlim": [gx[0], gx[-1]], "ylim": [gy[0], gy[-1]], "predicate": str(pp.get("predicate")),
+            "predicate_label": display_name(str(pp.get("predicate"))),
+            "boundary": bool(fin) and min(fin) < 0 < max(fin), "held": held,
+            "held_labels": {k: _label_of(labels, k) for k in held},
+            "held_time": pp.get("held_time") if _isnum(pp.get("held_time")) else None,
+            "delta": float(pp["delta"]) if _isnum(pp.get("delta")) else None,
+            "tube_delta": float(tube["delta"]) if _isnum(tube.get("delta")) else None,
+            "conjunct": i, "formula": _map(conj[i]).get("formula"), "initial": init, "states": states,
+            "tube_t": t, "tube_lo": lo, "tube_hi": hi, "time_range": [t[0], t[-1]]}
+
+
+def phase_plane_caption(data: Mapping) -> str:
+    text = (f"The box tube proved for conjunct {data['conjunct']} ({data['formula']}) at δ = "
+            f"{fmt(data['tube_delta'])}, each step's box projected on the {data['xlabel']}–{data['ylabel']} plane "
+            f"(blue): every trajectory from the tube's initial box (dashed) under every disturbance with ‖d‖ ≤ δ "
+            f"lies in it. Over it, {len(data['runs'])} Monte Carlo runs at δ = {fmt(data['delta'])} from that box. "
+            f"The black curve is the zero level set of the binding predicate {data['predicate_label']} in this plane "
+            "(red outside, where h < 0)")
+    if data["held"]:
+        text += (", drawn by evaluating h on a grid with the other states held at the worst run's values at "
+                 + (f"t = {fmt(data['held_time'], 3)} s" if data["held_time"] is not None else "its binding time")
+                 + " (" + ", ".join(f"{data['held_labels'][k]} = {fmt(v, 3)}" for k, v in data["held"].items()) + ")")
+    if not data["boundary"]:
+        text += "; h does not change sign in this window, so no boundary is drawn"
+    return text + "."
 
 
 # ---------------------------------------------------------------------------------------------
@@ -838,4 +1138,5 @@ __all__ = ["interval_data", "histogram_data", "trajectories_data", "landscape_da
            "robustness_map_data", "robustness_map_caption", "delta0_gamma_data", "delta0_gamma_caption",
            "tube_data", "counterexample_data", "state_label", "state_labels", "display_name", "quantile",
            "nice_ticks", "log_ticks", "fmt", "MIN_SPAN_FRACTION", "bracket_data", "sweep_data",
-           "sweep_map_data"]
+           "sweep_map_data", "region_data", "region_caption", "region_layers", "binding_conjunct",
+           "phase_plane_data", "phase_plane_caption", "tube_boxes", "REGION_MARGIN"]

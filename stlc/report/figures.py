@@ -23,7 +23,11 @@ Figures (Akella & Ames):
 * :func:`delta0_gamma_plot`: δ⁰ for α(h) = γ h against γ (log axis), with the boundary value;
 * :func:`tube_plot`: the linearised reach tube proved at the certified δ;
 * :func:`counterexample_plot`: the falsifying run, ‖d(t)‖ against δᵀ and h(t) against time;
-* :func:`interval_plot`: certified δᵀ ≤ true bound ≤ δ_upper, with the paper's value.
+* :func:`interval_plot`: certified δᵀ ≤ true bound ≤ δ_upper, with the paper's value;
+* :func:`region_plot`: the cells of X₀ (a paving's, coloured by δ; the certified region's at a
+  radius) on 2-D slices through the binding cell, with the counterexample x₀;
+* :func:`phase_plane_plot`: the proven tube projected on a plane against the safe set, with
+  Monte Carlo runs at δᵀ.
 """
 
 from __future__ import annotations
@@ -288,9 +292,8 @@ def tube_plot(data: Mapping, ax=None):
     nrows = math.ceil(n / ncols)
     fig, axes = _new_axes(ax, nrows, ncols, figsize=(10.0, 2.0 * nrows + 0.7))
     flat = list(np.atleast_1d(axes).ravel())
-    t = _nan(data["t"])
-    step = float(data["step"])
-    tt = np.repeat(np.append(t, t[-1] + step), 2)[1:-1] if t.size else t
+    t = _nan(data["t"])                   # box j on [t_j, t_{j+1}]: a step curve
+    tt = np.repeat(t, 2)[1:-1] if t.size else t
     handles: dict[str, Any] = {}
     for a, s in zip(flat, states):
         lo, hi = _nan(s["lower"]), _nan(s["upper"])
@@ -559,6 +562,148 @@ def sweep_map_plot(data: Mapping, ax=None):
     return ax
 
 
+def region_plot(data: Mapping, ax=None):
+    """The cells of X₀ on 2-D slices from :func:`~stlc.report.figdata.region_data`: one row per
+    layer, one panel per pair of dimensions.  Paving cells are filled by their δ on the layer's
+    colour scale (a colour bar per row; grey and hatched where not proved), the binding cell
+    outlined; region cells green (certified) or red (not); X₀'s box dashed; the counterexample
+    x₀ as ✕.  Returns the list of axes."""
+    from matplotlib.collections import PatchCollection
+    from matplotlib.colors import Normalize
+    from matplotlib.patches import Rectangle
+
+    panels, layers = data["panels"], data["layers"]
+    if not panels:
+        raise ValueError("no region panels")
+    ncols = max(1, int(data["ncols"]))
+    nrows = len(layers)
+    if ax is None:
+        fig, axes = _new_axes(None, nrows, ncols, figsize=(min(10.0, 4.4 * ncols + 1.2), 3.6 * nrows + 0.6))
+        axes = axes if isinstance(axes, list) else [axes]
+    else:
+        axes = list(ax)
+        fig = axes[0].figure
+    if len(axes) < len(panels):
+        raise ValueError(f"region_plot needs {len(panels)} axes, got {len(axes)}")
+    handles: dict[str, Any] = {}
+    for a, p in zip(axes, panels):
+        L = layers[p["layer"]]
+        rects = [Rectangle((c["x"][0], c["y"][0]), c["x"][1] - c["x"][0], c["y"][1] - c["y"][0]) for c in p["cells"]]
+        if L["kind"] == "paving":
+            norm = Normalize(vmin=L["vmin"], vmax=L["vmax"])
+            vals = np.array([np.nan if c["value"] is None else c["value"] for c in p["cells"]], dtype=float)
+            coll = PatchCollection(rects, cmap=L["cmap"], norm=norm, edgecolor="white", linewidth=0.6)
+            coll.set_array(np.ma.masked_invalid(vals))
+            coll.cmap.set_bad("#bbbbbb")
+            coll.set_gid("cells")
+            a.add_collection(coll)
+            if np.isnan(vals).any():
+                for c in p["cells"]:
+                    if c["value"] is None:
+                        a.add_patch(Rectangle((c["x"][0], c["y"][0]), c["x"][1] - c["x"][0], c["y"][1] - c["y"][0],
+                                              facecolor="none", edgecolor="#666666", hatch="//", linewidth=0.0))
+                handles["not proved at δ = 0"] = Rectangle((0, 0), 1, 1, facecolor="#bbbbbb", hatch="//",
+                                                           edgecolor="#666666")
+            for c in p["cells"]:
+                if c.get("binding"):
+                    handles["binding cell (smallest δ)"] = a.add_patch(Rectangle(
+                        (c["x"][0], c["y"][0]), c["x"][1] - c["x"][0], c["y"][1] - c["y"][0], facecolor="none",
+                        edgecolor="#ff7f0e", linewidth=2.0, zorder=4))
+            # one colour bar per row, beside its last panel
+            if p is [q for q in panels if q["layer"] == p["layer"]][-1]:
+                fig.colorbar(coll, ax=[axes[k] for k, q in enumerate(panels) if q["layer"] == p["layer"]],
+                             label=_label(L["cbar_label"]), shrink=0.9)
+        else:
+            colors = [C_OK if c["certified"] else "#f1a9a0" for c in p["cells"]]
+            coll = PatchCollection(rects, facecolor=colors, edgecolor="white", linewidth=0.6)
+            coll.set_gid("cells")
+            a.add_collection(coll)
+            if any(c["certified"] for c in p["cells"]):
+                handles[f"certified at δ = {L['delta']:.4g}"] = Rectangle((0, 0), 1, 1, facecolor=C_OK)
+            if any(not c["certified"] for c in p["cells"]):
+                handles["not certified"] = Rectangle((0, 0), 1, 1, facecolor="#f1a9a0")
+        (bx0, bx1), (by0, by1) = p["x0_box"]
+        handles["X₀"] = a.add_patch(Rectangle((bx0, by0), bx1 - bx0, by1 - by0, facecolor="none",
+                                               edgecolor=C_NOMINAL, linestyle="--", linewidth=1.0, zorder=3))
+        if p["x0"] is not None:
+            handles[_label(data["x0_label"])], = a.plot([p["x0"][0]], [p["x0"][1]], marker="X", markersize=10,
+                                                        color=C_BAD, markeredgecolor="black", linestyle="none",
+                                                        clip_on=False, zorder=6)
+        a.set_xlim(*p["xlim"])
+        a.set_ylim(*p["ylim"])
+        a.set_xlabel(_label(p["xlabel"]))
+        a.set_ylabel(_label(p["ylabel"]))
+        a.set_title(_label(L["title"]), fontsize=8.5)
+        a.grid(False)
+    for a in axes[len(panels):]:
+        a.set_visible(False)
+    _legend_below(fig, list(handles.values()), list(handles.keys()))
+    return axes[:len(panels)]
+
+
+def phase_plane_plot(data: Mapping, ax=None):
+    """The proven tube against the safe set from :func:`~stlc.report.figdata.phase_plane_data`:
+    each box of the tube projected on the plane (translucent blue), the region h < 0 of the
+    binding predicate (light red) with its zero level set (black), the tube's initial box
+    (dashed) and the Monte Carlo runs over them."""
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Rectangle
+
+    fig, ax = _new_axes(ax, figsize=(6.4, 5.0))
+    gx, gy, h = _nan(data["grid"]["x"]), _nan(data["grid"]["y"]), _grid_arr(data["grid"]["h"])
+    if h.shape != (len(gy), len(gx)):
+        raise ValueError("the grid's h must be len(y) × len(x)")
+    handles = []
+    if np.nanmin(h) < 0:
+        ax.contourf(gx, gy, h, levels=[np.nanmin(h) - 1.0, 0.0], colors=["#f5b7b1"], alpha=0.7)
+        handles.append(Rectangle((0, 0), 1, 1, facecolor="#f5b7b1", label=f"outside: h < 0"))
+    if data["boundary"]:
+        ax.contour(gx, gy, h, levels=[0.0], colors="black", linewidths=1.4)
+        handles.append(Line2D([], [], color="black", linewidth=1.4,
+                              label=_label(f"boundary h = 0 of {data['predicate_label']}")))
+    from matplotlib.colors import LinearSegmentedColormap, Normalize
+
+    # each box coloured by its time (dark early, light late), earlier boxes over later ones: the
+    # tube grows from the initial box, and the late boxes (the largest) would hide the rest
+    order = list(reversed(data["boxes"]))
+    rects = [Rectangle((b["x"][0], b["y"][0]), b["x"][1] - b["x"][0], b["y"][1] - b["y"][0]) for b in order]
+    cmap = LinearSegmentedColormap.from_list("tube", ["#1f4e8c", "#c6d7ee"])
+    coll = PatchCollection(rects, cmap=cmap, norm=Normalize(*data["time_range"]), alpha=0.55, edgecolor="white",
+                           linewidth=0.15)
+    coll.set_array(np.array([0.5 * (b["t"][0] + b["t"][1]) for b in order], dtype=float))
+    coll.set_gid("tube")
+    ax.add_collection(coll)
+    fig.colorbar(coll, ax=ax, label="time of the tube's box t (s)", shrink=0.85)
+    handles.append(Rectangle((0, 0), 1, 1, facecolor="#6f93c7", alpha=0.7,
+                             label=f"tube proved at δ = {data['tube_delta']:.4g}" if data["tube_delta"] is not None
+                             else "tube"))
+    if data["initial"]:
+        (x0, x1), (y0, y1) = data["initial"]["x"], data["initial"]["y"]
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor="none", edgecolor=C_NOMINAL, linestyle="--",
+                               linewidth=1.0, zorder=3))
+        handles.append(Rectangle((0, 0), 1, 1, facecolor="none", edgecolor=C_NOMINAL, linestyle="--",
+                                 label="the tube's initial box"))
+    others: list = []
+    for r in data["runs"]:
+        line, = ax.plot(_nan(r["x"]), _nan(r["y"]), color=C_WORST if r["label"] == "worst" else C_NOMINAL,
+                        linewidth=1.2 if r["label"] == "worst" else 0.7, alpha=0.9 if r["label"] == "worst" else 0.6,
+                        zorder=4)
+        if r["label"] == "worst":
+            line.set_label("worst Monte Carlo run")
+            handles.append(line)
+        elif not others:
+            others.append(line)
+            line.set_label(f"Monte Carlo runs at δ = {data['delta']:.4g}" if data["delta"] is not None else "runs")
+            handles.append(line)
+    ax.set_xlim(*data["xlim"])
+    ax.set_ylim(*data["ylim"])
+    ax.set_xlabel(_label(data["xlabel"]))
+    ax.set_ylabel(_label(data["ylabel"]))
+    ax.grid(False)
+    _legend_below(fig, handles, [hd.get_label() for hd in handles], ncols=2)
+    return ax
+
+
 PLOTS = {
     "histogram_plot": histogram_plot,
     "trajectories_plot": trajectories_plot,
@@ -571,6 +716,8 @@ PLOTS = {
     "bracket_plot": bracket_plot,
     "sweep_plot": sweep_plot,
     "sweep_map_plot": sweep_map_plot,
+    "region_plot": region_plot,
+    "phase_plane_plot": phase_plane_plot,
 }
 
 
@@ -638,4 +785,4 @@ def inline_svg(svg: str, prefix: str) -> str:
 __all__ = ["histogram_plot", "trajectories_plot", "landscape_plot", "robustness_map_plot",
            "delta0_gamma_plot", "counterexample_plot", "interval_plot", "PLOTS", "style",
            "figure_svg", "render_svg", "render_file", "inline_svg", "tube_plot", "bracket_plot", "sweep_plot",
-           "sweep_map_plot"]
+           "sweep_map_plot", "region_plot", "phase_plane_plot"]

@@ -104,6 +104,7 @@ def render_view(cert: Any, *, source_name: str | None = None) -> dict:
         _draw(fig)
     interval = {"key": "interval", "anchor": "fig-interval", "title": "certified ≤ true ≤ falsified",
                 "caption": "", "plot": "interval_plot", "data": v["verdict"]["interval"], "svg": "", "css": "fig",
+                "alt": "the certified δ, the smallest violating ‖d‖ found and the Monte Carlo δ on one axis",
                 "why": v["verdict"]["interval_why"]}
     _draw(interval)
     v["verdict"]["chart"] = interval

@@ -837,9 +837,10 @@ _NARROW = ("delta0_gamma_plot", "robustness_map_plot")
 _MALFORMED = (KeyError, IndexError, TypeError, ValueError)
 
 
-def _fig(key: str, title: str, caption: str, plot: str, data: Any, why: str = "") -> dict:
+def _fig(key: str, title: str, caption: str, plot: str, data: Any, why: str = "", alt: str = "") -> dict:
+    """A figure request; ``alt`` is its text alternative (the title when not given)."""
     return {"key": key, "anchor": f"fig-{key}", "title": title, "caption": caption, "plot": plot,
-            "data": data if not why else None, "why": why, "svg": "",
+            "data": data if not why else None, "why": why, "svg": "", "alt": alt or title,
             "css": "fig narrow" if plot in _NARROW else "fig wide"}
 
 
@@ -853,6 +854,67 @@ def _build(builder, *args) -> tuple[Any, str]:
 
 def _tube_of(c: Mapping) -> Mapping:
     return _evidence.tube(c)
+
+
+def _initial_is_point(doc: Mapping) -> bool:
+    ib = _map(_map(doc.get("certified_set")).get("initial_box"))
+    return bool(ib) and all(isinstance(v, Sequence) and len(v) == 2 and v[0] == v[1] for v in ib.values())
+
+
+def _region_figures(doc: Mapping) -> list[dict]:
+    """The certified-region figure (cells of X₀ on slices) and the phase-plane tube figure."""
+    figs = []
+    title = "Certified region: cells of X₀"
+    if _initial_is_point(doc):
+        figs.append(_fig("region", title, "", "region_plot", None,
+                         "not available: X₀ is a single point, so there is no region of it to draw (the certificate "
+                         "holds from that point)"))
+    elif _safe_layers(doc) and not figdata.region_layers(doc):
+        figs.append(_fig("region", title, "", "region_plot", None,
+                         "not available: the certificate records no paving of X₀ for the conjunct that decided δᵀ "
+                         "and no certified region (run `stlc check` with --at-delta D)"))
+    else:
+        data, why = _build(figdata.region_data, doc)
+        alt = ""
+        if data:
+            alt = (f"{len(data['panels'])} panel{'s' if len(data['panels']) > 1 else ''} of rectangles, the cells of X₀ "
+                   + ", ".join(f"{p['xlabel']} against {p['ylabel']}" for p in data["panels"][:data["ncols"]]) + "; "
+                   + "; ".join(("cells coloured by their certified δ from " + figdata.fmt(L["vmin"]) + " to "
+                                + figdata.fmt(L["vmax"])) if L["kind"] == "paving" else
+                               (f"{L['n_certified']} of {L['n_cells']} cells certified at δ = {figdata.fmt(L['delta'])}")
+                               for L in data["layers"])
+                   + ("; a cross marks the counterexample's x₀" if data["x0"] else ""))
+        figs.append(_fig("region", title, figdata.region_caption(data) if data else "", "region_plot", data, why,
+                         alt=alt))
+    title = "Proven tube in the phase plane"
+    pp = doc.get("phase_plane")
+    if not isinstance(pp, Mapping):
+        conj = [c for c in _list(doc.get("conjuncts")) if isinstance(c, Mapping)]
+        n = len(_list(_map(doc.get("model")).get("states")))
+        why = ("not available: the model has one state, so there is no plane" if n == 1 else
+               "not available: Monte Carlo validation was not run" if not isinstance(doc.get("validation"), Mapping)
+               else "not available: the conjunct that decided δᵀ records no tube (it was not certified by a tube method)"
+               if conj else "not available: no conjuncts")
+        figs.append(_fig("phase-plane", title, "", "phase_plane_plot", None, why))
+    else:
+        data, why = _build(figdata.phase_plane_data, doc)
+        alt = ""
+        if data:
+            alt = (f"the tube's boxes of conjunct {data['conjunct']} in the {data['xlabel']} against {data['ylabel']} "
+                   f"plane with {len(data['runs'])} Monte Carlo trajectories inside and the boundary of "
+                   f"{data['predicate_label']}")
+        figs.append(_fig("phase-plane", title + (f" (conjunct {data['conjunct']}: {data['formula']})" if data else ""),
+                         figdata.phase_plane_caption(data) if data else "", "phase_plane_plot", data, why, alt=alt))
+    return figs
+
+
+def _safe_layers(doc: Mapping) -> bool:
+    """Can the region's layers be read (malformed cells are the figure's own "malformed" note)?"""
+    try:
+        figdata.region_layers(doc)
+    except _MALFORMED:
+        return False
+    return True
 
 
 def figure_requests(doc: Mapping) -> list[dict]:
@@ -946,17 +1008,20 @@ def figure_requests(doc: Mapping) -> list[dict]:
             "is the Δ of Theorem 2. " + (figdata.robustness_map_caption(data) if data else ""),
             "robustness_map_plot", data, why))
     for i, c in enumerate(conj):
-        if not str(c.get("method") or "").endswith("linearised"):
-            continue
         tube = _tube_of(c)
-        data, why = _build(figdata.tube_data, doc, tube) if tube.get("upper") else (
-            None, "not available: the certificate records no tube")
+        if not tube:
+            continue
+        centre = _map(_evidence.tube_method(c).get("equilibrium"))
+        data, why = _build(figdata.tube_data, doc, tube, centre)
+        x0 = "the binding cell of the paving of X₀" if _evidence.tube_method(c).get("kind") == "paved" else "X₀"
         figs.append(_fig(
-            f"tube-{i}", f"Linearised reach tube of conjunct {i}: {c.get('formula')}",
-            "The box tube proved at the certified δ (linearisation at the equilibrium x*, dotted, with "
-            "an interval remainder): every trajectory from X₀ under every disturbance with ‖d‖ ≤ δ "
-            "stays in the band; dashed lines are the domain's bounds.",
+            f"tube-{i}", f"Reach tube of conjunct {i}: {c.get('formula')}",
+            "The box tube proved at the certified δ" + (f" = {num(data['delta'])}" if data and data["delta"] else "")
+            + f": every trajectory from {x0} under every disturbance with ‖d‖ ≤ δ stays in the band"
+            + ("; the dotted line is the equilibrium x* the tube linearises at" if centre else "")
+            + "; dashed lines are the domain's bounds.",
             "tube_plot", data, why))
+    figs.extend(_region_figures(doc))
     fals = doc.get("falsification")
     ce = _map(fals).get("counterexample") if isinstance(fals, Mapping) else None
     if not isinstance(ce, Mapping):

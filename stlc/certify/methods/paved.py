@@ -19,7 +19,9 @@ class PavedEvidence(Evidence):
     """The paving: the final ``cells`` (box, δ, depth), the ``binding_cell``, how many tube
     searches and splits it took, the cells dropped as provably outside X₀, δ after each split
     (``delta_by_split``, the first entry the single-cell tube), why it ``stopped``, and the
-    single-cell δ it started from (``root_delta``)."""
+    single-cell δ it started from (``root_delta``), and the ``tube`` of the cell whose δ is
+    reported (the binding cell's; the single cell's when the paving gained nothing), in the form
+    of :func:`stlc.certify.linearised.tube_summary`."""
 
     kind: ClassVar[str] = "paved"
     value: float | None = None
@@ -32,6 +34,7 @@ class PavedEvidence(Evidence):
     tube_checks: int = 0
     delta_by_split: Any = None
     stopped: str | None = None
+    tube: Any = None
     time_s: float = 0.0
 
 
@@ -68,14 +71,15 @@ class Paved(MethodBase):
         d = dict(res.detail)
         names = ctx.task.state_names
         cells = [c.to_json(names) for c in sorted(res.cells, key=lambda c: c.key())[:MAX_CELLS_RECORDED]]
-        ev = PavedEvidence(value=res.delta, root_delta=root.delta, cells=cells,
-                           **{k: v for k, v in d.items() if k in PavedEvidence.__dataclass_fields__
-                              and k not in ("value", "cells", "root_delta")})
         value, reason = res.delta, res.note or None
         if value is not None and root.delta is not None and value <= root.delta * (1 + pav_opts.min_gain):
             # no gain over the single cell: report that tube's value (the composition then
-            # prefers the plain linearised method on the tie)
+            # prefers the plain linearised method on the tie), and that tube
             value, reason = root.delta, f"the paving gained nothing over the single cell ({d.get('stopped')})"
+            d["tube"] = (root.detail or {}).get("tube")
+        ev = PavedEvidence(value=res.delta, root_delta=root.delta, cells=cells,
+                           **{k: v for k, v in d.items() if k in PavedEvidence.__dataclass_fields__
+                              and k not in ("value", "cells", "root_delta")})
         assumptions: tuple[Assumption, ...] = ()
         if value is not None:
             lin = root.detail or {}
