@@ -422,7 +422,8 @@ def test_counterexample_without_disturbance_says_so():
 
 FIGURE_DOCS = {"certified": lambda: load("certified"), "new_style": new_style, "off_scale": off_scale_paper,
                "undisturbed": undisturbed,
-               "unsound": lambda: load("unsound"), "not_certified": lambda: load("not_certified")}
+               "unsound": lambda: load("unsound"), "not_certified": lambda: load("not_certified"),
+               "region": lambda: load("region")}
 
 
 def _all_requests():

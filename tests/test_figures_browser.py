@@ -104,7 +104,8 @@ def test_whole_report_no_console_errors_nothing_clipped(tmp_path, width):
     assert_not_blank(png)
 
 
-_DOCS = {"new_style": new_style, "unsound": lambda: load("unsound"), "not_certified": lambda: load("not_certified")}
+_DOCS = {"new_style": new_style, "unsound": lambda: load("unsound"), "not_certified": lambda: load("not_certified"),
+         "region": lambda: load("region")}
 _VIEWS: dict[str, dict] = {}
 
 
@@ -170,3 +171,37 @@ def test_report_views_list_the_figures_the_browser_tests_see():
     keys = {f["key"] for f in view.figure_requests(new_style()) if not f["why"]}
     assert {"histogram", "trajectories", "landscape-1", "delta0-gamma-1", "robustness-map-0",
             "counterexample"} <= keys
+
+
+_ALT = """<script>
+window.addEventListener('load', function () {
+  var out = [];
+  document.querySelectorAll('figure').forEach(function (f) {
+    var d = f.querySelector('[role=img]');
+    out.push({id: f.id, role: d ? d.getAttribute('role') : null, label: d ? d.getAttribute('aria-label') : null,
+              svg: d ? !!d.querySelector('svg') : false});
+  });
+  console.log('STLC-ALT ' + JSON.stringify(out));
+});
+</script>
+"""
+
+
+@pytest.mark.slow
+def test_region_and_phase_plane_figures_in_chromium_with_alt_text(tmp_path):
+    """The certified-region and phase-plane figures of a real certificate, in the report's figure
+    macro and CSS: both drawn, each with a text alternative the browser exposes, nothing clipped
+    at 800 px, no console errors, ink on the page."""
+    from test_region_figures import figure_page, region_doc
+
+    html = figure_page(region_doc()).replace("</body>", _ALT + "</body>")
+    png, m, console = browse(html, tmp_path, "region-800", 800, 2400)
+    alt = [ln for ln in console if "STLC-ALT" in ln]
+    assert len(alt) == 1 and not [ln for ln in console if "STLC-ALT" not in ln], console
+    figs = {f["id"]: f for f in json.loads(re.search(r"STLC-ALT (\[.*\])\", source", alt[0]).group(1))}
+    for fid in ("fig-region", "fig-phase-plane"):
+        assert figs[fid]["role"] == "img" and figs[fid]["svg"] and len(figs[fid]["label"] or "") > 40, figs[fid]
+    assert_fits(m, 800)
+    assert sorted(s["id"] for s in m["svgs"]) == ["fig-phase-plane", "fig-region"]
+    for s in m["svgs"]:
+        assert_not_blank(png, s)

@@ -592,9 +592,9 @@ def region_plot(data: Mapping, ax=None):
         if L["kind"] == "paving":
             norm = Normalize(vmin=L["vmin"], vmax=L["vmax"])
             vals = np.array([np.nan if c["value"] is None else c["value"] for c in p["cells"]], dtype=float)
-            coll = PatchCollection(rects, cmap=L["cmap"], norm=norm, edgecolor="white", linewidth=0.6)
+            cmap = matplotlib.colormaps[L["cmap"]].with_extremes(bad="#bbbbbb")
+            coll = PatchCollection(rects, cmap=cmap, norm=norm, edgecolor="white", linewidth=0.6)
             coll.set_array(np.ma.masked_invalid(vals))
-            coll.cmap.set_bad("#bbbbbb")
             coll.set_gid("cells")
             a.add_collection(coll)
             if np.isnan(vals).any():
