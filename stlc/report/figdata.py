@@ -620,6 +620,7 @@ def region_layers(doc: Mapping) -> list[dict]:
             bc = _map(ev.get("binding_cell"))
             binding = _box(bc.get("box"), names) if bc else None
             layers.append({"kind": "paving", "conjunct": i, "formula": c.get("formula"), "cells": out,
+                           "stopped": ev.get("stopped") if isinstance(ev.get("stopped"), str) else None,
                            "binding": binding, "chosen": _evidence.chosen(c).get("method") == "paved",
                            "title": f"paving of X₀ for conjunct {i}: {c.get('formula')}"})
     r = _map(doc.get("certified_region"))
@@ -718,8 +719,10 @@ def region_data(doc: Mapping) -> dict:
                      n_cells=len(L["cells"]), unproved=sum(1 for c in L["cells"] if c["value"] is None))
         else:
             bad = [c for c in L["cells"] if not c["certified"]]
-            d.update(n_cells=len(L["cells"]), n_certified=len(L["cells"]) - len(bad),
-                     reasons=list(dict.fromkeys(str(c["reason"]) for c in bad if c["reason"]))[:3])
+            # the proofs' own reasons first, "not refined" (a budget) after them
+            why = sorted(dict.fromkeys(str(c["reason"]) for c in bad if c["reason"]),
+                         key=lambda r: r.startswith("not refined"))
+            d.update(n_cells=len(L["cells"]), n_certified=len(L["cells"]) - len(bad), reasons=why[:3])
         out_layers.append(d)
     fals = _map(doc.get("falsification"))
     du = fals.get("delta_upper") if _isnum(fals.get("delta_upper")) else ce.get("delta")
@@ -733,15 +736,22 @@ def region_caption(data: Mapping) -> str:
     parts = []
     for L in data["layers"]:
         if L["kind"] == "paving":
-            parts.append(f"Top{' row' if data['ncols'] > 1 else ''}: the {L['n_cells']} cells of the paving of X₀ "
-                         f"for conjunct {L['conjunct']} ({L['formula']}), coloured by the δ each cell's tube proves "
-                         f"(from {fmt(L['vmin'])} to {fmt(L['vmax'])}); the certified δ is their minimum, the "
-                         "binding cell's (outlined)"
+            where = f"Top{' row' if data['ncols'] > 1 and len(data['layers']) > 1 else ''}: " \
+                if len(data["layers"]) > 1 else ""
+            if L["n_cells"] == 1:
+                head = (f"{where}the paving of X₀ for conjunct {L['conjunct']} ({L['formula']}) is one cell, X₀'s box, "
+                        f"whose tube proves δ = {fmt(L['vmin'])}" + (f" (it stopped: {L['stopped']})"
+                                                                   if L.get("stopped") else ""))
+            else:
+                head = (f"{where}the {L['n_cells']} cells of the paving of X₀ for conjunct {L['conjunct']} "
+                        f"({L['formula']}), coloured by the δ each cell's tube proves (from {fmt(L['vmin'])} to "
+                        f"{fmt(L['vmax'])}); the certified δ is their minimum, the binding cell's (outlined)")
+            parts.append(head
                          + (f"; {L['unproved']} cells not proved even at δ = 0 (grey, hatched)" if L["unproved"] else "")
                          + ("" if L["chosen"] else "; this paving did not improve on the single-cell tube") + ".")
         else:
-            text = (f"{'Bottom' if len(data['layers']) > 1 else 'The'}{' row' if data['ncols'] > 1 else ''}: the "
-                    f"certified region at δ = {fmt(L['delta'])}: {L['n_certified']} of {L['n_cells']} cells of X₀ "
+            text = (f"{'Bottom' + (' row' if data['ncols'] > 1 else '') + ': the' if len(data['layers']) > 1 else 'The'}"
+                    f" certified region at δ = {fmt(L['delta'])}: {L['n_certified']} of {L['n_cells']} cells of X₀ "
                     "certified (green), the others not (red)")
             if _isnum(L.get("volume_fraction")):
                 text += f", {100 * L['volume_fraction']:.4g} % of X₀'s volume"

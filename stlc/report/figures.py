@@ -663,9 +663,9 @@ def phase_plane_plot(data: Mapping, ax=None):
                               label=_label(f"boundary h = 0 of {data['predicate_label']}")))
     from matplotlib.colors import LinearSegmentedColormap, Normalize
 
-    # each box coloured by its time (dark early, light late), earlier boxes over later ones: the
-    # tube grows from the initial box, and the late boxes (the largest) would hide the rest
-    order = list(reversed(data["boxes"]))
+    # each box coloured by its time (dark early, light late), the largest drawn first: a tube
+    # that grows (or shrinks) keeps its smaller boxes visible on top of the larger ones
+    order = sorted(data["boxes"], key=lambda b: -(b["x"][1] - b["x"][0]) * (b["y"][1] - b["y"][0]))
     rects = [Rectangle((b["x"][0], b["y"][0]), b["x"][1] - b["x"][0], b["y"][1] - b["y"][0]) for b in order]
     cmap = LinearSegmentedColormap.from_list("tube", ["#1f4e8c", "#c6d7ee"])
     coll = PatchCollection(rects, cmap=cmap, norm=Normalize(*data["time_range"]), alpha=0.55, edgecolor="white",

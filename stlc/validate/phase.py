@@ -7,8 +7,8 @@ the tube method's evidence records) is computed here, once, and written to the c
 
 * the *binding conjunct*: the one whose certified value is δᵀ (Theorem 3's minimum), decided by
   a method that records a tube (``linearised``, ``paved``: the binding cell's tube, ``tvlin``);
-* ``trials`` Monte Carlo runs (the ``mixed`` family, seeded; at most ``samples`` samples of each
-  kept) at δᵀ from the tube's initial box
+* a few Monte Carlo runs (``FAMILIES``, seeded; at most ``samples`` samples of each kept) at δᵀ
+  from the tube's initial box
   (X₀'s hull, or the paving's binding cell), so that every run drawn must lie in the tube: the
   tube holds for every x₀ in that box and every ‖d‖ ≤ δᵀ ≤ the tube's δ;
 * the *binding predicate*: the conjunct's predicate with the lowest value on those runs, and the
@@ -51,11 +51,18 @@ def _binding_conjunct(conjuncts: Sequence[Mapping], delta: float) -> tuple[int, 
     return best
 
 
+#: the runs drawn: (disturbance family, trials), each seeded with the check's seed; the optimal-control
+#: adversary pushes its runs to the tube's edge, the others show typical behaviour (a "mixed" batch
+#: would re-run the adversary for every representative, three times the cost)
+FAMILIES = (("adversarial", 2), ("smooth", 3), ("piecewise", 3))
+
+
 def phase_plane(task, conjuncts: Sequence[Mapping], delta: float | None, *, seed: int = 0,
-                dt: float | None = None, trials: int = 8, grid: int = 41, samples: int = 120) -> dict | None:
+                dt: float | None = None, grid: int = 41, samples: int = 120) -> dict | None:
     """The ``phase_plane`` block of the certificate (module docstring), or None when no
     conjunct's δ, equal to δᵀ = ``delta``, comes with a recorded tube."""
     from ..spec.fragments import classify
+    from ..errors import UsageError
     from ._common import downsample_index
     from .montecarlo import validate
 
@@ -73,14 +80,28 @@ def phase_plane(task, conjuncts: Sequence[Mapping], delta: float | None, *, seed
     hi0 = np.array([float(box[nm][1]) for nm in names])
     t_delta = float(tube.get("delta", delta))
     d = min(float(delta), t_delta)
-    mc = validate(task, delta=d, trials=trials, seed=seed, family="mixed", dt=dt, initial=((lo0, hi0), None),
-                  keep=trials)
     runs = []
-    for r in mc.get("trajectories") or ():
-        if r.get("states"):
-            # a subset of each run's samples (every sample drawn is one the tube must contain)
-            keep = downsample_index(len(r["states"]), samples)
-            runs.append({**r, "times": [r["times"][k] for k in keep], "states": [r["states"][k] for k in keep]})
+    used_dt = None
+    for family, n in FAMILIES:
+        try:
+            mc = validate(task, delta=d, trials=n, seed=seed, family=family, dt=dt, initial=((lo0, hi0), None),
+                          keep=n)
+        except UsageError:       # e.g. the adversary needs predicates with a horizon
+            continue
+        used_dt = mc.get("dt")
+        for r in mc.get("trajectories") or ():
+            if r.get("states"):
+                # a subset of each run's samples (every sample drawn is one the tube must contain)
+                keep = downsample_index(len(r["states"]), samples)
+                runs.append({**r, "family": family, "times": [r["times"][k] for k in keep],
+                             "states": [r["states"][k] for k in keep]})
+    if not runs:
+        return None
+    # one "worst" run over all the families (the lowest robustness), the others by their family
+    rob = [r.get("robustness") if isinstance(r.get("robustness"), (int, float)) else math.inf for r in runs]
+    k_worst = int(np.argmin(rob))
+    for k, r in enumerate(runs):
+        r["label"] = "worst" if k == k_worst else "undisturbed" if r.get("label") == "nominal" else r["family"]
     formula = classify(task.spec.formula)[i].formula
     preds = ir.predicates(formula)
     kernels = [task.kernels.for_pred(p) for p in preds]
@@ -131,9 +152,9 @@ def phase_plane(task, conjuncts: Sequence[Mapping], delta: float | None, *, seed
         "grid": {"x": xs.tolist(), "y": ys.tolist(),
                  "h": [[float(v) if math.isfinite(v) else None for v in row] for row in H]},
         "initial": {nm: [float(a), float(b)] for nm, a, b in zip(names, lo0, hi0)},
-        "trials": trials, "seed": seed, "family": "mixed", "dt": mc.get("dt"),
-        "trajectories": [{"label": r.get("label"), "x0": r.get("x0"), "times": r["times"], "states": r["states"],
-                          "robustness": r.get("robustness")} for r in runs],
+        "trials": len(runs), "seed": seed, "family": ", ".join(f"{f} ({n})" for f, n in FAMILIES), "dt": used_dt,
+        "trajectories": [{"label": r.get("label"), "family": r["family"], "x0": r.get("x0"), "times": r["times"],
+                          "states": r["states"], "robustness": r.get("robustness")} for r in runs],
     }
 
 
