@@ -235,6 +235,24 @@ def test_the_paved_tube_is_the_binding_cells_at_its_delta():
     assert len(tube["lo"]) <= 300 and len(tube["t"]) == len(tube["lo"]) + 1
 
 
+def test_the_figures_read_the_tube_of_whichever_method_decided():
+    """One mechanism: a tube method of another kind (the coming ``tvlin``) that decided the
+    conjunct is read by its ``tube`` field, not by its name."""
+    doc = region_doc()
+    i, c = figdata.binding_conjunct(doc)
+    m = evidence.chosen(c)
+    tube = copy.deepcopy(m["evidence"]["tube"])
+    m.update(method="tvlin")
+    m["evidence"] = {"kind": "tvlin", "value": c["certified"], "tube": tube}
+    c["method"] = "tvlin"
+    assert evidence.tube(c) == tube
+    reqs = {f["key"]: f for f in view.figure_requests(doc)}
+    assert reqs["phase-plane"]["data"]["boxes"][0]["x"] == [tube["lo"][0][0], tube["hi"][0][0]]
+    assert reqs[f"tube-{i}"]["data"]["states"][0]["lower"] == [r[0] for r in tube["lo"]]
+    # the paving layer is gone with the paved method; the certified region remains
+    assert [L["kind"] for L in reqs["region"]["data"]["layers"]] == ["region"]
+
+
 def test_phase_plane_boxes_grid_and_ranges_are_the_certificates():
     doc = region_doc()
     pp = doc["phase_plane"]

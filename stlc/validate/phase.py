@@ -76,9 +76,11 @@ def phase_plane(task, conjuncts: Sequence[Mapping], delta: float | None, *, seed
     if len(names) < 2 or list(tube.get("states") or ()) != names:
         return None
     box = tube.get("initial") or {}
+    if not all(isinstance(box.get(nm), (list, tuple)) and len(box[nm]) == 2 for nm in names):
+        return None       # a tube that does not say where it starts: no run can be checked against it
     lo0 = np.array([float(box[nm][0]) for nm in names])
     hi0 = np.array([float(box[nm][1]) for nm in names])
-    t_delta = float(tube.get("delta", delta))
+    t_delta = float(tube["delta"]) if isinstance(tube.get("delta"), (int, float)) else float(delta)
     d = min(float(delta), t_delta)
     runs = []
     used_dt = None
