@@ -892,6 +892,7 @@ def _region_figures(doc: Mapping) -> list[dict]:
         conj = [c for c in _list(doc.get("conjuncts")) if isinstance(c, Mapping)]
         n = len(_list(_map(doc.get("model")).get("states")))
         why = ("not available: the model has one state, so there is no plane" if n == 1 else
+               "not available: nothing is certified, so no tube is proved" if not is_number(doc.get("delta")) else
                "not available: Monte Carlo validation was not run" if not isinstance(doc.get("validation"), Mapping)
                else "not available: the conjunct that decided δᵀ records no tube (it was not certified by a tube method)"
                if conj else "not available: no conjuncts")
@@ -1013,10 +1014,12 @@ def figure_requests(doc: Mapping) -> list[dict]:
             continue
         centre = _map(_evidence.tube_method(c).get("equilibrium"))
         data, why = _build(figdata.tube_data, doc, tube, centre)
-        x0 = "the binding cell of the paving of X₀" if _evidence.tube_method(c).get("kind") == "paved" else "X₀"
+        start, x0_box = _map(tube.get("initial")), _map(_map(doc.get("certified_set")).get("initial_box"))
+        x0 = ("X₀" if not start or not x0_box or all(list(start.get(k) or ()) == list(v) for k, v in x0_box.items())
+              else "the cell " + ", ".join(f"{display_name(k)} ∈ {interval(v)}" for k, v in start.items()) + " of X₀")
         figs.append(_fig(
             f"tube-{i}", f"Reach tube of conjunct {i}: {c.get('formula')}",
-            "The box tube proved at the certified δ" + (f" = {num(data['delta'])}" if data and data["delta"] else "")
+            "The box tube proved at the conjunct's certified δ" + (f" = {num(data['delta'])}" if data and data["delta"] else "")
             + f": every trajectory from {x0} under every disturbance with ‖d‖ ≤ δ stays in the band"
             + ("; the dotted line is the equilibrium x* the tube linearises at" if centre else "")
             + "; dashed lines are the domain's bounds.",
