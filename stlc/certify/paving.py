@@ -281,6 +281,15 @@ def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_no
                             [], detail)
     binding = min(cells, key=Cell.key)
     detail["binding_cell"] = binding.to_json(names)
+    if binding.delta is not None:
+        # the binding cell's tube at its δ, for the report (its search proved it; re-proved here
+        # because the search keeps only the value)
+        from .linearised import tube_summary
+
+        kc = prover.context(binding.tube or kinds[0], binding.lo, binding.hi)
+        tb = kc.tube(binding.delta) if kc is not None else None
+        if tb is not None and tb.ok:
+            detail["tube"] = tube_summary(kc, tb, binding.delta)
     if binding.delta is None:
         return PavingResult(None, f"a cell is not proved even at δ = 0 ({binding.note})", cells, detail)
     return PavingResult(binding.delta, "", cells, detail)

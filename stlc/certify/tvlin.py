@@ -460,7 +460,7 @@ def _certify_tvlin(task, formula: ir.Formula, opts: LinearisedOptions | None) ->
         "time_s": time.perf_counter() - t0})
     if s.delta <= 0.0:
         return LinearisedResult(None, f"no δ > 0 verified ({s.note} at δ = {s.fails_at:.3g})", detail)
-    detail["tube"] = tube_summary(ctx, s.tube)
+    detail["tube"] = tube_summary(ctx, s.tube, s.delta)
     return LinearisedResult(s.delta, "", detail)
 
 
