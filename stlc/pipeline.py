@@ -221,7 +221,10 @@ def _run_check(spec, model, opts, progress) -> Certificate:
     else:
         say("parse and compile")
         task = load_task(spec, model, cache=opts.cache, need_horizon="a check")
-    timings["parse+compile"] = time.perf_counter() - t0
+    # a task loaded by the caller (the command line loads it to check the inputs before the
+    # work) reports its own load time, not the nothing this function did with it
+    timings["parse+compile"] = (task.load_s if isinstance(spec, Task) and task.load_s is not None
+                                else time.perf_counter() - t0)
 
     t0 = time.perf_counter()
     say("bounds")

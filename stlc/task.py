@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import re
+import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -87,6 +88,8 @@ class Task:
     initial: InitialSet
     source: str = "<string>"
     notes: tuple[str, ...] = field(default=())
+    #: seconds :func:`load_task` took (parse, compile or read the cached kernels, build the sets)
+    load_s: float | None = field(default=None, compare=False)
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -228,6 +231,7 @@ def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None, *, cache: bo
     kernels come from the cache on disk when it has them (:func:`cached_kernels`).  With
     ``need_horizon`` (what needs it, e.g. ``"stlc check"``), a formula without a finite horizon
     is refused before the kernels are compiled."""
+    t_start = time.perf_counter()
     from .errors import UsageError
 
     if isinstance(spec, ir.Spec):
@@ -248,7 +252,7 @@ def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None, *, cache: bo
     kernels = cached_kernels(model_obj, spec_ir, cache=cache)
     domain, initial = build_sets(spec_ir, model_obj, kernels)
     probe_definitions(kernels, domain, model_obj)
-    return Task(spec_ir, model_obj, kernels, domain, initial, source)
+    return Task(spec_ir, model_obj, kernels, domain, initial, source, load_s=time.perf_counter() - t_start)
 
 
 def cached_kernels(model, spec: ir.Spec | None, *, cache: bool = True):

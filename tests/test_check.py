@@ -191,3 +191,15 @@ def test_gold_certificates(name):
     if actual != gold:
         (GOLD / f"{name}.actual.json").write_text(json.dumps(actual, indent=1, sort_keys=True) + "\n")
     assert actual == gold, f"certificate differs from {gold_path}; see {name}.actual.json"
+
+
+def test_parse_and_compile_time_of_a_preloaded_task_is_its_load_time():
+    """The command line loads the task before the work (to check the inputs), then runs the
+    pipeline on it: the certificate's parse+compile time is the load's, not ~0."""
+    from stlc.pipeline import CheckOptions, run_check
+    from stlc.task import load_task
+
+    task = load_task(str(ROOT / "examples" / "single_integrator.stl"))
+    assert task.load_s is not None and task.load_s > 0
+    cert = run_check(task, None, CheckOptions(trials=20, falsify=False))
+    assert cert.to_json()["timings"]["parse+compile"] == task.load_s
