@@ -653,3 +653,21 @@ def test_norm2_lower_is_below_every_member():
     v = rng.normal(size=(50, 5, 1))
     np.testing.assert_allclose(norm2_lower(v, v), np.linalg.norm(v[:, :, 0], axis=1), rtol=1e-14)
     assert norm2_lower(np.eye(4), np.eye(4)) == pytest.approx(1.0, rel=1e-14)
+
+
+def test_branch_and_bound_stops_early_once_a_point_is_below_the_threshold():
+    """stop_below: the search ends as soon as a rigorous point value is below it — the answer a
+    caller that needs min ≥ 0 can use — and what it returns is still a sound lower bound."""
+    from stlc.numerics.interval import Interval, bound_min_fn
+
+    def f(boxes):                    # (x − 0.3)² − 0.04, min −0.04 at 0.3
+        x = boxes["x"]
+        lo = np.where((x.lo <= 0.3) & (x.hi >= 0.3), 0.0, np.minimum((x.lo - 0.3) ** 2, (x.hi - 0.3) ** 2))
+        hi = np.maximum((x.lo - 0.3) ** 2, (x.hi - 0.3) ** 2)
+        return Interval(lo - 0.04, hi - 0.04)
+
+    full = bound_min_fn(f, {"x": (-2.0, 2.0)}, tol=1e-9, max_boxes=10_000)
+    early = bound_min_fn(f, {"x": (-2.0, 2.0)}, tol=1e-9, max_boxes=10_000, stop_below=0.0)
+    assert full.converged and full.lower <= -0.04 <= full.upper_sampled
+    assert not early.converged and early.boxes_used < full.boxes_used
+    assert early.lower <= -0.04 and -0.04 <= early.upper_sampled < 0.0

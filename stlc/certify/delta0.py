@@ -684,9 +684,11 @@ def _sound_min(b: Barrier, gamma: float, region: sound.Region, task, opts: Delta
     alpha_x = _subst_h(b.alpha_expr, b.h_expr) if b.alpha_expr is not None else None
     ch = getattr(task, "channel", None)
     d_expr = None if ch is None or ch.default else sound.channel_support_expr(b.grad_expr, ch)
+    # Theorem 1 needs δ⁰ ≥ 0: once a rigorous point value of the quotient is negative, so is
+    # every lower bound of its minimum, and the search can stop there
     return sound.min_quotient(b.grad_expr, b.h_expr, task.kernels.f_cl_expr, gamma, region,
                               tol=opts.tol, max_boxes=opts.max_boxes, alpha_of_x=alpha_x,
-                              g_grad=_g_gradient(b, task), d_expr=d_expr)
+                              g_grad=_g_gradient(b, task), d_expr=d_expr, stop_below=0.0)
 
 
 def _g_gradient(b: Barrier, task) -> tuple[ir.Expr, ...] | None:
@@ -870,7 +872,11 @@ def _certified(conj, task, lits, opts, r, L_f_sound):
         for kind, v, info, a in candidates:
             bad = [x.detail for x in a if x.status == "violated"]
             if v is not None and v < 0:
-                bad.append(f"the sound δ⁰ bound on that set is negative ({v:.4g})")
+                pts = [x.get("sampled") for x in (info.get("barriers") or []) if isinstance(x, dict)
+                       and isinstance(x.get("sampled"), (int, float)) and x.get("sampled") < 0]
+                bad.append(f"δ⁰ on that set is negative (the quotient is {min(pts):.4g} at a point; a sound "
+                           f"lower bound is {v:.4g})" if pts else
+                           f"the sound δ⁰ bound on that set is negative ({v:.4g})")
             if "error" in info:
                 bad.append(info["error"])
             reasons.append(f"{kind}: " + ("; ".join(bad) if bad else "no verified bound"))

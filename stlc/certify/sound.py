@@ -180,7 +180,8 @@ def min_quotient(grad: Sequence[ir.Expr], h: ir.Expr, f: Sequence[ir.Expr], gamm
                  region: Region, *, tol: float, max_boxes: int = 400_000,
                  extra: Mapping[str, tuple[float, float]] | None = None,
                  sample_fn: Callable | None = None, alpha_of_x: ir.Expr | None = None,
-                 g_grad: Sequence[ir.Expr] | None = None, d_expr: ir.Expr | None = None) -> Bound:
+                 g_grad: Sequence[ir.Expr] | None = None, d_expr: ir.Expr | None = None,
+                 stop_below: float | None = None) -> Bound:
     """A sound lower bound on ``min_{x ∈ region} (∇h·f + γ h)/‖∇h‖`` (the δ⁰ objective, α = γh).
 
     ``d_expr`` replaces the denominator ‖∇h‖₂ (IR over the states): under a disturbance channel
@@ -201,6 +202,9 @@ def min_quotient(grad: Sequence[ir.Expr], h: ir.Expr, f: Sequence[ir.Expr], gamm
     G(B) ⊆ G(c) + Σ_i [∂G/∂x_i](B)·(B_i − c_i), and likewise H with ∇h, intersected with the
     natural enclosure.  Its overestimation shrinks like the square of the box width instead of
     linearly, which is what lets branch and bound converge in four or more dimensions.
+
+    ``stop_below``: stop once a rigorous point value of q is below it (the minimum is then
+    provably below it; ``sampled`` is that value, ``value`` still a lower bound).
     """
     g_expr: ir.Expr = ir.Num(0.0)
     terms = [ir.BinOp("*", gi, fi) for gi, fi in zip(grad, f)
@@ -274,7 +278,8 @@ def min_quotient(grad: Sequence[ir.Expr], h: ir.Expr, f: Sequence[ir.Expr], gamm
         qhi = np.where(np.isnan(qhi), _INF, qhi)
         return qlo, np.maximum(qhi, qlo), ok
 
-    r = iv.bound_min_fn(fn, region.box(), tol=tol, max_boxes=max_boxes, sample_fn=sample_fn)
+    r = iv.bound_min_fn(fn, region.box(), tol=tol, max_boxes=max_boxes, sample_fn=sample_fn,
+                        stop_below=stop_below)
     return _to_bound(r, False)
 
 

@@ -108,7 +108,7 @@ def _read_root_box(box: Mapping[str, tuple[float, float]]) -> tuple[list[str], N
 
 def bound_max_fn(fn: IntervalFn, box: Mapping[str, tuple[float, float]], *, tol: float,
                  max_boxes: int, sample_fn: SampleFn | None = None,
-                 batch: int = 4096) -> BoundResult:
+                 batch: int = 4096, stop_above: float | None = None) -> BoundResult:
     """Branch and bound on an interval function: a sound ``upper ≥ max_{x ∈ box} f(x)``.
 
     ``fn(boxes)`` gets a dict name → :class:`Interval` with arrays of shape ``(K,)`` and returns
@@ -126,6 +126,10 @@ def bound_max_fn(fn: IntervalFn, box: Mapping[str, tuple[float, float]], *, tol:
     ``max_k u_k − S ≤ tol`` and all kept boxes are ok, or when ``max_boxes`` box evaluations
     are used.  Soundness: the kept boxes always cover every maximiser, so ``upper = max_k u_k``
     is an upper bound whatever the accuracy of ``sample_fn``.
+
+    ``stop_above``: stop as soon as the rigorous lower bound L exceeds it (the maximum is then
+    provably above it, which is all a caller that only needs "max ≤ stop_above?" can use); the
+    result is marked not converged and ``upper`` is still an upper bound.
     """
     if not (tol >= 0):
         raise UsageError(f"tol must be >= 0, got {tol}")
@@ -164,11 +168,15 @@ def bound_max_fn(fn: IntervalFn, box: Mapping[str, tuple[float, float]], *, tol:
     best_est = float(np.max(est))
     arg = c[int(np.argmax(est))]
     iterations = 0
+    stopped = False
     while True:
         keep = (ub >= best_rig) | ~ok
         lo, hi, ub, ok = lo[keep], hi[keep], ub[keep], ok[keep]
         upper = float(np.max(ub))
         if upper - best_est <= tol and ok.all():
+            break
+        if stop_above is not None and best_rig > stop_above:
+            stopped = True
             break
         splittable = (hi > lo).any(axis=1)
         cand = np.flatnonzero(((ub > best_est + tol) | ~ok) & splittable)
@@ -210,21 +218,23 @@ def bound_max_fn(fn: IntervalFn, box: Mapping[str, tuple[float, float]], *, tol:
     domain_ok = bool(ok.all())
     return BoundResult(
         upper=upper, lower_sampled=best_est, argmax={n: float(arg[i]) for i, n in enumerate(names)},
-        boxes_used=used, converged=bool(upper - best_est <= tol and domain_ok),
+        boxes_used=used, converged=bool(upper - best_est <= tol and domain_ok and not stopped),
         domain_ok=domain_ok, iterations=iterations)
 
 
 def bound_min_fn(fn: IntervalFn, box: Mapping[str, tuple[float, float]], *, tol: float,
                  max_boxes: int, sample_fn: SampleFn | None = None,
-                 batch: int = 4096) -> MinBoundResult:
-    """A sound ``lower ≤ min_{x ∈ box} f(x)``: :func:`bound_max_fn` on ``−f``."""
+                 batch: int = 4096, stop_below: float | None = None) -> MinBoundResult:
+    """A sound ``lower ≤ min_{x ∈ box} f(x)``: :func:`bound_max_fn` on ``−f`` (``stop_below``:
+    stop once a rigorous point value is below it)."""
 
     def neg(boxes):
         lo, hi, ok = _unpack_fn_result(fn(boxes))
         return -hi, -lo, ok
 
     neg_sample = None if sample_fn is None else (lambda pts: -np.asarray(sample_fn(pts), float))
-    r = bound_max_fn(neg, box, tol=tol, max_boxes=max_boxes, sample_fn=neg_sample, batch=batch)
+    r = bound_max_fn(neg, box, tol=tol, max_boxes=max_boxes, sample_fn=neg_sample, batch=batch,
+                     stop_above=None if stop_below is None else -stop_below)
     return MinBoundResult(lower=-r.upper, upper_sampled=-r.lower_sampled, argmin=r.argmax,
                           boxes_used=r.boxes_used, converged=r.converged,
                           domain_ok=r.domain_ok, iterations=r.iterations)
