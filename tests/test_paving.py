@@ -49,16 +49,21 @@ def test_a_paving_certifies_more_than_the_single_cell_and_stays_sound():
 def test_a_paving_that_cannot_help_stops_after_one_probe():
     """ẋ = −x from [0, 0.2], G[0,3] (x ≤ 1): the worst start is x₀ = 0.2 in either half of any
     split, so no split can raise δ; the probe of the first split fails and the paving stops with
-    the single tube's value (and the composition keeps the linearised method on the tie)."""
+    the single tube; then the binding cell's tube step is halved while that gains, which raises δ
+    towards the exact radius (each finer grid's δ verified, never above the exact value)."""
     task = load_task("initial x in [0, 0.2]\nspec = G[0,3] (x <= 1)\n", model_from_text(DECAY, source="d.yaml"))
     (c,) = certify_task(task, CertifyOptions(methods=("linearised", "paved"))).conjuncts
-    paved = method(c, "paved")
+    paved, lin = method(c, "paved"), method(c, "linearised")
     ev = paved["evidence"]
-    assert ev["searched"] == 1 and ev["splits"] == 0 and ev["tube_checks"] <= 2
+    assert ev["searched"] == 1 and ev["splits"] == 0
     assert "cannot raise" in ev["stopped"]
-    assert paved["value"] == method(c, "linearised")["value"] and c.method == "linearised"
     exact = (1 - 0.2 * math.exp(-3)) / (1 - math.exp(-3))
-    assert 0.9 * exact <= c.certified <= exact
+    (ref,) = ev["step_refinements"]
+    assert ref["from"] == lin["value"] and ref["to"] == paved["value"] == c.certified
+    assert ev["cells"][0]["step"] < lin["evidence"]["step"]
+    assert lin["value"] < paved["value"] <= exact and c.method == "paved"
+    # the finer grid closes most of the gap to the exact radius
+    assert (exact - paved["value"]) < 0.6 * (exact - lin["value"])
 
 
 def test_cells_outside_X0_are_dropped_and_the_rest_certified():

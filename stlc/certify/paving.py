@@ -46,6 +46,7 @@ class PavingOptions:
     min_gain: float = 5e-3         # a split must raise its cell's δ by this much (relative)
     rel_tol: float = 1e-3          # each cell's δ to this relative precision (bisection)
     grow: float = 1.1              # a cell's search starts at its parent's δ and grows by this
+    refine_cells: int = 4          # binding cells whose tube step is refined at the end
 
 
 @dataclass(eq=False)
@@ -56,13 +57,16 @@ class Cell:
     note: str = ""
     depth: int = 0
     tube: str = ""                 # the tube that proved delta ("linearised", "tvlin")
+    step: float = 0.0              # that tube's time step
+    refined: bool = False          # its step was refined as far as it gained
 
     def key(self) -> float:
         return -math.inf if self.delta is None else self.delta
 
     def to_json(self, names) -> dict:
         return {"box": {nm: [float(a), float(b)] for nm, a, b in zip(names, self.lo, self.hi)},
-                "delta": self.delta, "depth": self.depth, "tube": self.tube or None, "note": self.note or None}
+                "delta": self.delta, "depth": self.depth, "tube": self.tube or None,
+                "step": self.step or None, "note": self.note or None}
 
 
 @dataclass
@@ -113,6 +117,30 @@ class CellProver:
             self.defect = max(self.defect, float(np.max(ctx.eta)))
         return ctx
 
+    def context_at(self, kind: str, lo, hi, step: float | None):
+        """The context of ``kind`` on [lo, hi] with the tube step ``step`` (None or the base
+        step: :meth:`context`; else a fresh context on that grid, None if it cannot be built)."""
+        base = self.lin_ctx.h if kind == "linearised" else None
+        if step is None or step == base:
+            return self.context(kind, lo, hi)
+        from dataclasses import replace
+
+        from .linearised import _Context, interval_ends
+
+        fine = replace(self.lin_opts, h=float(step))
+        try:
+            if kind == "tvlin":
+                from .tvlin import tv_context
+
+                ctx = tv_context(self.task, self.formula, fine, initial=(lo, hi))
+                return None if ctx.failed else ctx
+            ctx = _Context(self.task, 0.0, float(ir.horizon(self.formula)), fine,
+                           points=interval_ends(self.formula))
+            ctx.set_initial(lo, hi)
+            return ctx
+        except ValueError:
+            return None
+
     def _proves(self, ctx, delta: float) -> bool:
         self.checks += 1
         tb = ctx.tube(delta)
@@ -134,7 +162,7 @@ class CellProver:
 
         opts = self.opts
         best: float | None = None
-        how, note = "", ""
+        how, note, step = "", "", 0.0
         for i, kind in enumerate(self.kinds):
             if i == 0 and first is not None:
                 best, note = first
@@ -155,10 +183,44 @@ class CellProver:
             self.checks += s.checks
             d = s.delta if s.delta is not None and s.delta > 0 else None
             if d is not None and (best is None or d > best):
-                best, how, note = d, kind, ""
+                best, how, note, step = d, kind, "", ctx.h
             elif best is None and not note:
                 note = s.note
-        return Cell(np.asarray(lo, float), np.asarray(hi, float), best, note if best is None else "", 0, how)
+        if first is not None and how == self.kinds[0] and step == 0.0:
+            step = self.lin_ctx.h
+        return Cell(np.asarray(lo, float), np.asarray(hi, float), best, note if best is None else "", 0, how, step)
+
+    def refine(self, cell: Cell) -> Cell:
+        """The cell with its tube's step halved while that gains (at most ``lin_opts.refine``
+        halvings, by ``refine_min_gain`` each, up to ``refine_max_steps`` steps): each grid step
+        costs the enclosures about ‖A‖h relatively, so where a cell binds a finer grid proves
+        more.  Each finer search starts from the coarser δ, verified first.  Deterministic (the
+        decisions depend on values only)."""
+        from .linearised import largest_delta
+
+        if cell.delta is None or not cell.tube or cell.step <= 0:
+            return cell
+        horizon = float(ir.horizon(self.formula))
+        best, h = cell, cell.step
+        for _ in range(self.lin_opts.refine):
+            h2 = 0.5 * h
+            if int(round(horizon / h2)) > self.lin_opts.refine_max_steps:
+                break
+            ctx = self.context_at(best.tube, cell.lo, cell.hi, h2)
+            if ctx is None:
+                break
+            s = largest_delta(ctx, self.rob, ctx.opts, start=best.delta, rel_tol=self.opts.rel_tol,
+                              grow_from_start=self.opts.grow)
+            self.checks += s.checks
+            h = ctx.h
+            if s.delta is None or s.delta <= best.delta:
+                break
+            gain = s.delta / best.delta - 1.0
+            best = Cell(cell.lo, cell.hi, s.delta, "", cell.depth, best.tube, ctx.h)
+            if gain < self.lin_opts.refine_min_gain:
+                break
+        best.refined = True
+        return best
 
 
 #: provers rebuilt in workers, one cache per thread: a prover's tube contexts are reset to each
@@ -189,7 +251,7 @@ def _search_chunk(chunk_index: int, payload: tuple) -> tuple:
     checks0 = prover.checks
     prover.unusable = {}
     c = prover.search(lo, hi, start)
-    return c.delta, c.note, c.tube, prover.checks - checks0, prover.defect, dict(prover.unusable)
+    return c.delta, c.note, c.tube, c.step, prover.checks - checks0, prover.defect, dict(prover.unusable)
 
 
 def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_note: str = "",
@@ -267,8 +329,21 @@ def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_no
         if not cells:
             break
         history.append(min(c.key() for c in cells))
+    # refine the tube step of the binding cell, then of the next one that binds, while it gains
+    refinements = []
+    while cells and len(refinements) < opts.refine_cells:
+        binding = min(cells, key=Cell.key)
+        if binding.delta is None or binding.refined:
+            break
+        better = prover.refine(binding)
+        refinements.append({"box": binding.to_json(names)["box"], "from": binding.delta, "to": better.delta,
+                            "step": better.step})
+        cells[cells.index(binding)] = better
+    if refinements:
+        history.append(min(c.key() for c in cells))
     detail: dict[str, Any] = {
         "cells": len(cells), "searched": searched, "splits": splits, "dropped_outside_X0": dropped,
+        "step_refinements": refinements or None,
         "tube_checks": prover.checks + extra_checks[0], "stopped": stop or "every cell was dropped",
         "tubes": list(kinds), "tubes_unusable": dict(prover.unusable) or None,
         "reference_defect_max": prover.defect if "tvlin" in kinds else None,
@@ -286,7 +361,7 @@ def pave_linearised(task, formula: ir.Formula, root_delta: float | None, root_no
         # because the search keeps only the value)
         from .linearised import tube_summary
 
-        kc = prover.context(binding.tube or kinds[0], binding.lo, binding.hi)
+        kc = prover.context_at(binding.tube or kinds[0], binding.lo, binding.hi, binding.step or None)
         tb = kc.tube(binding.delta) if kc is not None else None
         if tb is not None and tb.ok:
             detail["tube"] = tube_summary(kc, tb, binding.delta)
@@ -313,12 +388,12 @@ def _half_searcher(prover: CellProver, task, formula, kinds, lin_opts, opts, exe
     def search(halves, start, counter):
         parts = map_chunks(_search_chunk, [(key, blob, lo, hi, start) for lo, hi in halves], executor)
         cells = []
-        for (lo, hi), (delta, note, tube, checks, defect, unusable) in zip(halves, parts):
+        for (lo, hi), (delta, note, tube, step, checks, defect, unusable) in zip(halves, parts):
             counter[0] += checks
             prover.defect = max(prover.defect, defect)
             for k, v in unusable.items():
                 prover.unusable.setdefault(k, v)
-            cells.append(Cell(np.asarray(lo, float), np.asarray(hi, float), delta, note, 0, tube))
+            cells.append(Cell(np.asarray(lo, float), np.asarray(hi, float), delta, note, 0, tube, step))
         return cells
 
     return search

@@ -38,6 +38,7 @@ class PavedEvidence(Evidence):
     tubes_unusable: Any = None
     cells_by_tube: Any = None
     reference_defect_max: float | None = None
+    step_refinements: Any = None
     delta_by_split: Any = None
     stopped: str | None = None
     tube: Any = None
@@ -155,7 +156,7 @@ class Paved(MethodBase):
             if np.any(lo < lo0) or np.any(hi > hi0) or np.any(lo > hi):
                 return False
             vol += math.prod(((hi - lo) / width)[hi0 > lo0]) if np.any(hi0 > lo0) else 1.0
-            boxes.append((lo, hi, c.get("delta"), c.get("tube") or "linearised"))
+            boxes.append((lo, hi, c.get("delta"), c.get("tube") or "linearised", c.get("step")))
         dropped = int(getattr(ev, "dropped_outside_X0", 0) or 0)
         if not dropped and abs(vol - 1.0) > 1e-9:
             return False
@@ -166,10 +167,10 @@ class Paved(MethodBase):
             prover = CellProver(ctx.task, conj.formula, kinds, opts, pav)
         except ValueError:
             return False
-        for lo, hi, delta, kind in boxes:
+        for lo, hi, delta, kind, step in boxes:
             if delta is None or delta < result.value or kind not in kinds:
                 return False
-            kc = prover.context(kind, lo, hi)
+            kc = prover.context_at(kind, lo, hi, step)
             if kc is None or not prover._proves(kc, float(delta)):
                 return False
         return True
