@@ -98,7 +98,20 @@ def main() -> None:
     import stlc.spec.parse as P
 
     P._parser()
+    P._expr_parser()              # the models' expression parser (0.4 s to build)
     stlc.cli.build_parser()       # imports every command module now, once
+    # what `check`, `certify` and `models` import lazily (scipy.linalg alone is 0.4 s): a
+    # forked child would otherwise pay these imports again in every case
+    import importlib
+
+    for name in ("scipy.linalg", "yaml", "stlc.cache", "stlc.io", "stlc.progress", "stlc.model.registry",
+                 "stlc.model.schema", "stlc.model.controllers", "stlc.model.yaml_safe",
+                 "stlc.numerics.evaluate", "stlc.report.terminal", "stlc.certify.linearised",
+                 "stlc.certify.paving", "stlc.certify.methods.constant", "stlc.certify.methods.delta0_paper",
+                 "stlc.certify.methods.delta0_region", "stlc.certify.methods.delta1_paper",
+                 "stlc.certify.methods.linearised", "stlc.certify.methods.paved",
+                 "stlc.certify.methods.polyline"):
+        importlib.import_module(name)
     sys.stdout.write(json.dumps({"ready": True}) + "\n")
     sys.stdout.flush()
     for line in sys.stdin:
