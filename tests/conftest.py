@@ -41,3 +41,33 @@ def dask_local():
         pytest.skip("distributed is not installed (pip install 'stlc[dask]')")
     with get_executor(workers=2, scheduler="local", processes=False) as ex:
         yield ex
+
+
+class _Completed:
+    """What ``subprocess.run(..., capture_output=True, text=True)`` returns, for an in-process run."""
+
+    def __init__(self, args: list[str], returncode: int, stdout: str, stderr: str) -> None:
+        self.args, self.returncode, self.stdout, self.stderr = args, returncode, stdout, stderr
+
+
+@pytest.fixture
+def run_stlc(capsys, monkeypatch):
+    """``stlc ARGS`` run in this process (``stlc.cli.main``, the entry point ``python -m stlc``
+    calls), with its exit code and captured output: a subprocess costs a second of imports, and
+    only tests whose point is the process itself (imports, signals, a terminal) need one.
+
+    ``run_stlc(*args, cwd=None)`` returns an object with ``returncode``, ``stdout`` and ``stderr``.
+    """
+    from stlc.cli import main
+
+    def run(*args, cwd=None) -> _Completed:
+        argv = [str(a) for a in args]
+        capsys.readouterr()                      # drop anything printed before
+        with monkeypatch.context() as m:
+            if cwd is not None:
+                m.chdir(cwd)
+            rc = main(argv)
+        out, err = capsys.readouterr()
+        return _Completed(argv, rc, out, err)
+
+    return run

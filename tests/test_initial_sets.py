@@ -10,8 +10,6 @@ every γ ≥ 1, where it equals R: the exact radius of G[0,b] (R² − r² ≥ 0
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 
 import pytest
 
@@ -132,23 +130,21 @@ def test_the_linearised_tube_starts_from_the_proven_hull_of_X0():
 
 
 @pytest.mark.parametrize("command", ["check", "simulate", "falsify"])
-def test_an_unbounded_formula_is_refused_before_the_work(tmp_path, command):
+def test_an_unbounded_formula_is_refused_before_the_work(tmp_path, command, run_stlc):
     (tmp_path / "plane.yaml").write_text(PLANE)
     spec = tmp_path / "unbounded.stl"
     spec.write_text("model ./plane.yaml\npredicate p = x1 <= 1\nspec = G[0,1] p & F p\n")
-    r = subprocess.run([sys.executable, "-m", "stlc", command, str(spec)], capture_output=True, text=True,
-                       cwd=tmp_path)
+    r = run_stlc(command, spec, cwd=tmp_path)
     assert r.returncode == 2, r.stderr
     assert "unbounded.stl:3:19: error: `F p` has no time bound" in r.stderr
     assert "^^^" in r.stderr and "parse and compile" not in r.stderr.split("error:")[1]
 
 
-def test_a_domain_line_outside_the_model_box_is_located(tmp_path):
+def test_a_domain_line_outside_the_model_box_is_located(tmp_path, run_stlc):
     (tmp_path / "plane.yaml").write_text(PLANE)
     spec = tmp_path / "wide.stl"
     spec.write_text("model ./plane.yaml\ndomain x1 in [-1, 1]\ndomain x2 in [-2, 2]\nspec = G[0,1] (x1 <= 1)\n")
-    r = subprocess.run([sys.executable, "-m", "stlc", "check", str(spec)], capture_output=True, text=True,
-                       cwd=tmp_path)
+    r = run_stlc("check", spec, cwd=tmp_path)
     assert r.returncode == 2
     assert "wide.stl:3:1: error: domain x2 in [-2, 2] is not inside the model's box [-1.5, 1.5]" in r.stderr
 
@@ -165,11 +161,10 @@ def test_a_state_without_an_initial_line_is_warned_about():
     assert initial_warnings(ball) == []       # the constraint bounds every state
 
 
-def test_check_prints_the_initial_warning(tmp_path):
+def test_check_prints_the_initial_warning(tmp_path, run_stlc):
     (tmp_path / "plane.yaml").write_text(PLANE)
     spec = tmp_path / "half.stl"
     spec.write_text("model ./plane.yaml\ninitial x1 in [-0.1, 0.1]\nspec = G[0,1] (x1 <= 1)\n")
-    r = subprocess.run([sys.executable, "-m", "stlc", "certify", str(spec)], capture_output=True, text=True,
-                       cwd=tmp_path)
+    r = run_stlc("certify", spec, cwd=tmp_path)
     assert r.returncode in (0, 1), r.stderr
     assert "stlc certify: warning: X₀ uses the whole domain for x2" in r.stderr

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -66,17 +64,15 @@ def test_far_above_the_certified_delta_nothing_is_certified_and_the_budget_says_
     assert sum(math.prod(b - a for a, b in c["box"].values()) for c in r["cells"]) == pytest.approx(0.16)
 
 
-def test_check_at_delta_writes_the_region_and_the_summary_says_it(tmp_path):
+def test_check_at_delta_writes_the_region_and_the_summary_says_it(tmp_path, run_stlc):
     jsonschema = pytest.importorskip("jsonschema")
     out = tmp_path / "c.json"
-    r = subprocess.run([sys.executable, "-m", "stlc", "check", str(DI), "--trials", "20", "--no-falsify",
-                        "--at-delta", "0.23", "--json", str(out), "--no-cache"], capture_output=True, text=True)
+    r = run_stlc("check", DI, "--trials", "20", "--no-falsify", "--at-delta", "0.23", "--json", out, "--no-cache")
     assert r.returncode == 0, r.stderr
     assert "certified region at δ = 0.23: 99.5" in r.stdout
     doc = json.loads(out.read_text())
     schema = json.loads((ROOT / "stlc" / "schema" / "certificate-2.json").read_text())
     jsonschema.validate(doc, schema)
     assert doc["certified_region"]["delta"] == 0.23 and doc["settings"]["at_delta"] == 0.23
-    bad = subprocess.run([sys.executable, "-m", "stlc", "check", str(DI), "--at-delta", "nan"],
-                         capture_output=True, text=True)
+    bad = run_stlc("check", DI, "--at-delta", "nan")
     assert bad.returncode == 2 and "--at-delta" in bad.stderr
