@@ -126,6 +126,7 @@ LINEAR_LOOP = ("name: di_linear\nstates:\n  - {name: p, min: -1, max: 1}\n  - {n
                "inputs:\n  - {name: u}\ndynamics:\n  p: v\n  v: u\ncontroller:\n  type: linear\n  K: [[1, 1.7320508]]\n")
 
 
+@pytest.mark.slow  # two certifications through a saturated control law (~3 s each idle)
 @pytest.mark.parametrize("model", ["double_integrator", "linear"])
 def test_an_input_limit_is_certified_through_the_control_law(model):
     """``G[0,6] (0.8 − |u| ≥ 0)``, "the actuator stays within its limits under disturbance": the

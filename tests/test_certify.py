@@ -95,6 +95,7 @@ def test_decay_eventually_lognorm_is_exact():
     assert res.delta == c.certified
 
 
+@pytest.mark.slow  # the δ⁰ sweep at resolution 41 (~2.5 s idle)
 def test_decay_invariance_delta0_is_exact():
     """ẋ = −x, G[0,2] (1 − x₁² − x₂² ≥ 0): on the unit circle d/dt‖x‖ = −1 + x̂·d, so the
     exact radius is 1.  With α = γh, γ ≥ 2, δ⁰ = min over the disk of
@@ -176,6 +177,7 @@ def test_certified_delta_survives_monte_carlo_and_falsifier(spec):
     assert fz["contradicts_certificate"] is not True
 
 
+@pytest.mark.slow  # the δ⁰ sweep at resolution 41 (~2 s idle)
 def test_user_alpha_line_is_used_and_checked_class_k():
     """α(h) = 3h from the spec (γ = 3 ≥ 2): δ⁰ = 1 on the unit disk, as with the sweep; the
     alpha is checked class-K (α(0) = 0, increasing on the range of h), so it is verified."""

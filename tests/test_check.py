@@ -101,6 +101,7 @@ def test_exit_1_not_certified(tmp_path, decay_model, capsys):
     assert doc["verdict"] == "not_certified" and doc["delta"] is None and doc["reason"]
 
 
+@pytest.mark.slow  # a whole check whose Monte Carlo and falsifier must contradict the claim (~2 s idle)
 def test_exit_1_unsound_when_contradicted(tmp_path, decay_model, monkeypatch):
     """A deliberately broken certificate (the bound is inflated past the true radius 1)."""
     import stlc.certify as C

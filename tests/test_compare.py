@@ -478,6 +478,7 @@ def test_comparison_page_shows_the_table(compared, files):
     assert comparison_html(cmp) == html
 
 
+@pytest.mark.slow  # a real browser (chromium) per page
 @pytest.mark.skipif(__import__("shutil").which("chromium") is None, reason="chromium is not installed")
 @pytest.mark.parametrize("page", ["cmp.html", "sweep.html"])
 def test_pages_render_in_chromium_without_console_errors(compared, swept, files, tmp_path, page):

@@ -158,6 +158,7 @@ def test_soft_weights_are_the_gradient_and_sharpen_to_the_binding_sample():
 # ------------------------------------------------------------------ held-out tasks
 
 
+@pytest.mark.slow  # a full falsifier search on a horizon of 6 (~1.5 s idle); test_lands_on_the_exact_radius stays fast
 def test_lightly_damped_oscillator_within_5_percent_of_the_exact_radius():
     """ẍ + 0.2ẋ + 4x = d₂ (+ d₁ on ẋ) from x₀ ∈ [0.3, 0.4], v₀ ∈ [−0.05, 0.05], G[0,6] |x| ≤ 0.5.
     The exact radius for continuous disturbances observed at the samples
@@ -267,6 +268,7 @@ def test_nonlinear_tasks_never_far_above_an_independent_falsifier(name):
     assert r["delta_upper"] <= 1.1 * ref["best"], (r["delta_upper"], ref)
 
 
+@pytest.mark.slow  # a falsifier run on a refined grid (dt = 0.001, ~2 s idle)
 def test_empty_window_is_aligned():
     """G[4.005,4.009] has no sample on t_k = 0.01k; on the aligned grid (dt = 0.001) the
     falsifier finds the exact radius δ* = (0.3 − 0.1e^{−4.009})/(1 − e^{−4.009}) (d ≡ δ, x₀ = 0.1)."""

@@ -92,7 +92,8 @@ def assert_not_blank(png: Path, box: dict | None = None) -> None:
     assert ink > 0.01, f"{png.name} is blank (ink {ink:.4f})"
 
 
-@pytest.mark.parametrize("width", [800, pytest.param(1400, marks=pytest.mark.slow)])
+@pytest.mark.slow  # a real browser (chromium) measures the whole report
+@pytest.mark.parametrize("width", [800, 1400])
 def test_whole_report_no_console_errors_nothing_clipped(tmp_path, width):
     doc = new_style()
     doc["settings"]["spec_file"] = "/home/someone/projects/controllers/specs/segway_with_a_long_file_name.stl"
@@ -117,6 +118,7 @@ def _figure(name: str, key: str) -> dict:
     return v["verdict"]["chart"] if key == "interval" else figs[key]
 
 
+@pytest.mark.slow  # a real browser (chromium)
 def test_the_measurement_catches_a_clipped_label_and_an_overflow(tmp_path):
     """The detector itself works: content beyond a figure's viewBox, and a page wider than the window."""
     html = ("<!DOCTYPE html><html><body><figure id=\"probe\"><svg xmlns=\"http://www.w3.org/2000/svg\" "

@@ -21,6 +21,7 @@ def _example_spec(text: str) -> str:
     return "\n".join(l[len("#   "):] for l in lines[start:end] if l.startswith("#   ")) + "\n"
 
 
+@pytest.mark.slow  # a whole `stlc check` of the template with 100 trials and the falsifier (~4 s idle)
 def test_new_writes_a_valid_model_and_a_spec_that_checks(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert main(["models", "new", "my_plant"]) == 0

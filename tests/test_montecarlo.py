@@ -49,6 +49,7 @@ def test_clopper_pearson_known_values():
         assert bdtr(k, n, p) == pytest.approx(0.05, abs=1e-9)
 
 
+@pytest.mark.slow  # a fresh interpreter imports stlc and runs the segway (~1.5 s idle)
 def test_no_scipy_stats_import(tmp_path):
     """Monte Carlo (and its Clopper–Pearson bound) never imports scipy.stats (~1 s of imports)."""
     import subprocess
@@ -209,6 +210,7 @@ def test_adversarial_family_finds_violations_above_the_radius(segway):
     assert lo["in_domain_violations"] == 0 and lo["satisfied"] == 200
 
 
+@pytest.mark.slow  # Monte Carlo on a grid refined to dt = 0.001 (~2.5 s idle)
 def test_empty_window_is_aligned_not_scored_infinite():
     """G[4.005,4.009] holds no sample of t_k = 0.01k; the grid is refined to dt = 0.001 so the
     window is scored.  ẋ = −x + d, d ≡ δ: x(4.009) = e^{−4.009}x₀ + δ(1 − e^{−4.009}) with

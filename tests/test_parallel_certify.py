@@ -186,12 +186,18 @@ def test_nominal_cells_identical_on_every_executor(di, executor, cache):
     assert (got._cache is not None) == cache
 
 
+_DELTA1_SERIAL: dict[bool, object] = {}
+
+
 @pytest.mark.parametrize("cache", [pytest.param(True, marks=pytest.mark.slow), False])
 def test_certify_delta1_identical_on_every_executor(di, di_rates, executor, cache):
     rates, note = di_rates
     conj = conj_of(di, "delta1")
     kw = dict(cells=6, chunk_floats=30_000, cache_floats=10**8 if cache else 0)
-    ref = certify_conjunct(di, conj, CertifyOptions(delta1=Delta1Options(**kw)))
+    # the serial reference is the same for every executor: computed once per module
+    if cache not in _DELTA1_SERIAL:
+        _DELTA1_SERIAL[cache] = certify_conjunct(di, conj, CertifyOptions(delta1=Delta1Options(**kw)))
+    ref = _DELTA1_SERIAL[cache]
     got = certify_conjunct(di, conj, CertifyOptions(delta1=Delta1Options(executor=executor, **kw)))
     assert ref.details["chunks"] > 1 and ref.Delta is not None and ref.certified is not None
     assert got.Delta == ref.Delta and got.certified == ref.certified and got.bounds == ref.bounds

@@ -235,6 +235,7 @@ def test_simulate_says_it_certifies_first(decay_spec, capsys):
     assert "stlc simulate: Monte Carlo: 50 trials at δ = 0.5 — " in err
 
 
+@pytest.mark.slow  # `stlc simulate` in a subprocess on a pseudo-terminal (~1.5 s idle)
 @pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
 def test_live_line_on_a_real_terminal(tmp_path):
     """stderr is a pty: the line is redrawn in place (CR + ESC[K) with the trial count, and every

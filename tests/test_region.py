@@ -64,6 +64,7 @@ def test_far_above_the_certified_delta_nothing_is_certified_and_the_budget_says_
     assert sum(math.prod(b - a for a, b in c["box"].values()) for c in r["cells"]) == pytest.approx(0.16)
 
 
+@pytest.mark.slow  # a whole `stlc check` with the region at δ = 0.23 (~6 s); the region itself is tested fast above
 def test_check_at_delta_writes_the_region_and_the_summary_says_it(tmp_path, run_stlc):
     jsonschema = pytest.importorskip("jsonschema")
     out = tmp_path / "c.json"
@@ -74,5 +75,8 @@ def test_check_at_delta_writes_the_region_and_the_summary_says_it(tmp_path, run_
     schema = json.loads((ROOT / "stlc" / "schema" / "certificate-2.json").read_text())
     jsonschema.validate(doc, schema)
     assert doc["certified_region"]["delta"] == 0.23 and doc["settings"]["at_delta"] == 0.23
+
+
+def test_check_at_delta_nan_is_an_input_error(run_stlc):
     bad = run_stlc("check", DI, "--at-delta", "nan")
     assert bad.returncode == 2 and "--at-delta" in bad.stderr

@@ -244,6 +244,7 @@ def test_user_text_is_escaped():
     as_xml(text)  # still well-formed
 
 
+@pytest.mark.slow  # a fresh interpreter imports matplotlib and draws every figure again (~2 s idle)
 def test_same_certificate_renders_byte_identical_html(tmp_path):
     """Twice, the second time in a fresh interpreter with another hash seed (no shared caches)."""
     first = rendered("certified")
@@ -747,6 +748,7 @@ def test_pdf_without_weasyprint_is_exit_2_with_the_install_command(tmp_path, cap
     assert not (tmp_path / "x.html").exists()  # nothing written before the failure
 
 
+@pytest.mark.slow  # WeasyPrint renders the whole PDF, poppler reads it back (~3 s idle)
 def test_pdf_has_pages_and_shows_the_verdict(tmp_path):
     try:
         import weasyprint  # noqa: F401

@@ -181,6 +181,7 @@ def _methods(doc):
     return [{m["method"]: m for m in c["methods"]} for c in doc["conjuncts"]]
 
 
+@pytest.mark.slow  # two whole certifications of the double integrator, one thorough (~5 s idle); test_the_answer_is_the_thorough_answer_for_every_table stays fast
 def test_double_integrator_decisive_and_thorough_give_the_same_delta():
     spec = str(ROOT / "examples" / "double_integrator.stl")
     lazy = stlc.certify(spec, cache=False).to_json()
@@ -200,6 +201,7 @@ def test_double_integrator_decisive_and_thorough_give_the_same_delta():
     assert lazy["settings"]["thorough"] is False and full["settings"]["thorough"] is True
 
 
+@pytest.mark.slow  # a whole certification of the double integrator and its report (~3 s idle)
 def test_the_report_shows_what_was_not_computed(tmp_path):
     from stlc.report import view
 

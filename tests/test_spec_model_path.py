@@ -209,6 +209,7 @@ def _plugin_run(cwd: Path, *args):
                           capture_output=True, text=True, cwd=cwd, env=env)
 
 
+@pytest.mark.slow  # a pytest run in a subprocess (~3 s idle)
 def test_pytest_stlc_with_a_relative_model(tmp_path):
     """`pytest --stlc` run from the project root collects specs in subfolders whose model lines
     are paths relative to each spec; one passes, one fails below its bar, one names Python."""

@@ -373,6 +373,7 @@ def test_deep_formula_parses_without_recursion_error(make):
     assert sys.getrecursionlimit() == limit
 
 
+@pytest.mark.slow  # parses and compiles a 10,000-line spec (~1.5 s idle)
 def test_ten_thousand_line_spec():
     lines = ["model big", "let s0 = x"]
     lines += [f"let s{i} = s{i - 1} + {i}" for i in range(1, 5000)]
