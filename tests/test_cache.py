@@ -184,6 +184,7 @@ def _hammer(args):
     return bad
 
 
+@pytest.mark.slow  # four processes write and read 30 times each (~1 s idle)
 def test_concurrent_writers_and_readers(cache_dir):
     """Four processes write one entry (and their own) and read it back, 30 times each: a read
     sees the whole entry or nothing, never a part."""

@@ -156,6 +156,7 @@ def test_initial_set_outside_safe_set_is_not_certified():
     assert any(a.status == "violated" for a in c.assumptions)
 
 
+@pytest.mark.slow  # a certificate, 400 Monte Carlo trials and a 5 s falsifier budget per spec (~2 s idle)
 @pytest.mark.parametrize("spec", [
     "predicate p = 0.5 - norm(x1, x2) >= 0\ninitial x1 in [-1, 1]\ninitial x2 in [-1, 1]\nspec = F[0,2] p\n",
     pytest.param("predicate p = 1 - x1^2 - x2^2 >= 0\ninitial x1 in [-0.5, 0.5]\ninitial x2 in [-0.5, 0.5]\n"

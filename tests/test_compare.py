@@ -229,6 +229,7 @@ def test_sweep_best_is_the_largest_certified(swept):
     assert any("best at k = " in w for w in swept["best"]["why"])
 
 
+@pytest.mark.slow  # the sweep of three gains twice, serially and on the pool (~1.5 s idle)
 def test_sweep_parallel_equals_serial(files, pool):
     d = files
     kw = {"params": {"k": list(K_VALUES)}, **SWEEP_API}

@@ -175,6 +175,7 @@ def test_lightly_damped_oscillator_within_5_percent_of_the_exact_radius():
     assert r["counterexample"]["binding"]["time"] == pytest.approx(4.8, abs=0.05)
 
 
+@pytest.mark.slow  # a full falsifier search on each held-out disjunction (~2.5 s idle)
 @pytest.mark.parametrize("name, A, literals, horizon", [
     ("disjunction", [[-1.0, 0.0], [0.0, -1.0]], ([[1, 0], [0, -1]], [0.5, 0.5]), 2.0),
     pytest.param("spiral", [[-1.0, 2.0], [-2.0, -1.0]], ([[1, 0], [0, 1]], [0.8, 0.8]), 3.0,
@@ -238,6 +239,7 @@ NONLINEAR = {  # spec: (model, f, ρ, X₀ lo, hi, horizon)
 }
 
 
+@pytest.mark.slow  # a full falsifier search plus an independent reference search (~1 s idle)
 @pytest.mark.parametrize("name", [pytest.param("duffing_swing", marks=pytest.mark.slow), "vanderpol_or"])
 def test_nonlinear_counterexamples_replay_in_an_independent_integrator(name):
     """Duffing and Van der Pol counterexamples, replayed by the reference's own RK4 with the

@@ -217,6 +217,7 @@ def _scrub(x):
     return x
 
 
+@pytest.mark.slow  # a whole check three times (serial, pool, Dask), falsifier included (~1.5 s idle)
 def test_check_identical_on_every_executor_falsifier_included(pool, request):
     """`stlc check` serially, on 2 worker processes and on Dask: the same certificate JSON apart
     from wall-clock times, the falsification block included (its budget is in simulations)."""

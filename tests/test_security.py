@@ -280,6 +280,7 @@ def test_D7_shared_lets_within_the_bound_still_work():
     assert e.left is e.right
 
 
+@pytest.mark.slow  # times parses of 2,000 and 8,000 conjuncts (~1 s idle)
 def test_D7_long_conjunction_chains_are_linear():
     import time
 
