@@ -84,6 +84,7 @@ def test_matches_the_fully_naive_rho_at_t0(case):
     assert got == pytest.approx(want, abs=1e-12) or got == want
 
 
+@pytest.mark.slow  # 150 Hypothesis cases against the naive recursive ρ (~2 s idle); test_matches_reference stays fast
 @SETTINGS
 @given(cases(atoms=P + STRICT, batch=3))
 def test_value_at_start_matches_the_reference(case):

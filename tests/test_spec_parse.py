@@ -325,6 +325,7 @@ def test_fuzz_random_text(text):
     _parse_only_project_errors(text)
 
 
+@pytest.mark.slow  # 400 Hypothesis mutations through the parser (~1.5 s idle); the fuzz harness's corpus stays fast
 @settings(max_examples=400, deadline=None)
 @given(st.sampled_from(SEEDS), st.lists(st.tuples(st.integers(0, 200), st.sampled_from(["del", "ins", "rep"]),
                                                    st.sampled_from(list(_ALPHABET))), min_size=1, max_size=4))
@@ -351,12 +352,13 @@ DEPTH = 5000
     pytest.param(lambda n: "G[0,1] " * n + "p", marks=pytest.mark.slow),
     lambda n: " & ".join(["p"] * n),
     pytest.param(lambda n: "p" + " U[0,1] p" * n, marks=pytest.mark.slow),
-    lambda n: "(" * n + "x" + " + 1)" * n + " >= 0",
+    # slow: ~1 s each (idle); the cheaper shapes (not, parens, and, neg, rise) stay fast
+    pytest.param(lambda n: "(" * n + "x" + " + 1)" * n + " >= 0", marks=pytest.mark.slow),
     lambda n: "-" * n + "x >= 0",
-    lambda n: "O[0,1] X " * (n // 2) + "p",
+    pytest.param(lambda n: "O[0,1] X " * (n // 2) + "p", marks=pytest.mark.slow),
     pytest.param(lambda n: " <-> ".join(["p"] * n), marks=pytest.mark.slow),
-    lambda n: " xor ".join(["p"] * n),
-    lambda n: "p" + " S p" * n,
+    pytest.param(lambda n: " xor ".join(["p"] * n), marks=pytest.mark.slow),
+    pytest.param(lambda n: "p" + " S p" * n, marks=pytest.mark.slow),
     lambda n: "rise(" * n + "p" + ")" * n,
     pytest.param(lambda n: " & ".join(["x == 1"] * n), marks=pytest.mark.slow),
 ], ids=["not", "parens", "always", "and", "until", "arith", "neg", "once-next", "iff", "xor", "since",
