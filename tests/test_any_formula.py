@@ -111,6 +111,7 @@ def _region_value(text: str) -> float | None:
     return m["value"]
 
 
+@pytest.mark.slow  # two δ⁰ certifications, one per half-space (~2.5 s idle)
 def test_abs_in_a_predicate_certifies_the_same_delta0_as_its_half_spaces():
     """``0.8 − |x| ≥ 0`` is the set of the two half-spaces ``x ≤ 0.8`` and ``x ≥ −0.8``: Theorem 1
     made sound splits the kinked minimum into those half-spaces, so the two specs get the same

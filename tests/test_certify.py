@@ -148,6 +148,7 @@ def test_a_sample_based_conjunct_is_not_certifiable_and_says_why():
     assert "defined on samples" in c.reason
 
 
+@pytest.mark.slow  # a whole certification with every method (~1.5 s idle)
 def test_initial_set_outside_safe_set_is_not_certified():
     t = task_of(DECAY_2D, "predicate p = 1 - x1^2 - x2^2 >= 0\nspec = G[0,2] p\n")  # X₀ = X
     res = certify_task(t, CertifyOptions(delta0=Delta0Options(resolution=21)))

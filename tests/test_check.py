@@ -85,6 +85,7 @@ def test_exit_0_when_certified_and_bar_met(tmp_path, decay_model, capsys):
     assert suite.find(".//failure") is None
 
 
+@pytest.mark.slow  # a whole check (~1.5 s idle); exit 1 is also test_exit_1_not_certified's
 def test_exit_1_below_the_bar(tmp_path, decay_model):
     spec = _spec(tmp_path, "predicate p = 1 - x1^2 - x2^2 >= 0\ninitial x1 in [-0.5, 0.5]\n"
                            "initial x2 in [-0.5, 0.5]\nspec = G[0,2] p\n")

@@ -425,6 +425,9 @@ FIGURE_DOCS = {"certified": lambda: load("certified"), "new_style": new_style, "
                "unsound": lambda: load("unsound"), "not_certified": lambda: load("not_certified")}
 
 
+LAYOUT_FAST_DOCS = {"new_style", "off_scale"}
+
+
 def _all_requests():
     for name, make in FIGURE_DOCS.items():
         doc = make()
@@ -433,7 +436,10 @@ def _all_requests():
         if v["verdict"]["interval"]:
             reqs.append({"key": "interval", "plot": "interval_plot", "data": v["verdict"]["interval"]})
         for f in reqs:
-            yield pytest.param(f["plot"], f["data"], id=f"{name}-{f['key']}")
+            # slow: ~0.5 s per figure drawn; every figure kind is drawn fast for the new-style and
+            # the off-scale documents (the layouts most likely to overflow), the rest with -m slow
+            marks = () if name in LAYOUT_FAST_DOCS else (pytest.mark.slow,)
+            yield pytest.param(f["plot"], f["data"], id=f"{name}-{f['key']}", marks=marks)
 
 
 @pytest.mark.parametrize("plot, data", list(_all_requests()))

@@ -111,6 +111,7 @@ def test_reduce_min_is_order_independent(parts, rnd):
         assert a == min(finite, key=lambda p: (p[0], p[1]))
 
 
+@pytest.mark.slow  # Monte Carlo three times (serial, pool, Dask) (~2 s idle); the executors' map order stays fast
 def test_monte_carlo_identical_on_every_executor(segway, pool, request):
     """Serial, 2 worker processes and a 2-worker Dask LocalCluster: the same JSON, exactly."""
     kw = dict(delta=0.6, trials=26, seed=7, chunk=13, family="mixed", keep=2)

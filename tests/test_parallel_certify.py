@@ -220,6 +220,7 @@ def test_executor_reaches_the_bounds_through_the_api(pool):
     assert without_times(list(got.conjuncts)) == without_times(list(ref.conjuncts))
 
 
+@pytest.mark.slow  # a whole serial certification plus one on the pool (~2 s idle)
 def test_serial_executor_pickles_nothing(di, pool, monkeypatch):
     """The serial path ships nothing: it never builds the recipe (so a model that does not
     pickle still certifies serially); a parallel executor does."""

@@ -23,6 +23,7 @@ def method(c, name):
     return m
 
 
+@pytest.mark.slow  # a paved certification and its Monte Carlo (~2 s idle); the paving's stop rules stay fast
 def test_a_paving_certifies_more_than_the_single_cell_and_stays_sound():
     """The saturated double integrator's settling task: the spread of X₀ binds the single tube,
     and halving X₀ raises δ; every cell's δ is at least the reported one, the cells tile X₀'s

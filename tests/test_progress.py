@@ -194,6 +194,7 @@ def _stage_lines(err: str, prog: str) -> list[str]:
     return [re.sub(r" — [0-9.]+ s", " — T", l) for l in err.splitlines() if l.startswith(prog + ":")]
 
 
+@pytest.mark.slow  # two whole checks (~2 s idle); the ticker and simulate's first line stay fast
 def test_check_logs_a_line_per_stage_and_quiet_silences_it(decay_spec, capsys):
     assert main(["check", decay_spec, "--trials", "20", "--falsify-budget", "0.5"]) == 0
     out, err = capsys.readouterr()

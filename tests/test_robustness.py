@@ -498,6 +498,7 @@ def test_bounds_contain_the_robustness_of_every_signal_between_them(case, data):
 GRID = st.tuples(st.integers(0, 12), st.integers(0, 12)).map(lambda ab: (min(ab) * 0.25, max(ab) * 0.25))
 
 
+@pytest.mark.slow  # a Hypothesis property over open-ended traces (~1 s idle); test_bounds_contain_the_robustness_of_every_signal_between_them stays fast
 @PROPS
 @given(st.data(), st.integers(1, 6))
 def test_open_end_bounds_contain_every_continuation(data, extra):

@@ -103,6 +103,7 @@ def test_D1_no_code_runs_from_names(hostile, command, capsys):
         assert PAYLOAD not in text
 
 
+@pytest.mark.slow  # certifies on worker processes (~1.5 s idle)
 def test_D1_no_code_runs_in_workers(hostile, capsys):
     folder, model_path, specs = hostile
     for spec in specs:
