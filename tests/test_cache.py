@@ -531,6 +531,9 @@ def test_a_changed_input_misses_the_bounds_cache(cache_dir, what, monkeypatch):
         assert not _same(changed, base) or what == "a strict predicate"
 
 
+# slow: certify twice, then check, simulate and falsify with --no-cache (~1.5 s idle); the other cache tests
+# stay fast
+@pytest.mark.slow
 def test_no_cache_reads_and_writes_nothing(cache_dir, tmp_path):
     from stlc.cli import main
 

@@ -61,6 +61,7 @@ def test_paper_arithmetic_with_assumed_lipschitz():
     assert lip and lip[0].status == "assumed"
 
 
+@pytest.mark.slow  # a whole certification whose rates refute the assumption (~1 s idle)
 def test_false_lipschitz_assumption_is_violated_and_not_certified():
     t = task_of(DECAY_2D.replace("-x1", "-5*x1"), "predicate p = 0.5 - norm(x1, x2) >= 0\n"
                 "initial x1 in [-0.1, 0.1]\ninitial x2 in [-0.1, 0.1]\n"

@@ -156,7 +156,9 @@ def test_exit_3_internal_error(tmp_path, decay_model, monkeypatch, capsys):
     assert "Traceback" in capsys.readouterr().err
 
 
-@pytest.mark.slow  # a whole check and two reports with every figure (~1 s idle); byte-identical rendering is also test_report's
+# slow: a whole check and two reports with every figure (~1 s idle); byte-identical rendering is also
+# test_report's
+@pytest.mark.slow
 def test_report_rerenders_saved_certificate(tmp_path, decay_model):
     spec = _spec(tmp_path, "predicate p = 1 - x1^2 - x2^2 >= 0\ninitial x1 in [-0.5, 0.5]\n"
                            "initial x2 in [-0.5, 0.5]\nspec = G[0,2] p\n")
@@ -168,6 +170,9 @@ def test_report_rerenders_saved_certificate(tmp_path, decay_model):
     assert "<script>alert(1)</script>" not in a and "&lt;script&gt;" in a
 
 
+# slow: a whole check through the Python API (~1 s idle); test_exit_0_when_certified_and_bar_met is the same
+# check through the CLI
+@pytest.mark.slow
 def test_python_api_three_lines(tmp_path, decay_model):
     spec = _spec(tmp_path, "predicate p = 1 - x1^2 - x2^2 >= 0\ninitial x1 in [-0.5, 0.5]\n"
                            "initial x2 in [-0.5, 0.5]\nspec = G[0,2] p\n")

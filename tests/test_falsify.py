@@ -158,7 +158,8 @@ def test_soft_weights_are_the_gradient_and_sharpen_to_the_binding_sample():
 # ------------------------------------------------------------------ held-out tasks
 
 
-@pytest.mark.slow  # a full falsifier search on a horizon of 6 (~1.5 s idle); test_lands_on_the_exact_radius stays fast
+# slow: a full falsifier search on a horizon of 6 (~1.5 s idle); test_lands_on_the_exact_radius stays fast
+@pytest.mark.slow
 def test_lightly_damped_oscillator_within_5_percent_of_the_exact_radius():
     """ẍ + 0.2ẋ + 4x = d₂ (+ d₁ on ẋ) from x₀ ∈ [0.3, 0.4], v₀ ∈ [−0.05, 0.05], G[0,6] |x| ≤ 0.5.
     The exact radius for continuous disturbances observed at the samples

@@ -90,6 +90,7 @@ def test_a_ball_X0_inside_a_ball_safe_set_is_certified():
     assert 0.18 <= lower <= 1 - 0.9 ** 2        # min of p over the ball is 0.19
 
 
+@pytest.mark.slow  # the δ⁰ region on a ball X₀ (~1 s idle)
 def test_an_X0_that_touches_the_boundary_says_zero_margin():
     """The ball of radius 1 touches p = 0: no interval bound proves p ≥ 0 on it, and the reason
     says so instead of printing an outward-rounding artefact."""

@@ -46,8 +46,9 @@ def test_evidence_round_trips_through_json(kind):
         Evidence.from_json({"kind": "no such kind"})
 
 
-#: the examples whose certification costs more than a few seconds run with the slow tests
-SLOW_EXAMPLES = {"segway.stl", "segway_paper.stl", "duffing.stl", "vanderpol.stl", "pendulum_reach.stl"}
+#: the examples whose certification costs more than about a second run with the slow tests
+SLOW_EXAMPLES = {"segway.stl", "segway_paper.stl", "double_integrator.stl", "duffing.stl", "vanderpol.stl",
+                 "pendulum_reach.stl"}
 
 
 @pytest.mark.parametrize("example", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_EXAMPLES else n

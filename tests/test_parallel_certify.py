@@ -189,7 +189,10 @@ def test_nominal_cells_identical_on_every_executor(di, executor, cache):
 _DELTA1_SERIAL: dict[bool, object] = {}
 
 
-@pytest.mark.parametrize("cache", [pytest.param(True, marks=pytest.mark.slow), False])
+# slow: δ¹ on 6 cells serially and on each executor (~1.5 s idle); δ⁰, the grid statistics and the nominal
+# cells stay fast on every executor
+@pytest.mark.slow
+@pytest.mark.parametrize("cache", [True, False])
 def test_certify_delta1_identical_on_every_executor(di, di_rates, executor, cache):
     rates, note = di_rates
     conj = conj_of(di, "delta1")

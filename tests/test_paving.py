@@ -62,7 +62,9 @@ def test_a_paving_that_cannot_help_stops_after_one_probe():
     assert 0.9 * exact <= c.certified <= exact
 
 
-@pytest.mark.slow  # a paved certification (~1 s idle); test_a_paving_certifies_more_than_the_single_cell_and_stays_sound stays fast
+# slow: a paved certification (~1 s idle); test_a_paving_certifies_more_than_the_single_cell_and_stays_sound
+# stays fast
+@pytest.mark.slow
 def test_cells_outside_X0_are_dropped_and_the_rest_certified():
     """X₀ = the unit disk (box [−1, 1]² and norm ≤ 1), G[0,1] (1.2 − r² ≥ 0): from the box's hull
     the tube fails at δ = 0 (corners r² = 2); the paving drops the corner cells that lie outside

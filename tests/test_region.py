@@ -65,7 +65,8 @@ def test_far_above_the_certified_delta_nothing_is_certified_and_the_budget_says_
     assert sum(math.prod(b - a for a, b in c["box"].values()) for c in r["cells"]) == pytest.approx(0.16)
 
 
-@pytest.mark.slow  # a whole `stlc check` with the region at δ = 0.23 (~6 s); the region itself is tested fast above
+# slow: a whole `stlc check` with the region at δ = 0.23 (~6 s); the region itself is tested fast above
+@pytest.mark.slow
 def test_check_at_delta_writes_the_region_and_the_summary_says_it(tmp_path, run_stlc):
     jsonschema = pytest.importorskip("jsonschema")
     out = tmp_path / "c.json"

@@ -84,7 +84,8 @@ def test_matches_the_fully_naive_rho_at_t0(case):
     assert got == pytest.approx(want, abs=1e-12) or got == want
 
 
-@pytest.mark.slow  # 150 Hypothesis cases against the naive recursive ρ (~2 s idle); test_matches_reference stays fast
+# slow: 150 Hypothesis cases against the naive recursive ρ (~2 s idle); test_matches_reference stays fast
+@pytest.mark.slow
 @SETTINGS
 @given(cases(atoms=P + STRICT, batch=3))
 def test_value_at_start_matches_the_reference(case):
@@ -498,7 +499,9 @@ def test_bounds_contain_the_robustness_of_every_signal_between_them(case, data):
 GRID = st.tuples(st.integers(0, 12), st.integers(0, 12)).map(lambda ab: (min(ab) * 0.25, max(ab) * 0.25))
 
 
-@pytest.mark.slow  # a Hypothesis property over open-ended traces (~1 s idle); test_bounds_contain_the_robustness_of_every_signal_between_them stays fast
+# slow: a Hypothesis property over open-ended traces (~1 s idle);
+# test_bounds_contain_the_robustness_of_every_signal_between_them stays fast
+@pytest.mark.slow
 @PROPS
 @given(st.data(), st.integers(1, 6))
 def test_open_end_bounds_contain_every_continuation(data, extra):

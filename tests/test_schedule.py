@@ -181,7 +181,9 @@ def _methods(doc):
     return [{m["method"]: m for m in c["methods"]} for c in doc["conjuncts"]]
 
 
-@pytest.mark.slow  # two whole certifications of the double integrator, one thorough (~5 s idle); test_the_answer_is_the_thorough_answer_for_every_table stays fast
+# slow: two whole certifications of the double integrator, one thorough (~5 s idle);
+# test_the_answer_is_the_thorough_answer_for_every_table stays fast
+@pytest.mark.slow
 def test_double_integrator_decisive_and_thorough_give_the_same_delta():
     spec = str(ROOT / "examples" / "double_integrator.stl")
     lazy = stlc.certify(spec, cache=False).to_json()

@@ -519,6 +519,7 @@ def test_D3_the_same_file_through_a_symlink_or_two_options(decay, capsys):
     assert spec.read_text() == TASK and not out.exists()
 
 
+@pytest.mark.slow  # a whole check per device written (~1 s idle)
 def test_D4_devices_and_fifos_are_written_directly(decay, capsys):
     import stat
     import threading

@@ -325,7 +325,8 @@ def test_fuzz_random_text(text):
     _parse_only_project_errors(text)
 
 
-@pytest.mark.slow  # 400 Hypothesis mutations through the parser (~1.5 s idle); the fuzz harness's corpus stays fast
+# slow: 400 Hypothesis mutations through the parser (~1.5 s idle); the fuzz harness's corpus stays fast
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None)
 @given(st.sampled_from(SEEDS), st.lists(st.tuples(st.integers(0, 200), st.sampled_from(["del", "ins", "rep"]),
                                                    st.sampled_from(list(_ALPHABET))), min_size=1, max_size=4))
