@@ -111,6 +111,7 @@ def _region_value(text: str) -> float | None:
     return m["value"]
 
 
+@pytest.mark.slow  # two δ⁰ certifications, one per half-space (~2.5 s idle)
 def test_abs_in_a_predicate_certifies_the_same_delta0_as_its_half_spaces():
     """``0.8 − |x| ≥ 0`` is the set of the two half-spaces ``x ≤ 0.8`` and ``x ≥ −0.8``: Theorem 1
     made sound splits the kinked minimum into those half-spaces, so the two specs get the same
@@ -126,6 +127,7 @@ LINEAR_LOOP = ("name: di_linear\nstates:\n  - {name: p, min: -1, max: 1}\n  - {n
                "inputs:\n  - {name: u}\ndynamics:\n  p: v\n  v: u\ncontroller:\n  type: linear\n  K: [[1, 1.7320508]]\n")
 
 
+@pytest.mark.slow  # two certifications through a saturated control law (~3 s each idle)
 @pytest.mark.parametrize("model", ["double_integrator", "linear"])
 def test_an_input_limit_is_certified_through_the_control_law(model):
     """``G[0,6] (0.8 − |u| ≥ 0)``, "the actuator stays within its limits under disturbance": the

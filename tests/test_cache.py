@@ -184,6 +184,7 @@ def _hammer(args):
     return bad
 
 
+@pytest.mark.slow  # four processes write and read 30 times each (~1 s idle)
 def test_concurrent_writers_and_readers(cache_dir):
     """Four processes write one entry (and their own) and read it back, 30 times each: a read
     sees the whole entry or nothing, never a part."""
@@ -530,6 +531,9 @@ def test_a_changed_input_misses_the_bounds_cache(cache_dir, what, monkeypatch):
         assert not _same(changed, base) or what == "a strict predicate"
 
 
+# slow: certify twice, then check, simulate and falsify with --no-cache (~1.5 s idle); the other cache tests
+# stay fast
+@pytest.mark.slow
 def test_no_cache_reads_and_writes_nothing(cache_dir, tmp_path):
     from stlc.cli import main
 

@@ -61,6 +61,7 @@ def test_paper_arithmetic_with_assumed_lipschitz():
     assert lip and lip[0].status == "assumed"
 
 
+@pytest.mark.slow  # a whole certification whose rates refute the assumption (~1 s idle)
 def test_false_lipschitz_assumption_is_violated_and_not_certified():
     t = task_of(DECAY_2D.replace("-x1", "-5*x1"), "predicate p = 0.5 - norm(x1, x2) >= 0\n"
                 "initial x1 in [-0.1, 0.1]\ninitial x2 in [-0.1, 0.1]\n"
@@ -95,6 +96,7 @@ def test_decay_eventually_lognorm_is_exact():
     assert res.delta == c.certified
 
 
+@pytest.mark.slow  # the δ⁰ sweep at resolution 41 (~2.5 s idle)
 def test_decay_invariance_delta0_is_exact():
     """ẋ = −x, G[0,2] (1 − x₁² − x₂² ≥ 0): on the unit circle d/dt‖x‖ = −1 + x̂·d, so the
     exact radius is 1.  With α = γh, γ ≥ 2, δ⁰ = min over the disk of
@@ -147,6 +149,7 @@ def test_a_sample_based_conjunct_is_not_certifiable_and_says_why():
     assert "defined on samples" in c.reason
 
 
+@pytest.mark.slow  # a whole certification with every method (~1.5 s idle)
 def test_initial_set_outside_safe_set_is_not_certified():
     t = task_of(DECAY_2D, "predicate p = 1 - x1^2 - x2^2 >= 0\nspec = G[0,2] p\n")  # X₀ = X
     res = certify_task(t, CertifyOptions(delta0=Delta0Options(resolution=21)))
@@ -155,6 +158,7 @@ def test_initial_set_outside_safe_set_is_not_certified():
     assert any(a.status == "violated" for a in c.assumptions)
 
 
+@pytest.mark.slow  # a certificate, 400 Monte Carlo trials and a 5 s falsifier budget per spec (~2 s idle)
 @pytest.mark.parametrize("spec", [
     "predicate p = 0.5 - norm(x1, x2) >= 0\ninitial x1 in [-1, 1]\ninitial x2 in [-1, 1]\nspec = F[0,2] p\n",
     pytest.param("predicate p = 1 - x1^2 - x2^2 >= 0\ninitial x1 in [-0.5, 0.5]\ninitial x2 in [-0.5, 0.5]\n"
@@ -176,6 +180,7 @@ def test_certified_delta_survives_monte_carlo_and_falsifier(spec):
     assert fz["contradicts_certificate"] is not True
 
 
+@pytest.mark.slow  # the δ⁰ sweep at resolution 41 (~2 s idle)
 def test_user_alpha_line_is_used_and_checked_class_k():
     """α(h) = 3h from the spec (γ = 3 ≥ 2): δ⁰ = 1 on the unit disk, as with the sweep; the
     alpha is checked class-K (α(0) = 0, increasing on the range of h), so it is verified."""

@@ -85,6 +85,7 @@ def test_exit_0_when_certified_and_bar_met(tmp_path, decay_model, capsys):
     assert suite.find(".//failure") is None
 
 
+@pytest.mark.slow  # a whole check (~1.5 s idle); exit 1 is also test_exit_1_not_certified's
 def test_exit_1_below_the_bar(tmp_path, decay_model):
     spec = _spec(tmp_path, "predicate p = 1 - x1^2 - x2^2 >= 0\ninitial x1 in [-0.5, 0.5]\n"
                            "initial x2 in [-0.5, 0.5]\nspec = G[0,2] p\n")
@@ -101,6 +102,7 @@ def test_exit_1_not_certified(tmp_path, decay_model, capsys):
     assert doc["verdict"] == "not_certified" and doc["delta"] is None and doc["reason"]
 
 
+@pytest.mark.slow  # a whole check whose Monte Carlo and falsifier must contradict the claim (~2 s idle)
 def test_exit_1_unsound_when_contradicted(tmp_path, decay_model, monkeypatch):
     """A deliberately broken certificate (the bound is inflated past the true radius 1)."""
     import stlc.certify as C
@@ -154,6 +156,9 @@ def test_exit_3_internal_error(tmp_path, decay_model, monkeypatch, capsys):
     assert "Traceback" in capsys.readouterr().err
 
 
+# slow: a whole check and two reports with every figure (~1 s idle); byte-identical rendering is also
+# test_report's
+@pytest.mark.slow
 def test_report_rerenders_saved_certificate(tmp_path, decay_model):
     spec = _spec(tmp_path, "predicate p = 1 - x1^2 - x2^2 >= 0\ninitial x1 in [-0.5, 0.5]\n"
                            "initial x2 in [-0.5, 0.5]\nspec = G[0,2] p\n")
@@ -165,6 +170,9 @@ def test_report_rerenders_saved_certificate(tmp_path, decay_model):
     assert "<script>alert(1)</script>" not in a and "&lt;script&gt;" in a
 
 
+# slow: a whole check through the Python API (~1 s idle); test_exit_0_when_certified_and_bar_met is the same
+# check through the CLI
+@pytest.mark.slow
 def test_python_api_three_lines(tmp_path, decay_model):
     spec = _spec(tmp_path, "predicate p = 1 - x1^2 - x2^2 >= 0\ninitial x1 in [-0.5, 0.5]\n"
                            "initial x2 in [-0.5, 0.5]\nspec = G[0,2] p\n")

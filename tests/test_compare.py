@@ -229,6 +229,7 @@ def test_sweep_best_is_the_largest_certified(swept):
     assert any("best at k = " in w for w in swept["best"]["why"])
 
 
+@pytest.mark.slow  # the sweep of three gains twice, serially and on the pool (~1.5 s idle)
 def test_sweep_parallel_equals_serial(files, pool):
     d = files
     kw = {"params": {"k": list(K_VALUES)}, **SWEEP_API}
@@ -478,6 +479,7 @@ def test_comparison_page_shows_the_table(compared, files):
     assert comparison_html(cmp) == html
 
 
+@pytest.mark.slow  # a real browser (chromium) per page
 @pytest.mark.skipif(__import__("shutil").which("chromium") is None, reason="chromium is not installed")
 @pytest.mark.parametrize("page", ["cmp.html", "sweep.html"])
 def test_pages_render_in_chromium_without_console_errors(compared, swept, files, tmp_path, page):

@@ -158,6 +158,8 @@ def test_soft_weights_are_the_gradient_and_sharpen_to_the_binding_sample():
 # ------------------------------------------------------------------ held-out tasks
 
 
+# slow: a full falsifier search on a horizon of 6 (~1.5 s idle); test_lands_on_the_exact_radius stays fast
+@pytest.mark.slow
 def test_lightly_damped_oscillator_within_5_percent_of_the_exact_radius():
     """ẍ + 0.2ẋ + 4x = d₂ (+ d₁ on ẋ) from x₀ ∈ [0.3, 0.4], v₀ ∈ [−0.05, 0.05], G[0,6] |x| ≤ 0.5.
     The exact radius for continuous disturbances observed at the samples
@@ -174,6 +176,7 @@ def test_lightly_damped_oscillator_within_5_percent_of_the_exact_radius():
     assert r["counterexample"]["binding"]["time"] == pytest.approx(4.8, abs=0.05)
 
 
+@pytest.mark.slow  # a full falsifier search on each held-out disjunction (~2.5 s idle)
 @pytest.mark.parametrize("name, A, literals, horizon", [
     ("disjunction", [[-1.0, 0.0], [0.0, -1.0]], ([[1, 0], [0, -1]], [0.5, 0.5]), 2.0),
     pytest.param("spiral", [[-1.0, 2.0], [-2.0, -1.0]], ([[1, 0], [0, 1]], [0.8, 0.8]), 3.0,
@@ -237,6 +240,7 @@ NONLINEAR = {  # spec: (model, f, ρ, X₀ lo, hi, horizon)
 }
 
 
+@pytest.mark.slow  # a full falsifier search plus an independent reference search (~1 s idle)
 @pytest.mark.parametrize("name", [pytest.param("duffing_swing", marks=pytest.mark.slow), "vanderpol_or"])
 def test_nonlinear_counterexamples_replay_in_an_independent_integrator(name):
     """Duffing and Van der Pol counterexamples, replayed by the reference's own RK4 with the
@@ -267,6 +271,7 @@ def test_nonlinear_tasks_never_far_above_an_independent_falsifier(name):
     assert r["delta_upper"] <= 1.1 * ref["best"], (r["delta_upper"], ref)
 
 
+@pytest.mark.slow  # a falsifier run on a refined grid (dt = 0.001, ~2 s idle)
 def test_empty_window_is_aligned():
     """G[4.005,4.009] has no sample on t_k = 0.01k; on the aligned grid (dt = 0.001) the
     falsifier finds the exact radius δ* = (0.3 − 0.1e^{−4.009})/(1 − e^{−4.009}) (d ≡ δ, x₀ = 0.1)."""

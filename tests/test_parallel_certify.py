@@ -186,12 +186,21 @@ def test_nominal_cells_identical_on_every_executor(di, executor, cache):
     assert (got._cache is not None) == cache
 
 
-@pytest.mark.parametrize("cache", [pytest.param(True, marks=pytest.mark.slow), False])
+_DELTA1_SERIAL: dict[bool, object] = {}
+
+
+# slow: δ¹ on 6 cells serially and on each executor (~1.5 s idle); δ⁰, the grid statistics and the nominal
+# cells stay fast on every executor
+@pytest.mark.slow
+@pytest.mark.parametrize("cache", [True, False])
 def test_certify_delta1_identical_on_every_executor(di, di_rates, executor, cache):
     rates, note = di_rates
     conj = conj_of(di, "delta1")
     kw = dict(cells=6, chunk_floats=30_000, cache_floats=10**8 if cache else 0)
-    ref = certify_conjunct(di, conj, CertifyOptions(delta1=Delta1Options(**kw)))
+    # the serial reference is the same for every executor: computed once per module
+    if cache not in _DELTA1_SERIAL:
+        _DELTA1_SERIAL[cache] = certify_conjunct(di, conj, CertifyOptions(delta1=Delta1Options(**kw)))
+    ref = _DELTA1_SERIAL[cache]
     got = certify_conjunct(di, conj, CertifyOptions(delta1=Delta1Options(executor=executor, **kw)))
     assert ref.details["chunks"] > 1 and ref.Delta is not None and ref.certified is not None
     assert got.Delta == ref.Delta and got.certified == ref.certified and got.bounds == ref.bounds
@@ -214,6 +223,7 @@ def test_executor_reaches_the_bounds_through_the_api(pool):
     assert without_times(list(got.conjuncts)) == without_times(list(ref.conjuncts))
 
 
+@pytest.mark.slow  # a whole serial certification plus one on the pool (~2 s idle)
 def test_serial_executor_pickles_nothing(di, pool, monkeypatch):
     """The serial path ships nothing: it never builds the recipe (so a model that does not
     pickle still certifies serially); a parallel executor does."""

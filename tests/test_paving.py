@@ -23,6 +23,7 @@ def method(c, name):
     return m
 
 
+@pytest.mark.slow  # a paved certification and its Monte Carlo (~2 s idle); the paving's stop rules stay fast
 def test_a_paving_certifies_more_than_the_single_cell_and_stays_sound():
     """The saturated double integrator's settling task: the spread of X₀ binds the single tube,
     and halving X₀ raises δ; every cell's δ is at least the reported one, the cells tile X₀'s
@@ -66,6 +67,9 @@ def test_a_paving_that_cannot_help_stops_after_one_probe():
     assert (exact - paved["value"]) < 0.6 * (exact - lin["value"])
 
 
+# slow: a paved certification (~1 s idle); test_a_paving_certifies_more_than_the_single_cell_and_stays_sound
+# stays fast
+@pytest.mark.slow
 def test_cells_outside_X0_are_dropped_and_the_rest_certified():
     """X₀ = the unit disk (box [−1, 1]² and norm ≤ 1), G[0,1] (1.2 − r² ≥ 0): from the box's hull
     the tube fails at δ = 0 (corners r² = 2); the paving drops the corner cells that lie outside

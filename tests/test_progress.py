@@ -194,6 +194,7 @@ def _stage_lines(err: str, prog: str) -> list[str]:
     return [re.sub(r" — [0-9.]+ s", " — T", l) for l in err.splitlines() if l.startswith(prog + ":")]
 
 
+@pytest.mark.slow  # two whole checks (~2 s idle); the ticker and simulate's first line stay fast
 def test_check_logs_a_line_per_stage_and_quiet_silences_it(decay_spec, capsys):
     assert main(["check", decay_spec, "--trials", "20", "--falsify-budget", "0.5"]) == 0
     out, err = capsys.readouterr()
@@ -235,6 +236,7 @@ def test_simulate_says_it_certifies_first(decay_spec, capsys):
     assert "stlc simulate: Monte Carlo: 50 trials at δ = 0.5 — " in err
 
 
+@pytest.mark.slow  # `stlc simulate` in a subprocess on a pseudo-terminal (~1.5 s idle)
 @pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
 def test_live_line_on_a_real_terminal(tmp_path):
     """stderr is a pty: the line is redrawn in place (CR + ESC[K) with the trial count, and every

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -35,6 +33,7 @@ def test_below_the_certified_delta_the_whole_X0_is_one_certified_cell(di):
     assert r["cells"][0]["box"] == {"p": [-0.2, 0.2], "v": [-0.2, 0.2]}
 
 
+@pytest.mark.slow  # the bisected region plus 300 adversarial trials from a cell (~2 s idle)
 def test_between_certified_and_falsified_most_of_X0_is_certified_and_each_cell_holds(di):
     """δ = 0.23 lies between the certified δᵀ (0.2236) and the falsifier's violation (0.2314):
     the region leaves out the corners where the worst case starts; an adversarial Monte Carlo
@@ -66,17 +65,20 @@ def test_far_above_the_certified_delta_nothing_is_certified_and_the_budget_says_
     assert sum(math.prod(b - a for a, b in c["box"].values()) for c in r["cells"]) == pytest.approx(0.16)
 
 
-def test_check_at_delta_writes_the_region_and_the_summary_says_it(tmp_path):
+# slow: a whole `stlc check` with the region at δ = 0.23 (~6 s); the region itself is tested fast above
+@pytest.mark.slow
+def test_check_at_delta_writes_the_region_and_the_summary_says_it(tmp_path, run_stlc):
     jsonschema = pytest.importorskip("jsonschema")
     out = tmp_path / "c.json"
-    r = subprocess.run([sys.executable, "-m", "stlc", "check", str(DI), "--trials", "20", "--no-falsify",
-                        "--at-delta", "0.23", "--json", str(out), "--no-cache"], capture_output=True, text=True)
+    r = run_stlc("check", DI, "--trials", "20", "--no-falsify", "--at-delta", "0.23", "--json", out, "--no-cache")
     assert r.returncode == 0, r.stderr
     assert "certified region at δ = 0.23: 99.5" in r.stdout
     doc = json.loads(out.read_text())
     schema = json.loads((ROOT / "stlc" / "schema" / "certificate-2.json").read_text())
     jsonschema.validate(doc, schema)
     assert doc["certified_region"]["delta"] == 0.23 and doc["settings"]["at_delta"] == 0.23
-    bad = subprocess.run([sys.executable, "-m", "stlc", "check", str(DI), "--at-delta", "nan"],
-                         capture_output=True, text=True)
+
+
+def test_check_at_delta_nan_is_an_input_error(run_stlc):
+    bad = run_stlc("check", DI, "--at-delta", "nan")
     assert bad.returncode == 2 and "--at-delta" in bad.stderr

@@ -103,6 +103,7 @@ def test_D1_no_code_runs_from_names(hostile, command, capsys):
         assert PAYLOAD not in text
 
 
+@pytest.mark.slow  # certifies on worker processes (~1.5 s idle)
 def test_D1_no_code_runs_in_workers(hostile, capsys):
     folder, model_path, specs = hostile
     for spec in specs:
@@ -280,6 +281,7 @@ def test_D7_shared_lets_within_the_bound_still_work():
     assert e.left is e.right
 
 
+@pytest.mark.slow  # times parses of 2,000 and 8,000 conjuncts (~1 s idle)
 def test_D7_long_conjunction_chains_are_linear():
     import time
 
@@ -517,6 +519,7 @@ def test_D3_the_same_file_through_a_symlink_or_two_options(decay, capsys):
     assert spec.read_text() == TASK and not out.exists()
 
 
+@pytest.mark.slow  # a whole check per device written (~1 s idle)
 def test_D4_devices_and_fifos_are_written_directly(decay, capsys):
     import stat
     import threading
