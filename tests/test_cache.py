@@ -631,7 +631,10 @@ def test_a_cached_tube_result_is_re_proved_before_it_is_used():
 
     task = load_task("model double_integrator\ninitial p in [-0.2, 0.2]\ninitial v in [-0.2, 0.2]\n"
                      "spec = G[2,3] (0.5 - abs(p) >= 0)\n")
-    ctx = Context.make(task, CertifyOptions(methods=("linearised", "paved"), cache=False))
+    from stlc.certify.paving import PavingOptions
+
+    ctx = Context.make(task, CertifyOptions(methods=("linearised", "paved"), cache=False,
+                                            paving=PavingOptions(max_cells=4, refine_cells=1)))
     (conj,) = classify(task.spec.formula)
     for name in ("linearised", "paved"):
         m = by_name(name)

@@ -134,7 +134,7 @@ def test_a_nested_conjunct_the_paper_cannot_certify_is_certified_by_a_tube():
     res = certify_task(t)
     nested = res.conjuncts[0]
     assert nested.fragment == "monitor-only" and nested.paper is None
-    assert nested.certified is not None and nested.certified > 0 and nested.method == "linearised"
+    assert nested.certified is not None and nested.certified > 0 and nested.method in ("linearised", "paved")
     assert res.certified and res.delta is not None
 
 

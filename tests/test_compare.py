@@ -122,7 +122,8 @@ def test_compare_rows_equal_the_individual_checks(compared):
         assert row["monte_carlo"]["min_robustness"] == cert["validation"]["min_robustness"]
         assert row["monte_carlo"]["trials"] == cert["validation"]["trials"] == 20
         assert row["controller"]["K"] == cert["model"]["controller"]["K"]
-        assert row["method"] == "log-norm tube, time-resolved (Thm 2)"
+        # the single point X₀ far from x*: the paving's one cell, proved by the reference tube
+        assert row["method"] == "tubes over a paving of X₀ (linearised at x* or along each cell's reference) (Thm 2)"
     # the larger gain rejects more; both rankings say so
     assert cmp["rows"][1]["delta"] > cmp["rows"][0]["delta"]
     assert cmp["ranking"]["certified"] == ["gain_5", "gain_2"]

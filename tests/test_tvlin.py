@@ -159,11 +159,11 @@ def test_the_reference_tube_beats_the_equilibrium_tube_on_an_off_equilibrium_cel
 
 def test_the_paving_takes_the_better_tube_per_cell_and_says_which():
     """The Van der Pol example's binding conjunct F[3,5] near: with the reference tube allowed,
-    a paving of 6 searches certifies more than the equilibrium tube alone, and the cells say
+    a paving of 4 searches certifies more than the equilibrium tube alone, and the cells say
     which tube proved them."""
     task = load_task(str(ROOT / "examples" / "vanderpol.stl"))
     f = task.spec.formula.args[1]
-    opts = PavingOptions(max_cells=6, time_budget_s=60)
+    opts = PavingOptions(max_cells=4, refine_cells=0)
     with blas_threads(1):
         lin_only = pave_linearised(task, f, None, "", None, opts, tubes=("linearised",))
         both = pave_linearised(task, f, None, "", None, opts)

@@ -202,9 +202,12 @@ class CellProver:
             return cell
         horizon = float(ir.horizon(self.formula))
         best, h = cell, cell.step
+        # the reference tube costs O(N²) per proof (no convolution structure): a lower cap
+        cap = self.lin_opts.refine_max_steps if best.tube != "tvlin" else min(self.lin_opts.refine_max_steps,
+                                                                              TV_REFINE_MAX_STEPS)
         for _ in range(self.lin_opts.refine):
             h2 = 0.5 * h
-            if int(round(horizon / h2)) > self.lin_opts.refine_max_steps:
+            if int(round(horizon / h2)) > cap:
                 break
             ctx = self.context_at(best.tube, cell.lo, cell.hi, h2)
             if ctx is None:
@@ -221,6 +224,10 @@ class CellProver:
                 break
         best.refined = True
         return best
+
+
+#: the most steps a refined reference tube (tvlin) may have
+TV_REFINE_MAX_STEPS = 1024
 
 
 #: provers rebuilt in workers, one cache per thread: a prover's tube contexts are reset to each
