@@ -1,7 +1,7 @@
-"""The nonlinear examples (a cubic loop, Van der Pol, a saturated loop, a reach task far from the
-equilibrium): each certificate survives Monte Carlo with the adversarial and the mixed
-families at the certified δ, the falsifier's smallest violation lies above it, and the ratio
-certified/δ_upper is what the README's table says (at least 0.5 on each)."""
+"""Every shipped example that certifies (the nonlinear loops, the saturated double integrator and
+its matched-disturbance variant, the paper's Segway and single integrator): each certificate
+survives Monte Carlo with the adversarial and the mixed families at the certified δ, the
+falsifier's smallest violation lies above it, and both are what the README's table says."""
 
 from __future__ import annotations
 
@@ -18,11 +18,17 @@ ROOT = Path(__file__).resolve().parent.parent
 #: example → (certified δᵀ, falsifier's δ_upper) as measured for the README, to 3 significant
 #: digits (`stlc check examples/E.stl --no-cache`)
 EXPECTED = {
-    "duffing.stl": (0.4956, 0.8398),
-    "vanderpol.stl": (0.09883, 0.1544),
-    "saturated.stl": (0.6352, 0.7084),
-    "pendulum_reach.stl": (0.07712, 0.07882),
+    "duffing.stl": (0.5140, 0.8398),
+    "vanderpol.stl": (0.1141, 0.1544),
+    "saturated.stl": (0.6522, 0.7084),
+    "pendulum_reach.stl": (0.07821, 0.07882),
+    "segway.stl": (0.2104, 0.3630),
+    "double_integrator.stl": (0.2279, 0.2314),
+    "matched.stl": (0.4554, 0.5121),
+    "single_integrator.stl": (0.04224, 0.1897),
 }
+#: the nonlinear loops issue 14 aims at 0.6 for (certified / δ_upper)
+AIM = {"duffing.stl": 0.6, "vanderpol.stl": 0.6, "saturated.stl": 0.6, "pendulum_reach.stl": 0.6}
 
 
 @pytest.mark.slow
@@ -36,7 +42,7 @@ def test_a_nonlinear_example_is_certified_soundly(example):
     fz = doc["falsification"]
     assert fz["delta_upper"] is not None and fz["delta_upper"] > doc["delta"]
     assert fz["delta_upper"] == pytest.approx(upper, rel=2e-3)
-    assert doc["delta"] / fz["delta_upper"] >= 0.5
+    assert doc["delta"] / fz["delta_upper"] >= AIM.get(example, 0.0)
     task = load_task(spec)
     for family, seed in (("adversarial", 11), ("mixed", 12)):
         mc = validate(task, delta=doc["delta"], trials=300, seed=seed, family=family)

@@ -246,9 +246,11 @@ def test_live_line_on_a_real_terminal(tmp_path):
     (tmp_path / "decay.yaml").write_text(DECAY)
     (tmp_path / "task.stl").write_text(TASK)
     master, slave = os.openpty()
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    # a pty reports no width: the line is cut to COLUMNS, which must hold the counts whatever the
+    # environment of the test run says
+    env = dict(os.environ, PYTHONPATH=str(ROOT), COLUMNS="200")
     proc = subprocess.Popen([sys.executable, "-m", "stlc", "simulate", "task.stl", "--delta", "0.5",
-                             "--trials", "5000"], cwd=tmp_path, env=env, stdin=subprocess.DEVNULL,
+                             "--trials", "40000"], cwd=tmp_path, env=env, stdin=subprocess.DEVNULL,
                             stdout=subprocess.PIPE, stderr=slave)
     os.close(slave)
     data = b""
@@ -268,9 +270,9 @@ def test_live_line_on_a_real_terminal(tmp_path):
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0, data.decode(errors="replace")
     text = data.decode()
-    assert "\r\x1b[Kstlc simulate: Monte Carlo: 5000 trials at δ = 0.5 … " in text
-    assert re.search(r"\d+/5000 trials \(\d+ %\)", text)
+    assert "\r\x1b[Kstlc simulate: Monte Carlo: 40000 trials at δ = 0.5 … " in text
+    assert re.search(r"\d+/40000 trials \(\d+ %\)", text)
     screen = [l.rstrip("\r") for l in _screen(text.replace("\r\n", "\n"))]
-    assert any(re.fullmatch(r"stlc simulate: Monte Carlo: 5000 trials at δ = 0\.5 — [0-9.]+ s; 5000/5000 trials", l)
+    assert any(re.fullmatch(r"stlc simulate: Monte Carlo: 40000 trials at δ = 0\.5 — [0-9.]+ s; 40000/40000 trials", l)
                for l in screen), screen
-    assert b"5000 trials" in out                 # the result on stdout is untouched
+    assert b"40000 trials" in out                 # the result on stdout is untouched

@@ -35,7 +35,7 @@ def test_below_the_certified_delta_the_whole_X0_is_one_certified_cell(di):
 
 @pytest.mark.slow  # the bisected region plus 300 adversarial trials from a cell (~2 s idle)
 def test_between_certified_and_falsified_most_of_X0_is_certified_and_each_cell_holds(di):
-    """δ = 0.23 lies between the certified δᵀ (0.2236) and the falsifier's violation (0.2314):
+    """δ = 0.23 lies between the certified δᵀ (0.2279) and the falsifier's violation (0.2314):
     the region leaves out the corners where the worst case starts; an adversarial Monte Carlo
     from the largest certified cell at δ = 0.23 finds no violation."""
     from stlc.validate import validate

@@ -188,16 +188,16 @@ def test_double_integrator_decisive_and_thorough_give_the_same_delta():
     spec = str(ROOT / "examples" / "double_integrator.stl")
     lazy = stlc.certify(spec, cache=False).to_json()
     full = stlc.certify(spec, cache=False, thorough=True).to_json()
-    assert lazy["delta"] == full["delta"] == pytest.approx(0.22363883060748774, rel=1e-12, abs=0)
+    assert lazy["delta"] == full["delta"] == pytest.approx(0.22785448023497473, rel=1e-12, abs=0)
     assert lazy["verdict"] == full["verdict"] == "certified"
     lz, fu = _methods(lazy), _methods(full)
-    # `G[2,3] settle` decides δᵀ (0.2236 by the paved tube): it runs everything; `G[0,3] stay`
+    # `G[2,3] settle` decides δᵀ (0.2279 by the paved tube): it runs everything; `G[0,3] stay`
     # runs its cheaper methods while it is the lowest in hand (0.2058 by its single tube), and
     # once its paved tube lifts it to 0.2335 its δ⁰ region (cost 4) cannot change δᵀ
     assert lz[1]["polyline"]["status"] == fu[1]["polyline"]["status"] == "verified"
     assert lz[0]["paved"]["status"] == fu[0]["paved"]["status"] == "chosen"
     assert lz[0]["delta0_region"]["status"] == "skipped"
-    assert lz[0]["delta0_region"]["skipped"].startswith("not computed (dominated by δᵀ = 0.223639 from conjunct 1")
+    assert lz[0]["delta0_region"]["skipped"].startswith("not computed (dominated by δᵀ = 0.227854 from conjunct 1")
     assert fu[0]["delta0_region"]["status"] == "verified" and fu[0]["delta0_region"]["value"] < full["delta"]
     assert lazy["conjuncts"][0]["certified"] == full["conjuncts"][0]["certified"]
     assert lazy["settings"]["thorough"] is False and full["settings"]["thorough"] is True
@@ -220,7 +220,7 @@ def test_the_report_shows_what_was_not_computed(tmp_path):
     cj.write_text(json.dumps(doc))
     assert main(["report", str(cj), "--report", str(html)]) == 0
     text = html.read_text()
-    assert "not computed (dominated by δᵀ = 0.223639 from conjunct 1" in text
+    assert "not computed (dominated by δᵀ = 0.227854 from conjunct 1" in text
 
 
 @pytest.mark.slow
@@ -228,7 +228,8 @@ def test_segway_decisive_and_thorough_give_the_same_delta():
     spec = str(ROOT / "examples" / "segway.stl")
     lazy = stlc.certify(spec, cache=False).to_json()
     full = stlc.certify(spec, cache=False, thorough=True).to_json()
-    assert lazy["delta"] == full["delta"] == pytest.approx(0.20572265625, rel=1e-12, abs=0)
+    assert lazy["delta"] == full["delta"] == pytest.approx(0.21040741717815398, rel=1e-12, abs=0)
     lz = _methods(lazy)
     assert lz[0]["polyline"]["status"] == "skipped"                     # F[0,2] mu1 does not decide
-    assert lz[1]["linearised"]["status"] == "chosen"
+    # the paving's one cell, its tube step refined, beats the linearised tube it started from
+    assert lz[1]["paved"]["status"] == "chosen" and lz[1]["linearised"]["status"] == "verified"

@@ -82,7 +82,7 @@ class LinearisedOptions:
     inflate: float = 1.02
     refine: int = 3              # a paving's binding cell: halvings of its tube's step while they gain
     refine_min_gain: float = 2e-3  # ... at least this much (relative)
-    refine_max_steps: int = 16384  # ... and the finer tube has at most this many steps
+    refine_max_steps: int = 8192   # ... and the finer tube has at most this many steps
 
 
 @dataclass
