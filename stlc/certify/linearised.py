@@ -110,7 +110,75 @@ class LinearisedResult:
     detail: dict
 
 
-class _Context:
+class _TubeProof:
+    """The first-exit proof both tubes share (this module's x* tube and the reference tube of
+    :mod:`stlc.certify.tvlin`).  A subclass holds, per step k, the linear part
+    ``[lin_lo, lin_hi]`` of the deviation, the δ-term ``cum_rho``, the linearisation ``A`` (one
+    matrix, or one per step), the Jacobian's interval program ``jprog`` and the saturation slopes
+    ``extra``, and defines ``_boxes`` (deviation boxes → state boxes), ``convolve`` (the
+    remainder's convolution) and ``_base(δ)`` (the forcing that does not depend on the tube).
+    ``f_star`` is a constant remainder term added on every step (|f_cl(x*)|), or None."""
+
+    failed = ""
+    f_star: NDArray | None = None
+
+    def in_domain(self, off_lo: NDArray, off_hi: NDArray) -> NDArray:
+        lo, hi = self._boxes(off_lo, off_hi)
+        return np.all((lo >= self.domain.lo) & (hi <= self.domain.hi), axis=1)
+
+    def jac_dev(self, off_lo: NDArray, off_hi: NDArray) -> tuple[NDArray, NDArray]:
+        """``max |[Df_cl](B_k) − A_k|`` entrywise per step (rounded up) and the ok flags, on the box
+        B_k of the deviation's box hulled with 0: it holds the segment from the tube's centre
+        point (x*, or the reference y(t)) to every point of the step's box, which the mean value
+        theorem needs."""
+        lo, hi = self._boxes(np.minimum(off_lo, 0.0), np.maximum(off_hi, 0.0))
+        env: dict[str, Any] = {nm: (lo[:, i], hi[:, i]) for i, nm in enumerate(self.names)}
+        M = off_lo.shape[0]
+        env.update({k: (np.full(M, a), np.full(M, b)) for k, (a, b) in self.extra.items()})
+        env.update(self.extra.ranges(env, M))
+        res = self.jprog.evaluate(env)
+        n = self.n
+        Jlo = np.stack([r.lo for r in res], axis=-1).reshape(M, n, n)
+        Jhi = np.stack([r.hi for r in res], axis=-1).reshape(M, n, n)
+        ok = np.logical_and.reduce([r.ok for r in res])
+        with np.errstate(invalid="ignore", over="ignore"):
+            D = np.maximum(iv._up(Jhi - self.A), iv._up(self.A - Jlo))
+        D = np.where(np.isfinite(D), D, np.inf)
+        self.evaluations += 1
+        return D, ok & np.all(np.isfinite(D), axis=(1, 2))
+
+    def tube(self, delta: float) -> Tube:
+        """Prove the tube at δ: the linear part [lin_lo, lin_hi] plus a symmetric part ±r with
+        r = base(δ) + Σ h U ĝ (the modules' docstrings), by the monotone iteration on r."""
+        if self.failed:
+            return Tube(False, None, None, 0, self.failed)
+        base = self._base(delta)
+        r = iv._up(base * self.opts.inflate + 1e-12)
+        for it in range(1, self.opts.max_iter + 1):
+            off_lo, off_hi = iv._dn(self.lin_lo - r), iv._up(self.lin_hi + r)
+            inside = self.in_domain(off_lo, off_hi)
+            if not np.all(inside):
+                k = int(np.argmin(inside))
+                return Tube(False, None, None, it, f"the tube leaves the domain X at t = {self.times[k]:.3g}")
+            D, ok = self.jac_dev(off_lo, off_hi)
+            if not np.all(ok):
+                k = int(np.argmin(ok))
+                return Tube(False, None, None, it, f"Df_cl is not defined on the tube at t = {self.times[k]:.3g}")
+            beta = np.maximum(np.maximum(-off_lo, off_hi), 0.0)       # ≥ |deviation| on the box
+            g = iv._sum_up(iv._up(D * beta[:, None, :]), 2)
+            if self.f_star is not None:
+                g = iv._up(self.f_star[None, :] + g)
+            new = iv._up(base + self.convolve(g))
+            if not np.all(np.isfinite(new)):
+                return Tube(False, None, None, it, "the remainder bound is not finite")
+            if np.all(new < r):
+                return Tube(True, iv._dn(self.lin_lo - new), iv._up(self.lin_hi + new), it)
+            r = np.maximum(r, iv._up(new * self.opts.inflate))
+        return Tube(False, None, None, self.opts.max_iter,
+                    f"the tube iteration did not close in {self.opts.max_iter} steps")
+
+
+class _Context(_TubeProof):
     """Everything that does not depend on δ: A, the enclosures U_m, ρ_m and the initial term."""
 
     def __init__(self, task, a: float, b: float, opts: LinearisedOptions, *,
@@ -198,28 +266,11 @@ class _Context:
         self.initial = (np.array(lo, float), np.array(hi, float))
 
     # ------------------------------------------------------------------ pieces
-    def jac_dev(self, off_lo: NDArray, off_hi: NDArray) -> tuple[NDArray, NDArray]:
-        """``max |[Df_cl](B_k) − A|`` entrywise per step (rounded up) and the ok flags, on the box
-        B_k = x* + [min(off_lo, 0), max(off_hi, 0)]: it holds the segment from x* to every point
-        of the tube's box, which the mean value theorem needs."""
-        lo, hi = self._boxes(np.minimum(off_lo, 0.0), np.maximum(off_hi, 0.0))
-        env: dict[str, Any] = {nm: (lo[:, i], hi[:, i]) for i, nm in enumerate(self.names)}
-        M = off_lo.shape[0]
-        env.update({k: (np.full(M, a), np.full(M, b)) for k, (a, b) in self.extra.items()})
-        env.update(self.extra.ranges(env, M))
-        res = self.jprog.evaluate(env)
-        n = self.n
-        Jlo = np.stack([r.lo for r in res], axis=-1).reshape(M, n, n)
-        Jhi = np.stack([r.hi for r in res], axis=-1).reshape(M, n, n)
-        ok = np.logical_and.reduce([r.ok for r in res])
-        with np.errstate(invalid="ignore", over="ignore"):
-            D = np.maximum(iv._up(Jhi - self.A), iv._up(self.A - Jlo))
-        D = np.where(np.isfinite(D), D, np.inf)
-        self.evaluations += 1
-        return D, ok & np.all(np.isfinite(D), axis=(1, 2))
-
     def _boxes(self, off_lo: NDArray, off_hi: NDArray) -> tuple[NDArray, NDArray]:
         return iv._dn(self.xs + off_lo), iv._up(self.xs + off_hi)
+
+    def _base(self, delta: float) -> NDArray:
+        return iv._up(self.cum_rho * delta)
 
     @property
     def centre(self) -> NDArray:
@@ -229,10 +280,6 @@ class _Context:
     def absolute(self, tube: Tube) -> tuple[NDArray, NDArray]:
         """The tube's boxes in state coordinates (for the report)."""
         return self.xs + tube.lo, self.xs + tube.hi
-
-    def in_domain(self, off_lo: NDArray, off_hi: NDArray) -> NDArray:
-        lo, hi = self._boxes(off_lo, off_hi)
-        return np.all((lo >= self.domain.lo) & (hi <= self.domain.hi), axis=1)
 
     def convolve(self, g: NDArray) -> NDArray:
         """``Σ_{m ≤ k} h U_m ĝ_{k−m}`` per step k (an upper bound), g of shape (N+1, n).
@@ -278,32 +325,6 @@ class _Context:
         r = prog.evaluate(env)[0]
         return np.where(r.ok & ~np.isnan(r.lo), r.lo, -np.inf)
 
-    # ------------------------------------------------------------------ the proof
-    def tube(self, delta: float) -> Tube:
-        """Prove the tube at δ: the linear part [lin_lo, lin_hi] plus a symmetric part ±r with
-        r = δ Σ h ρ + Σ h U ĝ (module docstring), by the monotone iteration on r."""
-        base = iv._up(self.cum_rho * delta)
-        r = iv._up(base * self.opts.inflate + 1e-12)
-        for it in range(1, self.opts.max_iter + 1):
-            off_lo, off_hi = iv._dn(self.lin_lo - r), iv._up(self.lin_hi + r)
-            inside = self.in_domain(off_lo, off_hi)
-            if not np.all(inside):
-                k = int(np.argmin(inside))
-                return Tube(False, None, None, it, f"the tube leaves the domain X at t = {self.times[k]:.3g}")
-            D, ok = self.jac_dev(off_lo, off_hi)
-            if not np.all(ok):
-                k = int(np.argmin(ok))
-                return Tube(False, None, None, it, f"Df_cl is not defined on the tube at t = {self.times[k]:.3g}")
-            beta = np.maximum(np.maximum(-off_lo, off_hi), 0.0)       # ≥ |x − x*| on the box
-            g = iv._up(self.f_star[None, :] + iv._sum_up(iv._up(D * beta[:, None, :]), 2))
-            new = iv._up(base + self.convolve(g))
-            if not np.all(np.isfinite(new)):
-                return Tube(False, None, None, it, "the remainder bound is not finite")
-            if np.all(new < r):
-                return Tube(True, iv._dn(self.lin_lo - new), iv._up(self.lin_hi + new), it)
-            r = np.maximum(r, iv._up(new * self.opts.inflate))
-        return Tube(False, None, None, self.opts.max_iter,
-                    f"the tube iteration did not close in {self.opts.max_iter} steps")
 
 
 #: from this many steps on the tube convolves by FFT (below, directly: O(N²) is cheaper there)

@@ -85,7 +85,8 @@ from numpy.typing import NDArray
 
 from ..numerics import interval as iv
 from ..spec import ir
-from .linearised import LinearisedOptions, LinearisedResult, Tube, TubeRobustness, interval_ends, largest_delta
+from .linearised import (LinearisedOptions, LinearisedResult, Tube, TubeRobustness, _TubeProof, interval_ends,
+                         largest_delta)
 from .sound import SaturationSlopes
 
 _U = 2.0 ** -53
@@ -99,7 +100,7 @@ PIECES = 8
 MAX_BYTES = 400 * 2 ** 20
 
 
-class _TVContext:
+class _TVContext(_TubeProof):
     """Everything that does not depend on δ, for one initial box: the reference, the A_k, the
     enclosures U(k, m), ρ and the linear part.  Same interface as the linearised module's
     context (``times``, ``names``, ``extra``, ``_boxes``, ``tube``, ``set_initial``), so
@@ -289,55 +290,9 @@ class _TVContext:
     def absolute(self, tube: Tube) -> tuple[NDArray, NDArray]:
         return self._boxes(tube.lo, tube.hi)
 
-    def in_domain(self, off_lo: NDArray, off_hi: NDArray) -> NDArray:
-        lo, hi = self._boxes(off_lo, off_hi)
-        return np.all((lo >= self.domain.lo) & (hi <= self.domain.hi), axis=1)
-
-    def jac_dev(self, off_lo: NDArray, off_hi: NDArray) -> tuple[NDArray, NDArray]:
-        """``max |[Df_cl](Y_k + E⁰_k) − A_k|`` entrywise per step, and the ok flags: the box holds
-        the segment from y(t) to y(t) + e(t) for every t in the step."""
-        lo, hi = self._boxes(np.minimum(off_lo, 0.0), np.maximum(off_hi, 0.0))
-        env: dict[str, Any] = {nm: (lo[:, i], hi[:, i]) for i, nm in enumerate(self.names)}
-        M = off_lo.shape[0]
-        env.update({k: (np.full(M, a), np.full(M, b)) for k, (a, b) in self.extra.items()})
-        env.update(self.extra.ranges(env, M))
-        res = self.jprog.evaluate(env)
-        n = self.n
-        Jlo = np.stack([r.lo for r in res], axis=-1).reshape(M, n, n)
-        Jhi = np.stack([r.hi for r in res], axis=-1).reshape(M, n, n)
-        ok = np.logical_and.reduce([r.ok for r in res])
-        with np.errstate(invalid="ignore", over="ignore"):
-            D = np.maximum(iv._up(Jhi - self.A), iv._up(self.A - Jlo))
-        D = np.where(np.isfinite(D), D, np.inf)
-        self.evaluations += 1
-        return D, ok & np.all(np.isfinite(D), axis=(1, 2))
-
-    # ------------------------------------------------------------------ the proof
-    def tube(self, delta: float) -> Tube:
-        if self.failed:
-            return Tube(False, None, None, 0, self.failed)
-        base = iv._up(iv._up(self.cum_rho * delta) + self.eta_term)
-        r = iv._up(base * self.opts.inflate + 1e-12)
-        for it in range(1, self.opts.max_iter + 1):
-            off_lo, off_hi = iv._dn(self.lin_lo - r), iv._up(self.lin_hi + r)
-            inside = self.in_domain(off_lo, off_hi)
-            if not np.all(inside):
-                k = int(np.argmin(inside))
-                return Tube(False, None, None, it, f"the tube leaves the domain X at t = {self.times[k]:.3g}")
-            D, ok = self.jac_dev(off_lo, off_hi)
-            if not np.all(ok):
-                k = int(np.argmin(ok))
-                return Tube(False, None, None, it, f"Df_cl is not defined on the tube at t = {self.times[k]:.3g}")
-            beta = np.maximum(np.maximum(-off_lo, off_hi), 0.0)
-            q = iv._sum_up(iv._up(D * beta[:, None, :]), 2)
-            new = iv._up(base + self.convolve(q))
-            if not np.all(np.isfinite(new)):
-                return Tube(False, None, None, it, "the remainder bound is not finite")
-            if np.all(new < r):
-                return Tube(True, iv._dn(self.lin_lo - new), iv._up(self.lin_hi + new), it)
-            r = np.maximum(r, iv._up(new * self.opts.inflate))
-        return Tube(False, None, None, self.opts.max_iter,
-                    f"the tube iteration did not close in {self.opts.max_iter} steps")
+    def _base(self, delta: float) -> NDArray:
+        # the disturbance's term and the reference's defect, both convolved already
+        return iv._up(iv._up(self.cum_rho * delta) + self.eta_term)
 
 
 def _reference(f, c: NDArray, tn: NDArray) -> NDArray:
