@@ -76,8 +76,6 @@ rounding of the subtraction and the division.
 
 from __future__ import annotations
 
-import math
-import time
 from typing import Any
 
 import numpy as np
@@ -85,8 +83,7 @@ from numpy.typing import NDArray
 
 from ..numerics import interval as iv
 from ..spec import ir
-from .linearised import (LinearisedOptions, LinearisedResult, Tube, TubeRobustness, _TubeProof, interval_ends,
-                         largest_delta)
+from .linearised import LinearisedOptions, Tube, _TubeProof, interval_ends
 from .sound import SaturationSlopes
 
 _U = 2.0 ** -53
@@ -375,48 +372,4 @@ def jacobian_is_constant(task) -> bool:
     return all(bool(r.ok[0]) and float(r.lo[0]) == float(r.hi[0]) for r in res)
 
 
-def certify_tvlin(task, formula: ir.Formula, opts: LinearisedOptions | None = None) -> LinearisedResult:
-    """The largest δ for which the time-varying linearised tube from X₀'s box proves
-    ``formula`` (module docstring).  BLAS runs single-threaded meanwhile (small products)."""
-    from ..parallel import blas_threads
-
-    with blas_threads(1):
-        return _certify_tvlin(task, formula, opts)
-
-
-def _certify_tvlin(task, formula: ir.Formula, opts: LinearisedOptions | None) -> LinearisedResult:
-    from .linearised import tube_summary
-
-    opts = opts or LinearisedOptions()
-    t0 = time.perf_counter()
-    K = task.kernels
-    if K.f_cl_expr is None or K.jac_f_cl_expr is None:
-        return LinearisedResult(None, "no symbolic closed loop and Jacobian", {})
-    try:
-        ctx = tv_context(task, formula, opts)
-    except ValueError as exc:
-        return LinearisedResult(None, str(exc), {})
-    rob = TubeRobustness(task, formula)
-    detail: dict[str, Any] = {
-        "reference_start": {nm: float(v) for nm, v in zip(ctx.names, ctx.c)},
-        "step": ctx.h, "steps": ctx.N, "reference_nodes_per_step": SUB,
-        "defect_max": float(np.max(ctx.eta)),
-        "A_inf_norm_max": float(np.max(np.sum(np.abs(ctx.A), axis=2)))}
-    s = largest_delta(ctx, rob, opts)
-    detail["pessimistic_robustness_at_0"] = s.rho0 if math.isfinite(s.rho0) else None
-    if s.delta is None:
-        detail["time_s"] = time.perf_counter() - t0
-        return LinearisedResult(None, s.note, detail)
-    lo, hi = ctx.absolute(s.tube)
-    detail.update({
-        "delta": s.delta, "fails_at": s.fails_at, "fails_because": s.note,
-        "tube_max_half_width": {nm: float(v) for nm, v in zip(ctx.names, np.max(0.5 * (hi - lo), axis=0))},
-        "tube_iterations": s.tube.iterations, "interval_evaluations": ctx.evaluations,
-        "time_s": time.perf_counter() - t0})
-    if s.delta <= 0.0:
-        return LinearisedResult(None, f"no δ > 0 verified ({s.note} at δ = {s.fails_at:.3g})", detail)
-    detail["tube"] = tube_summary(ctx, s.tube, s.delta)
-    return LinearisedResult(s.delta, "", detail)
-
-
-__all__ = ["certify_tvlin", "tv_context", "jacobian_is_constant", "SUB", "PIECES"]
+__all__ = ["tv_context", "jacobian_is_constant", "SUB", "PIECES"]

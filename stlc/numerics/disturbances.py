@@ -596,43 +596,32 @@ class _Adversarial:
 
     def __call__(self, t: float, X: NDArray[np.float64]) -> NDArray[np.float64]:
         X = np.asarray(X, dtype=np.float64)
-        if self.fam.channel is not None and not self.fam.channel.identity:
-            return self._through_channel(X)
-        N = X.shape[0]
-        preds = self.fam.predicates
+        ch = self.fam.channel
         with np.errstate(all="ignore"):
-            H = np.empty((N, len(preds)))
-            for j, (h, _) in enumerate(preds):
-                H[:, j] = np.asarray(h(X), dtype=np.float64).reshape(N)
-            H = np.where(np.isnan(H), np.inf, H)
-            which = np.argmin(H, axis=1)
-            G = np.zeros((N, self.dim))
-            for j in np.unique(which):
-                rows = which == j
-                G[rows] = np.asarray(preds[int(j)][1](X[rows]), dtype=np.float64).reshape(-1, self.dim)
+            if ch is not None and not ch.identity:
+                # d = argmin_{‖d‖_p ≤ δ} ∇h_{j*}·B_d d in ℝᵐ (Channel.steepest)
+                return ch.steepest(self._binding_gradients(X, ch.n), self.fam.delta)
+            G = self._binding_gradients(X, self.dim)
             n = _norms(G)
             ok = np.isfinite(n) & (n > 0.0)
-            D = np.zeros((N, self.dim))
+            D = np.zeros((X.shape[0], self.dim))
             D[ok] = -self.fam.delta * (G[ok] / n[ok, None])
         return project_to_ball(D, self.fam.delta)
 
-    def _through_channel(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Under a channel: ``d = argmin_{‖d‖_p ≤ δ} ∇h_{j*}·B_d d`` in ℝᵐ
-        (:meth:`stlc.numerics.channel.Channel.steepest`)."""
-        ch = self.fam.channel
+    def _binding_gradients(self, X: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+        """∇h_{j*}(x) per row, j* = argmin_j h_j(x) (NaN values count as +∞)."""
         N = X.shape[0]
         preds = self.fam.predicates
-        with np.errstate(all="ignore"):
-            H = np.empty((N, len(preds)))
-            for j, (h, _) in enumerate(preds):
-                H[:, j] = np.asarray(h(X), dtype=np.float64).reshape(N)
-            H = np.where(np.isnan(H), np.inf, H)
-            which = np.argmin(H, axis=1)
-            G = np.zeros((N, ch.n))
-            for j in np.unique(which):
-                rows = which == j
-                G[rows] = np.asarray(preds[int(j)][1](X[rows]), dtype=np.float64).reshape(-1, ch.n)
-            return ch.steepest(G, self.fam.delta)
+        H = np.empty((N, len(preds)))
+        for j, (h, _) in enumerate(preds):
+            H[:, j] = np.asarray(h(X), dtype=np.float64).reshape(N)
+        H = np.where(np.isnan(H), np.inf, H)
+        which = np.argmin(H, axis=1)
+        G = np.zeros((N, n))
+        for j in np.unique(which):
+            rows = which == j
+            G[rows] = np.asarray(preds[int(j)][1](X[rows]), dtype=np.float64).reshape(-1, n)
+        return G
 
 
 class AdversarialDisturbance(DisturbanceFamily):
