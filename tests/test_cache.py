@@ -524,8 +524,18 @@ def test_a_changed_input_misses_the_bounds_cache(cache_dir, what, monkeypatch):
         model, spec = _variant(**CHANGES[what])
         changed = _certify(model, spec)
         fresh = _certify(model, spec, cache=False)
-    # every method's result is a new entry, and the result is that of a run without cache
-    assert len(_entries(cache_dir, "certify")) >= 2 * n0 - 1
+    # the changed run hits no entry of the base run: it writes as many new entries as it writes
+    # into an empty cache (what it computes may differ: a method the base ran may be dominated)
+    written = _entries(cache_dir, "certify")
+    alone_dir = cache_dir.parent / "alone"
+    monkeypatch.setenv(cache.ENV_DIR, str(alone_dir))
+    if what.startswith("an option"):
+        _certify(**kw)
+    elif what == "the stlc version":
+        _certify()
+    else:
+        _certify(model, spec)
+    assert len(written) - n0 == len(_entries(alone_dir, "certify")) > 0
     assert _same(changed, fresh)
     if what != "the stlc version":
         assert not _same(changed, base) or what == "a strict predicate"

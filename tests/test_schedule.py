@@ -61,8 +61,9 @@ class _Stub:
             return MethodResult(self.name, self.role, self.theorem, reason=f"{self.name} fails on {i}")
         return MethodResult(self.name, self.role, self.theorem, value=float(v))
 
-    def upper_bound(self, conj, ctx):
-        return None if self.bound is None else self.bound[_index(ctx, conj)]
+    def dominated(self, conj, ctx, beat):
+        b = None if self.bound is None else self.bound[_index(ctx, conj)]
+        return f"this method cannot give more than {b:.6g}" if b is not None and b <= beat else None
 
 
 def _index(ctx, conj) -> int:
@@ -191,10 +192,15 @@ def test_double_integrator_decisive_and_thorough_give_the_same_delta():
     assert lazy["delta"] == full["delta"] == pytest.approx(0.22785448023497473, rel=1e-12, abs=0)
     assert lazy["verdict"] == full["verdict"] == "certified"
     lz, fu = _methods(lazy), _methods(full)
-    # `G[2,3] settle` decides δᵀ (0.2279 by the paved tube): it runs everything; `G[0,3] stay`
-    # runs its cheaper methods while it is the lowest in hand (0.2058 by its single tube), and
-    # once its paved tube lifts it to 0.2335 its δ⁰ region (cost 4) cannot change δᵀ
-    assert lz[1]["polyline"]["status"] == fu[1]["polyline"]["status"] == "verified"
+    # `G[2,3] settle` decides δᵀ (0.2279 by the paved tube): it runs everything it cannot rule
+    # out; its polyline tubes are ruled out by their cheap ceiling (they fail at the 0.2045 of its
+    # single tube, and the thorough run finds 0.054).  `G[0,3] stay` runs its cheaper methods
+    # while it is the lowest in hand (0.2058 by its single tube), and once its paved tube lifts it
+    # to 0.239 its δ⁰ region (cost 4) cannot change δᵀ
+    assert fu[1]["polyline"]["status"] == "verified" and fu[1]["polyline"]["value"] < lz[1]["linearised"]["value"]
+    assert lz[1]["polyline"]["status"] == "skipped"
+    assert lz[1]["polyline"]["skipped"].startswith("not computed (dominated by the value in hand δ = 0.204473: "
+                                                   "every polyline tube")
     assert lz[0]["paved"]["status"] == fu[0]["paved"]["status"] == "chosen"
     assert lz[0]["delta0_region"]["status"] == "skipped"
     assert lz[0]["delta0_region"]["skipped"].startswith("not computed (dominated by δᵀ = 0.227854 from conjunct 1")

@@ -149,8 +149,8 @@ def schedule(ctx: Context, conjs) -> list[list[MethodResult]]:
     δᵀ = m whatever the others' remaining methods give (they can only raise values ≥ m), so
     they are recorded ``not computed (dominated by …)``.  While m = -∞ every uncertified
     conjunct runs all its methods, so the certificate still says why each one fails.  A
-    method that states an upper bound on what it could give (``upper_bound(conj, ctx)``) is
-    skipped when that bound does not exceed the conjunct's value in hand.  δᵀ, the verdict and
+    method that can show cheaply that it cannot certify more than the conjunct's value in hand
+    (``dominated(conj, ctx, beat)`` returns why, else None) is skipped with that reason.  δᵀ, the verdict and
     the reasons are those of the thorough run (every method, every conjunct), which
     ``thorough`` keeps for the report's comparison table."""
     plans = [plan(ctx, c) for c in conjs]
@@ -163,8 +163,8 @@ def schedule(ctx: Context, conjs) -> list[list[MethodResult]]:
     def put(i: int, m, result: MethodResult) -> None:
         slots[i][order.index(m)] = result
 
-    def skip(i: int, m, why: str) -> None:
-        put(i, m, MethodResult(m.name, m.role, m.theorem, status=SKIPPED, skipped=why))
+    def skip(i: int, m, why: str, time_s: float = 0.0) -> None:
+        put(i, m, MethodResult(m.name, m.role, m.theorem, status=SKIPPED, skipped=why, time_s=time_s))
 
     said: list[int] = []
 
@@ -200,11 +200,17 @@ def schedule(ctx: Context, conjs) -> list[list[MethodResult]]:
             break
         i = busy[0]
         m = queues[i].pop(0)
-        ub = getattr(m, "upper_bound", None)
-        bound = ub(conjs[i], ctx) if ub is not None else None
-        if bound is not None and values[i] > -math.inf and bound <= values[i]:
-            skip(i, m, f"not computed (dominated by the value in hand δ = {values[i]:.6g}: this method "
-                       f"cannot give more than {bound:.6g})")
+        ceiling = getattr(m, "dominated", None)
+        t0 = time.perf_counter()
+        why = None
+        if ceiling is not None and values[i] > -math.inf:
+            # a function of the task, the options, the conjunct and the value to beat: kept on disk
+            why = ctx.cached(("dominated", m.name, conjs[i].formula, float(values[i])),
+                             lambda: ceiling(conjs[i], ctx, values[i]), persist=True)
+        if why:
+            # its time is that of the check that showed it
+            skip(i, m, f"not computed (dominated by the value in hand δ = {values[i]:.6g}: {why})",
+                 time.perf_counter() - t0)
             continue
         run(i, m)
 

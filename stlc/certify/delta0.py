@@ -666,7 +666,7 @@ def region_delta0(ctx, conj: Conjunct) -> dict:
     task, opts = ctx.task, ctx.delta0
     lits = smooth_barriers(literal_barriers(conj, task), task)
     r = opts.resolution or default_resolution(len(task.state_names))
-    cert, reason, details, assumptions = _certified(conj, task, lits, opts, r, None)
+    cert, reason, details, assumptions = _certified(conj, task, lits, opts, r, None, memo=_region_memo(ctx, conj))
     assumptions = list(assumptions)
     if cert is None:
         paper = paper_delta0(ctx, conj).get("paper")
@@ -676,6 +676,29 @@ def region_delta0(ctx, conj: Conjunct) -> dict:
                 f"the paper's δ⁰ is negative ({paper:.4g}) on C_ω over the domain: Theorem 1 needs δ⁰ ≥ 0"))
     return {"value": cert, "reason": reason, "details": details, "assumptions": assumptions,
             "region": details.get("region") if cert is not None else None}
+
+
+def region_ceilings(ctx, conj: Conjunct) -> list[tuple[str, float | None, str]]:
+    """What each region of :func:`region_delta0` could certify at most, from its cheap stage
+    alone (the structural checks and the grid of q on the region, shared with the full run
+    through the context's cache): ``(region, ceiling, why)``, ceiling None when the region fails
+    whatever the sound stage gives.  The certified value of a region is ≤ its ceiling, the
+    smallest over its barriers of the grid minimum of q at the γ the sound stage would try (a
+    sound lower bound of a minimum is ≤ the value of q at any point of the set)."""
+    task, opts = ctx.task, ctx.delta0
+    lits = smooth_barriers(literal_barriers(conj, task), task)
+    r = opts.resolution or default_resolution(len(task.state_names))
+    return _certified(conj, task, lits, opts, r, None, memo=_region_memo(ctx, conj), ceilings=True)
+
+
+def _region_memo(ctx, conj: Conjunct) -> Callable[[Any, Callable[[], Any]], Any]:
+    """The context's cache (kept on disk) for the stages of one conjunct's regions: their grid
+    statistics and structural checks, computed once whether the ceilings or the full run asks."""
+    return lambda key, build: ctx.cached(("delta0_region_stage", conj.formula, key), build, persist=True)
+
+
+def _nomemo(key: Any, build: Callable[[], Any]) -> Any:
+    return build()
 
 
 def _sound_min(b: Barrier, gamma: float, region: sound.Region, task, opts: Delta0Options) -> sound.Bound | None:
@@ -710,17 +733,25 @@ def _g_gradient(b: Barrier, task) -> tuple[ir.Expr, ...] | None:
 
 
 def _certify_on(barriers: list[Barrier], region_label: str, task, opts: Delta0Options,
-                root_lo, root_hi, r: int, source: GridSource | None = None) -> tuple[float | None, dict]:
-    """min over barriers of (max over the top γ of) a sound lower bound of min_S q_b."""
+                root_lo, root_hi, r: int, source: GridSource | None = None, *,
+                memo: Callable = _nomemo, ceiling: bool = False, stats: GridStats | None = None
+                ) -> tuple[float | None, dict]:
+    """min over barriers of (max over the top γ of) a sound lower bound of min_S q_b.
+
+    The grid minimum of q_b at each γ bounds what its sound stage can give (a lower bound of the
+    minimum is ≤ q at a point of S), so once one barrier's grid value is negative the region
+    fails and no barrier is bounded.  ``ceiling``: return that bound (the smallest over the
+    barriers of the grid value at the γ tried) without the sound stage."""
     names = task.state_names
-    members = _member_fns(barriers)
     ax = G.axes(root_lo, root_hi, r)
-    st = grid_estimate(barriers, members, task.kernels.f_cl, ax, gammas=opts.gammas, chunk=opts.chunk,
-                       executor=opts.executor, source=source, time_budget_s=opts.time_budget_s)
+    key = ("grid", region_label, tuple(b.label for b in barriers), np.asarray(root_lo, float).tobytes().hex(),
+           np.asarray(root_hi, float).tobytes().hex(), r, tuple(opts.gammas))
+    st = stats if stats is not None else memo(key, lambda: grid_estimate(barriers, _member_fns(barriers), task.kernels.f_cl, ax, gammas=opts.gammas,
+                                         chunk=opts.chunk, executor=opts.executor, source=source,
+                                         time_budget_s=opts.time_budget_s))
     region = sound.Region(names, np.asarray(root_lo, float), np.asarray(root_hi, float),
                           tuple(b.h_expr for b in barriers), region_label)
-    per_barrier = []
-    value = np.inf
+    plans = []
     for bi, b in enumerate(barriers):
         if b.alpha_fn is not None:
             tried = [(0, None)]
@@ -728,14 +759,21 @@ def _certify_on(barriers: list[Barrier], region_label: str, task, opts: Delta0Op
             ests = [(st.best.get((bi, gi), (np.inf, -1))[0], gi) for gi in range(len(opts.gammas))]
             ests.sort(key=lambda t: -t[0])
             tried = [(gi, opts.gammas[gi]) for _, gi in ests[: opts.certify_top]]
-        best_b, best_info = -np.inf, None
         est_best = max(st.best.get((bi, gi), (np.inf, -1))[0] for gi, _ in tried)
-        if est_best < 0:
-            # a sound lower bound is <= the true minimum <= this grid value < 0: no need to bound it
-            per_barrier.append({"barrier": b.label, "gamma": tried[0][1], "lower_bound": None,
-                                "sampled": est_best, "boxes": 0, "converged": False, "estimate": est_best})
-            value = min(value, est_best)
-            continue
+        plans.append((b, tried, est_best))
+    top = min((e for _, _, e in plans), default=np.inf)
+    if ceiling:
+        return float(top), {"points_in_set": st.points_in_set, "from_grid": True}
+    if top < 0:
+        # a sound lower bound is <= the true minimum <= this grid value < 0: the region fails,
+        # and no barrier of it needs bounding
+        per_barrier = [{"barrier": b.label, "gamma": tried[0][1], "lower_bound": None, "sampled": e,
+                        "boxes": 0, "converged": False, "estimate": e} for b, tried, e in plans]
+        return float(top), {"barriers": per_barrier, "points_in_set": st.points_in_set, "from_grid": True}
+    per_barrier = []
+    value = np.inf
+    for bi, (b, tried, _) in enumerate(plans):
+        best_b, best_info = -np.inf, None
         for gi, gamma in tried:
             bd = _sound_min(b, gamma or 0.0, region, task, opts)
             if bd is None:
@@ -797,12 +835,24 @@ def _inside_verified(lits: list[Barrier], task) -> tuple[bool, str]:
     return True, "on every face of X some predicate is negative (interval branch and bound)"
 
 
-def _certified(conj, task, lits, opts, r, L_f_sound):
+def _regular_value(b: Barrier, task) -> tuple[float, int, dict]:
+    """(margin, boxes, near) of ‖∇h‖ on {h = 0} ∩ X (:func:`sound.regular_value_margin`)."""
+    dom = task.domain
+    rv = sound.regular_value_margin(b.grad_expr, b.h_expr, sound.Region(task.state_names, dom.lo, dom.hi),
+                                    max_boxes=30_000)
+    return float(rv.value), int(rv.boxes), dict(rv.at) if rv.at is not None else {}
+
+
+def _certified(conj, task, lits, opts, r, L_f_sound, *, memo: Callable = _nomemo, ceilings: bool = False):
+    """Every region of the module docstring tried in turn, the best verified one kept.  With
+    ``ceilings``, only the cheap stage runs and the result is :func:`region_ceilings`'s list."""
     spec = task.spec
     dom = task.domain
     notes: list[Assumption] = []
     details: dict[str, Any] = {}
     if task.kernels.f_cl_expr is None:
+        if ceilings:
+            return [("all", None, "the model has no symbolic closed loop")]
         return None, ("not certified: the model has no symbolic closed loop (a Python model), so "
                       "no sound bound can be computed"), details, [
             Assumption("sound minimum", "violated", "no expression IR for interval arithmetic")]
@@ -811,67 +861,86 @@ def _certified(conj, task, lits, opts, r, L_f_sound):
     for b in lits:
         if b.h_expr is None or b.grad_expr is None:
             continue
-        rv = sound.regular_value_margin(b.grad_expr, b.h_expr,
-                                        sound.Region(task.state_names, dom.lo, dom.hi), max_boxes=30_000)
-        if rv.value > 0:
+        rv_value, rv_boxes, rv_at = memo(("regular", b.label), lambda b=b: _regular_value(b, task))
+        if rv_value > 0:
             notes.append(Assumption(f"regular value ({b.label})", "verified",
-                                    f"‖∇h‖ >= {rv.value:.3g} on {{h = 0}} ∩ X ({rv.boxes} boxes)"))
+                                    f"‖∇h‖ >= {rv_value:.3g} on {{h = 0}} ∩ X ({rv_boxes} boxes)"))
         else:
             reg_ok = False
             notes.append(Assumption(f"regular value ({b.label})", "violated",
-                                    f"∇h may vanish on the boundary h = 0 (near {_fmt_pt(rv.at)}); "
+                                    f"∇h may vanish on the boundary h = 0 (near {_fmt_pt(rv_at)}); "
                                     "Theorem 1 needs 0 to be a regular value"))
+    if ceilings and not reg_ok:
+        return [("all", None, "0 is not a regular value of a predicate")]
     candidates: list[tuple[str, float | None, dict, list[Assumption]]] = []
     order = [spec.region] if spec.region not in (None, "auto") else ["inside", "faces", "lyapunov"]
+    initial = lambda ell=None: memo(("initial", None if ell is None else (float(ell.c), ell.P.tobytes().hex())),  # noqa: E731
+                                    lambda: _initial_in(lits, task, ell, opts))
     if spec.invariant:
         v, info = _certify_on(lits, "assumed invariant", task, opts, dom.lo, dom.hi, r,
-                              grid_source(conj, task, lits, executor=opts.executor))
+                              grid_source(conj, task, lits, executor=opts.executor), memo=memo, ceiling=ceilings)
         a = [Assumption("invariance", "assumed", "`assume invariant`: trajectories are taken to stay in "
                         "the domain X, as the paper does")]
-        ok, why = _initial_in(lits, task, None, opts)
+        ok, why = initial()
         a.append(Assumption("initial set in certified set", "verified" if ok else "violated", why))
         candidates.append(("assumed", v, {**info, "set": "C_ω (invariance assumed)"}, a))
     else:
         for kind in order:
             if kind == "inside":
-                ok, why = _inside_verified(lits, task)
+                ok, why = memo(("inside",), lambda: _inside_verified(lits, task))
                 if not ok:
                     candidates.append(("inside", None, {"why": why}, [Assumption("invariance", "violated", why)]))
                     continue
                 v, info = _certify_on(lits, "C_ω", task, opts, dom.lo, dom.hi, r,
-                                      grid_source(conj, task, lits, executor=opts.executor))
+                                      grid_source(conj, task, lits, executor=opts.executor), memo=memo,
+                                      ceiling=ceilings)
                 a = [Assumption("invariance", "verified", "C_ω lies strictly inside the domain: " + why)]
-                ok0, why0 = _initial_in(lits, task, None, opts)
+                ok0, why0 = initial()
                 a.append(Assumption("initial set in certified set", "verified" if ok0 else "violated", why0))
                 candidates.append(("inside", v, {**info, "set": "C_ω"}, a))
             elif kind == "faces":
                 bars = lits + region_barriers("faces", task, None)
                 v, info = _certify_on(bars, "C_ω with the domain faces as barriers", task, opts, dom.lo, dom.hi, r,
-                                      grid_source(conj, task, bars, "faces", executor=opts.executor))
-                a = [Assumption("invariance", "verified" if (v is not None and v >= 0) else "violated",
+                                      grid_source(conj, task, bars, "faces", executor=opts.executor), memo=memo,
+                                      ceiling=ceilings)
+                good = v is not None and v >= 0
+                a = [Assumption("invariance", "verified" if good else "violated",
                                 "the domain's faces are barriers of the certificate"
-                                + ("" if (v is not None and v >= 0) else f"; their bound is negative ({v:.4g})"
-                                   if v is not None else ""))]
-                ok0, why0 = _initial_in(lits, task, None, opts)
+                                + ("" if good else (f"; q is {v:.4g} at a grid point of the set, so their "
+                                                    "bound is negative") if info.get("from_grid") else
+                                   f"; their bound is negative ({v:.4g})" if v is not None else ""))]
+                ok0, why0 = initial()
                 a.append(Assumption("initial set in certified set", "verified" if ok0 else "violated", why0))
                 candidates.append(("faces", v, {**info, "set": "C_ω (faces of X as barriers)"}, a))
             elif kind == "lyapunov":
-                cand = _lyapunov_candidate(lits, task, opts, r, conj)
+                cand = _lyapunov_candidate(lits, task, opts, r, conj, memo=memo, ceiling=ceilings)
                 candidates.append(cand)
+    if ceilings:
+        out = []
+        for kind, v, info, a in candidates:
+            bad = [x.detail for x in a if x.status == "violated"]
+            if v is None or bad:
+                out.append((kind, None, "; ".join(bad) or info.get("why") or info.get("error") or "fails"))
+            else:
+                out.append((kind, v, f"q at grid points of its set is as low as {v:.6g}"))
+        return out
     # the best candidate whose conditions all hold
     best = None
     for kind, v, info, a in candidates:
         good = v is not None and v >= 0 and all(x.status != "violated" for x in a) and reg_ok
         if good and (best is None or v > best[1]):
             best = (kind, v, info, a)
-    details["regions_tried"] = [{"region": k, "value": v, **{kk: vv for kk, vv in i.items() if kk != "barriers"}}
+    details["regions_tried"] = [{"region": k, "value": v, **{kk: vv for kk, vv in i.items() if kk not in ("barriers", "from_grid")}}
                                 for k, v, i, _ in candidates]
     if best is None:
         # report the most informative failure
         reasons = []
         for kind, v, info, a in candidates:
             bad = [x.detail for x in a if x.status == "violated"]
-            if v is not None and v < 0:
+            if v is not None and v < 0 and info.get("from_grid"):
+                if kind != "faces":          # the faces' invariance assumption says it already
+                    bad.append(f"δ⁰ on that set is negative (q is {v:.4g} at a grid point of it)")
+            elif v is not None and v < 0:
                 pts = [x.get("sampled") for x in (info.get("barriers") or []) if isinstance(x, dict)
                        and isinstance(x.get("sampled"), (int, float)) and x.get("sampled") < 0]
                 bad.append(f"δ⁰ on that set is negative (the quotient is {min(pts):.4g} at a point; a sound "
@@ -921,7 +990,7 @@ def _class_k_assumption(lits: list[Barrier], task) -> Assumption:
     return Assumption("class-K alpha", "verified", "; ".join(details))
 
 
-def _lyapunov_candidate(lits, task, opts, r, conj=None):
+def _lyapunov_candidate(lits, task, opts, r, conj=None, *, memo: Callable = _nomemo, ceiling: bool = False):
     from .sets import c_min_initial
 
     cands = lyapunov_matrices(task)
@@ -956,23 +1025,25 @@ def _lyapunov_candidate(lits, task, opts, r, conj=None):
             lo, hi = np.maximum(lo, task.domain.lo), np.minimum(hi, task.domain.hi)
             ax = G.axes(lo, hi, r)
             src = None if conj is None else grid_source(conj, task, bars, "lyapunov", ell, opts.executor)
-            st = grid_estimate(bars, _member_fns(bars), task.kernels.f_cl, ax, gammas=opts.gammas,
-                               chunk=opts.chunk, executor=opts.executor, source=src,
-                               time_budget_s=opts.time_budget_s)
+            st = memo(("lyapunov grid", label, float(c), r, tuple(opts.gammas)),
+                      lambda: grid_estimate(bars, _member_fns(bars), task.kernels.f_cl, ax, gammas=opts.gammas,
+                                            chunk=opts.chunk, executor=opts.executor, source=src,
+                                            time_budget_s=opts.time_budget_s))
             est = min(max(st.best.get((bi, gi), (-np.inf, -1))[0] for gi in range(len(opts.gammas)))
                       for bi in range(len(bars)))
             if best is None or est > best[0]:
-                best = (est, float(c), ell, bars, lo, hi, label, c0, cmax)
-    est, c, ell, bars, lo, hi, label, c0, cmax = best
+                best = (est, float(c), ell, bars, lo, hi, label, c0, cmax, st)
+    est, c, ell, bars, lo, hi, label, c0, cmax, st = best
     # the root box must cover the ellipsoid soundly: widen the float bounding box slightly
     w = 1e-9 * np.maximum(1.0, np.abs(hi - lo))
     lo, hi = np.maximum(lo - w, task.domain.lo), np.minimum(hi + w, task.domain.hi)
     v, info = _certify_on(bars, f"C_ω ∩ E(c={c:.4g})", task, opts, lo, hi, r,
-                          None if conj is None else grid_source(conj, task, bars, "lyapunov", ell, opts.executor))
+                          None if conj is None else grid_source(conj, task, bars, "lyapunov", ell, opts.executor),
+                          memo=memo, ceiling=ceiling, stats=st)
     a = [Assumption("invariance", "verified",
                     f"certificate on C_ω ∩ E_c, E_c = {{(x-x*)ᵀP(x-x*) <= {c:.4g}}} ⊆ X with P = {label} "
                     f"(c in [{c0:.4g}, {cmax:.4g}]); the ellipsoid is a barrier of the certificate")]
-    ok0, why0 = _initial_in(lits, task, ell, opts)
+    ok0, why0 = memo(("initial", (float(ell.c), ell.P.tobytes().hex())), lambda: _initial_in(lits, task, ell, opts))
     a.append(Assumption("initial set in certified set", "verified" if ok0 else "violated", why0))
     return ("lyapunov", v, {**info, "set": f"C_ω ∩ {{(x-x*)ᵀP(x-x*) <= {c:.6g}}}",
                             "ellipsoid": {**ell.describe(), "P_label": label}, "c_range": [c0, cmax],

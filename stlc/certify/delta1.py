@@ -300,6 +300,15 @@ def _nominal(task, conj, preds, dt, C: NDArray, r_cell: float, m: int) -> _Nomin
     return _Nominal(times, X, C, r_cell, dt, defect, step, signals, inside, m)
 
 
+def _with_signals(nom: _Nominal, task, conj, preds) -> _Nominal:
+    """``nom``'s trajectories with the signals of ``preds`` (another conjunct's literals)."""
+    Gc, T1, n = nom.X.shape
+    flat = nom.X.reshape(-1, n)
+    signals = {p: _literal_kernels(task, lit)[0](flat).reshape(Gc, T1) for p, lit in preds}
+    return _Nominal(nom.times, nom.X, nom.centres, nom.r_cell, nom.dt, nom.defect, nom.step, signals,
+                    nom.in_initial, nom.cells, slack=nom.slack)
+
+
 _CONJ_CACHE = WorkerCache()
 
 
@@ -377,9 +386,13 @@ class _Cells:
                            hint="use fewer --cells, or raise the budget (STLC_MEMORY_BUDGET=8GiB)")
         return m, N, per, cached
 
-    def __init__(self, task, conj, preds, dt, opts: "Delta1Options"):
+    def __init__(self, task, conj, preds, dt, opts: "Delta1Options", shared: dict | None = None):
         box = task.initial.box
         self.m, N, per, cached = self.plan(task, conj, len(preds), dt, opts)
+        # the trajectories of a chunk depend on its cells, dt and the horizon only: conjuncts
+        # with the same ones share them (``shared``, held by the context) and differ in signals
+        self._shared = shared if cached else None
+        self._horizon = max(float(conj.b), 0.0)
         self._executor = None if is_serial(opts.executor) else opts.executor
         self._window = 2 * int(getattr(self._executor, "workers", 1) or 1)
         ax = G.axes(box.lo, box.hi, self.m, centred=True)
@@ -399,6 +412,10 @@ class _Cells:
     def __len__(self) -> int:
         return len(self.ranges)
 
+    def __getstate__(self) -> dict:
+        # kept on disk per conjunct: without the other conjuncts' trajectories
+        return {**self.__dict__, "_shared": None}
+
     def _shipped(self) -> tuple[bytes, bytes]:
         if self._blob is None:
             import hashlib
@@ -411,7 +428,20 @@ class _Cells:
         return self._blob
 
     def _simulate(self, idx: list[int]) -> list[_Nominal]:
-        """The chunks ``idx``, in order: here, or on the executor."""
+        """The chunks ``idx``, in order: from trajectories another conjunct simulated, here, or
+        on the executor."""
+        if self._shared is not None:
+            keys = {i: (self._args[3], self._horizon, self.m, self.ranges[i]) for i in idx}
+            have = {i: _with_signals(self._shared[keys[i]], *self._args[:3])
+                    for i in idx if keys[i] in self._shared}
+            todo = [i for i in idx if i not in have]
+            for i, nom in zip(todo, self._simulate_fresh(todo) if todo else []):
+                self._shared[keys[i]] = nom
+                have[i] = nom
+            return [have[i] for i in idx]
+        return self._simulate_fresh(idx)
+
+    def _simulate_fresh(self, idx: list[int]) -> list[_Nominal]:
         if self._executor is None:
             out = []
             for i in idx:
@@ -571,7 +601,8 @@ def _contained(var: _Variant, nom: _Nominal, w_M: NDArray, Minv: float) -> NDArr
     ends (ellipsoid R, convex norm) decide.
     """
     w_step = np.maximum(w_M, _next(w_M))
-    key = ("box",) if var.ellipsoid is None else ("ell", id(var.ellipsoid))
+    ell = var.ellipsoid
+    key = ("box",) if ell is None else ("ell", float(ell.c), ell.P.tobytes(), ell.centre.tobytes())
     slack = nom.slack.get(key)
     if slack is None:
         slack = _slack(var, nom)
@@ -586,13 +617,18 @@ def _slack(var: _Variant, nom: _Nominal) -> NDArray:
     the distance of the segment's box to the faces of X (Euclidean), or √c minus the larger
     metric norm of the step's ends (ellipsoid, convex norm)."""
     X = nom.X
-    Xn = np.concatenate([X[:, 1:], X[:, -1:]], axis=1)
+    Gc, T1, n = X.shape
     if var.ellipsoid is None:
         dom_lo, dom_hi = var._box  # type: ignore[attr-defined]
-        lo_pt, hi_pt = np.minimum(X, Xn), np.maximum(X, Xn)
-        return np.min(np.minimum(lo_pt - dom_lo, dom_hi - hi_pt), axis=2)
+        out = np.full((Gc, T1), np.inf)
+        for i in range(n):                 # per coordinate: a reduction over a short last axis is slow
+            xi = np.ascontiguousarray(X[:, :, i])
+            xn = _next(xi)
+            np.minimum(out, np.minimum(xi, xn) - dom_lo[i], out=out)
+            np.minimum(out, dom_hi[i] - np.maximum(xi, xn), out=out)
+        return out
     ell = var.ellipsoid
-    nrm = np.linalg.norm((X - ell.centre) @ var.M.T, axis=2)
+    nrm = np.linalg.norm((X - ell.centre).reshape(-1, n) @ var.M.T, axis=1).reshape(Gc, T1)
     # ‖M(x − x*)‖² is the IR quadratic only up to the rounding of M = Lᵀ; keep a relative margin
     return math.sqrt(ell.c) - np.maximum(nrm, _next(nrm)) * (1 + 1e-9)
 
@@ -662,7 +698,7 @@ def nominal_set(ctx, conj: Conjunct) -> NominalSet:
         if dt is None:
             return NominalSet(formula, preds, None, error=(
                 f"the interval [{conj.a:g}, {b:g}] has no common sample step near dt = {dt0:g}"))
-        cells = _Cells(task, conj, preds, dt, opts)
+        cells = _Cells(task, conj, preds, dt, opts, shared=ctx.cached("nominal_trajectories", dict))
         rho_parts, in_parts, defect_max, step_max, leaving = [], [], 0.0, 0.0, 0
         for nom in cells:
             rho_parts.append(robustness(formula, nom.times, nom.signals).value)
@@ -680,6 +716,19 @@ def rates_of(ctx) -> tuple[dict[str, "Rates"], str]:
     """The sound rates over X and the chosen ellipsoid (shared by every conjunct; cached)."""
 
     def build():
+        ell, note = ellipsoid_of(ctx)
+        t0 = time.perf_counter()
+        r = compute_rates(ctx.task, ctx.delta1, ell)
+        return r, note, time.perf_counter() - t0
+
+    r, note, _ = ctx.cached("rates", build, persist=True)
+    return r, note
+
+
+def ellipsoid_of(ctx) -> tuple[Ellipsoid | None, str]:
+    """The contraction variant's ellipsoid and how it was chosen (shared; cached)."""
+
+    def build():
         task = ctx.task
         ell, note = None, ""
         if ctx.options.metric == "optimised":
@@ -689,12 +738,156 @@ def rates_of(ctx) -> tuple[dict[str, "Rates"], str]:
         if ell is None:
             ell, why = choose_ellipsoid(task, rng=ctx.rng("ellipsoid"))
             note = f"{note}; {why}" if note else why
-        t0 = time.perf_counter()
-        r = compute_rates(task, ctx.delta1, ell)
-        return r, note, time.perf_counter() - t0
+        return ell, note
 
-    r, note, _ = ctx.cached("rates", build, persist=True)
-    return r, note
+    return ctx.cached("ellipsoid", build, persist=True)
+
+
+def _rate_floors(ctx) -> dict[str, float]:
+    """Lower bounds of the proved rates, from samples of Df_cl where each rate is a maximum:
+    ‖Df_cl‖₂ and μ₂(Df_cl) on a grid of X, μ_P(Df_cl) at the ellipsoid's centre and the grid
+    points of its bounding box that lie in it.  A maximum is ≥ its value at any point of its set;
+    each float value is lowered by a relative 1e-9 against rounding.  (Cached.)"""
+
+    def build():
+        task = ctx.task
+        dom = task.domain
+        low = lambda v: float(v) - 1e-9 * max(1.0, abs(float(v)))  # noqa: E731
+        L = mu = -math.inf
+        for _, X in G.grid_chunks(G.axes(dom.lo, dom.hi, 7), 8192):
+            with np.errstate(all="ignore"):
+                J = task.kernels.jac_f_cl(X)
+                ok = np.isfinite(J).all(axis=(1, 2))
+                if ok.any():
+                    J = J[ok]
+                    L = max(L, float(np.max(np.linalg.norm(J, ord=2, axis=(1, 2)))))
+                    S = 0.5 * (J + np.swapaxes(J, 1, 2))
+                    mu = max(mu, float(np.max(np.linalg.eigvalsh(S)[:, -1])))
+        out = {"L_f": low(L), "mu2": low(mu)}
+        ell, _ = ellipsoid_of(ctx)
+        if ell is not None:
+            M = np.linalg.cholesky(ell.P).T
+            Mi = np.linalg.inv(M)
+            lo, hi = ell.bounding_box()
+            pts = [ell.centre[None, :]]
+            for _, X in G.grid_chunks(G.axes(np.maximum(lo, dom.lo), np.minimum(hi, dom.hi), 7), 8192):
+                d = X - ell.centre
+                pts.append(X[np.einsum("ij,jk,ik->i", d, ell.P, d) <= ell.c * (1 - 1e-9)])
+            X = np.concatenate(pts)
+            with np.errstate(all="ignore"):
+                S = M @ task.kernels.jac_f_cl(X) @ Mi
+                v = np.linalg.eigvalsh(0.5 * (S + np.swapaxes(S, 1, 2)))[:, -1]
+            v = v[np.isfinite(v)]
+            out["mu_P"] = low(np.max(v)) if v.size else -math.inf
+        return out
+
+    return ctx.cached("rate_floors", build, persist=True)
+
+
+@dataclass
+class _Floor:
+    """A polyline variant with every constant its proof bounds from above replaced by a lower
+    bound (:func:`polyline_ceiling`)."""
+
+    name: str
+    rate: float
+    M: NDArray | None
+    ellipsoid: Ellipsoid | None
+    D_paper: Callable[[float], float] | None     # D(b) of its paper form (None: no paper form)
+    time_resolved: bool
+    _box: tuple | None = None
+
+
+def polyline_ceiling(ctx, conj: Conjunct, beat: float) -> str | None:
+    """Why no polyline variant can certify more than ``beat``, or None when one might.
+
+    Each variant's pessimistic robustness at δ is the nominal robustness of signals
+    h(x̄_k) − L·w_k, where the tube radius w_k = ‖M‖((δ + defect)φ(r, t_k) + e^{r t_k} r_cell)
+    grows with the rate r, a sample counts only while the tube stays in the variant's region R,
+    and L ≥ ‖∇h‖ (in the metric's dual norm) everywhere on R.  Replacing r by a lower bound of it
+    (:func:`_rate_floors`), L at each sample whose tube segment lies in R by ‖∇h(x̄_k)‖ (x̄_k is
+    then in R) and by 0 elsewhere, and dropping the inter-sample margin can only raise every
+    signal and keep more samples: the result is ≥ the variant's robustness, for every δ.  So if
+    it is negative at δ = beat (robustness falls with δ), the time-resolved variant certifies less
+    than beat; and the paper form's δ = Δ_certified/(L_ρ‖M‖D(b)) is at most the same bound's
+    Δ at δ = 0 over the largest sampled L and D(b) at the lower rate.  The nominal cells are the
+    ones the paper's δ¹ already simulated."""
+    task = ctx.task
+    if task.kernels.jac_f_cl_expr is None or task.kernels.f_cl_expr is None:
+        return None
+    nomset = nominal_set(ctx, conj)
+    if nomset.error:
+        return None
+    formula, preds, cells = nomset.formula, nomset.preds, nomset.cells
+    b = float(conj.b)
+    floors = _rate_floors(ctx)
+    ell, _ = ellipsoid_of(ctx)
+    L, mu = floors["L_f"], floors["mu2"]
+    box = (task.domain.lo, task.domain.hi)
+    variants = [_Floor("paper", L, None, None, lambda b: b * math.exp(min(L * b, 709.0)), False, box),
+                _Floor("gronwall", L, None, None, lambda b: float(_phi(L, np.array([b]))[0]), True, box),
+                _Floor("lognorm", mu, None, None, lambda b: float(_phi(mu, np.array([b]))[0]), True, box)]
+    if ell is not None and "mu_P" in floors:
+        mP = floors["mu_P"]
+        variants.append(_Floor("contraction", mP, np.linalg.cholesky(ell.P).T, ell,
+                               lambda b: float(_phi(mP, np.array([b]))[0]), True))
+    grads = {p: _literal_kernels(task, lit)[1] for p, lit in preds}
+    gnorms: dict = {}
+    said = []
+    for var in variants:
+        rho0, lmax = _floor_eval(var, cells, formula, preds, 0.0, grads, gnorms)
+        D0 = float(np.min(rho0)) if rho0.size else math.inf
+        if var.D_paper is not None and D0 >= 0:
+            Mn = 1.0 if var.M is None else float(np.linalg.norm(var.M, 2))
+            den = lmax * Mn * var.D_paper(b)
+            if not (den > 0 and math.isfinite(D0)) or D0 / den > beat:
+                return None
+        if var.time_resolved and D0 >= 0:
+            rho, _ = _floor_eval(var, cells, formula, preds, beat, grads, gnorms)
+            if rho.size == 0 or float(np.min(rho)) >= 0:
+                return None
+        said.append(f"{var.name} (rate >= {var.rate:.4g}): " +
+                    ("fails at δ = 0" if D0 < 0 else f"fails at δ = {beat:.6g}"))
+    return ("every polyline tube, with its rate at a sampled lower bound and its predicates' Lipschitz "
+            "constants at ‖∇h‖ along the nominal trajectories, already fails: " + "; ".join(said))
+
+
+def _floor_eval(var: _Floor, cells, formula, preds, delta: float, grads: dict, gnorms: dict
+                ) -> tuple[NDArray, float]:
+    """The robustness bound of :func:`polyline_ceiling` per cell at δ, and the largest ‖∇h‖ it
+    used (at samples in R)."""
+    point = isinstance(formula, ir.Eventually)
+    Mn = 1.0 if var.M is None else float(np.linalg.norm(var.M, 2))
+    Minv = 1.0 if var.M is None else float(np.linalg.norm(np.linalg.inv(var.M), 2))
+    Mi = None if var.M is None else np.linalg.inv(var.M)
+    out, lmax = [], 0.0
+    for ci, nom in enumerate(cells):
+        t = nom.times
+        w = Mn * (delta + nom.defect[:, None]) * _phi(var.rate, t)[None, :] + np.exp(var.rate * t)[None, :] * Mn * nom.r_cell
+        w = np.maximum(w, 0.0)
+        ok = _contained(var, nom, w, Minv)
+        valid = np.logical_and.accumulate(ok, axis=1)
+        if point:
+            valid = np.concatenate([np.ones((valid.shape[0], 1), bool), valid[:, :-1]], axis=1)
+        sig = {}
+        for p, _ in preds:
+            key = (ci, p, var.M is None)
+            if key not in gnorms:
+                Gc, T1, n = nom.X.shape
+                with np.errstate(all="ignore"):
+                    g = grads[p](nom.X.reshape(-1, n))
+                    g = g if Mi is None else g @ Mi
+                    gn = np.sqrt(np.sum(g * g, axis=1)).reshape(Gc, T1)
+                gnorms[key] = np.where(np.isfinite(gn), gn, 0.0)
+            lk = np.where(ok, gnorms[key], 0.0)
+            if lk.size:
+                lmax = max(lmax, float(np.max(lk)))
+            sig[p] = np.where(valid, nom.signals[p] - np.where(lk > 0, lk * w, 0.0), -np.inf)
+        rho = rho_at_zero(formula, t, sig)
+        if nom.outside is not None and nom.outside.any():
+            rho = np.where(nom.outside, np.inf, rho)
+        out.append(rho)
+    return (np.concatenate(out) if out else np.zeros(0)), lmax
 
 
 def delta_estimate(ctx, conj: Conjunct) -> tuple[float, NDArray]:

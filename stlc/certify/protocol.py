@@ -9,7 +9,11 @@ A method (a module of :mod:`stlc.certify.methods` exporting ``METHOD``) has
 * ``theorem`` — the theorem whose conclusion it proves or evaluates;
 * ``cost`` — an expected-seconds class used to order the methods (cheap, decisive ones first);
 * ``applies(conj, ctx) -> str | None`` — None when it can run on the conjunct, else why not;
-* ``run(conj, ctx) -> MethodResult``.
+* ``run(conj, ctx) -> MethodResult``;
+* optionally ``dominated(conj, ctx, beat) -> str | None``: why the method cannot certify more
+  than ``beat`` (the conjunct's value in hand), from a cheap stage whose every step gives an
+  upper bound of the value ``run`` would return; None when it might.  The composition then
+  records the method ``not computed (dominated …)`` instead of running it.
 
 :class:`MethodResult` is the one result type: a value (or ``unbounded``), the method's
 assumptions with their status, and its *evidence*, a frozen dataclass of one kind per method

@@ -92,17 +92,36 @@ def _examples() -> dict[str, list[str]]:
 
 
 @lru_cache(maxsize=1)
-def _parser() -> Lark:
+def _lark() -> Lark:
+    """One LALR parser of the grammar with both start symbols (building it is most of the
+    cost of a parse, so it is built once for files and expressions)."""
     grammar = _resources.read_text("grammar", "stl.lark")
     return Lark(grammar, parser="lalr", lexer="contextual", propagate_positions=True,
-                maybe_placeholders=False, start="start")
+                maybe_placeholders=False, start=["start", "expr"])
+
+
+class _From:
+    """The parser seen from one start symbol: ``parse(text)`` starts there (the error
+    matching re-parses through it); everything else is the parser's."""
+
+    def __init__(self, lark: Lark, start: str):
+        self._lark, self._start = lark, start
+
+    def parse(self, text: str):
+        return self._lark.parse(text, start=self._start)
+
+    def __getattr__(self, name: str):
+        return getattr(self._lark, name)
 
 
 @lru_cache(maxsize=1)
-def _expr_parser() -> Lark:
-    grammar = _resources.read_text("grammar", "stl.lark")
-    return Lark(grammar, parser="lalr", lexer="contextual", propagate_positions=True,
-                maybe_placeholders=False, start="expr")
+def _parser() -> _From:
+    return _From(_lark(), "start")
+
+
+@lru_cache(maxsize=1)
+def _expr_parser() -> _From:
+    return _From(_lark(), "expr")
 
 
 def _span(meta_or_tok, source: str, text: str, line0: int = 0, col0: int = 0) -> Span | None:

@@ -34,6 +34,21 @@ class Delta0Region(MethodBase):
 
         return theorem1_applies(conj)
 
+    def dominated(self, conj, ctx, beat: float) -> str | None:
+        """Why no region can certify more than ``beat``: each fails a structural check, or the
+        grid of q on it already has a value ≤ beat (the sound bound is ≤ q at any point of the
+        region, so ≤ beat); the grids are those the full run uses (cached)."""
+        from ..delta0 import region_ceilings
+
+        if ctx.task.kernels.f_cl_expr is None:
+            return None          # fails at once, with its own reason
+        out = region_ceilings(ctx, conj)
+        # a grid value is a float evaluation of q: keep a relative margin against its rounding
+        if not out or any(v is not None and v > beat * (1 - 1e-9) + 1e-300 for _, v, _ in out):
+            return None
+        return "no region of Theorem 1 can give more: " + "; ".join(
+            f"{k}: {why}" if v is None else f"{k}: {why} <= {beat:.6g}" for k, v, why in out)
+
     def run(self, conj, ctx) -> MethodResult:
         from ..delta0 import region_delta0
 

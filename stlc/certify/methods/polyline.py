@@ -44,6 +44,11 @@ class Polyline(MethodBase):
             return "ω has no predicate"
         return None
 
+    def dominated(self, conj, ctx, beat: float) -> str | None:
+        from ..delta1 import polyline_ceiling
+
+        return polyline_ceiling(ctx, conj, beat)
+
     def run(self, conj, ctx) -> MethodResult:
         from ..delta1 import polyline_bounds
 
