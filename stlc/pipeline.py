@@ -265,11 +265,16 @@ def _run_check(spec, model, opts, progress) -> Certificate:
     # ------------------------------------------------------------------ the phase-plane figure's data
     phase = None
     if opts.trials > 0 and cres.delta is not None:
-        from .validate.phase import phase_plane
+        from .validate.phase import phase_plane, phase_plane_inputs
 
         t0 = time.perf_counter()
-        phase = phase_plane(task, [c.to_json() for c in conjuncts], float(cres.delta), seed=opts.seed,
-                            dt=default_dt(task))
+        cjson = [c.to_json() for c in conjuncts]
+        inputs = phase_plane_inputs(cjson, float(cres.delta))
+        if inputs is not None:
+            # a deterministic function of the task, the binding tube, the seed and dt
+            phase = _stage_cached(task, opts, "phase_plane", {**inputs, "seed": opts.seed, "dt": default_dt(task)},
+                                  lambda: phase_plane(task, cjson, float(cres.delta), seed=opts.seed,
+                                                      dt=default_dt(task)))
         timings["phase_plane"] = time.perf_counter() - t0
 
     # ------------------------------------------------------------------ falsification

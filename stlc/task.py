@@ -234,15 +234,19 @@ def load_task(spec: str | os.PathLike | ir.Spec, model: Any = None, *, cache: bo
     t_start = time.perf_counter()
     from .errors import UsageError
 
+    from .model.memo import enabled as model_memo
+
     if isinstance(spec, ir.Spec):
         if model is None and spec.model is None:
             raise UsageError("no model: the spec has no `model` line and none was given",
                              hint="pass --model NAME or add `model NAME` to the spec")
         from .model.registry import load_model, load_spec_model
-        model_obj = load_model(model) if model is not None else load_spec_model(spec.model, spec.source)
+        with model_memo(cache):
+            model_obj = load_model(model) if model is not None else load_spec_model(spec.model, spec.source)
         spec_ir, source = spec, spec.source
     else:
-        spec_ir, model_obj = resolve_spec(spec, model)
+        with model_memo(cache):
+            spec_ir, model_obj = resolve_spec(spec, model)
         source = spec_ir.source
         if model_obj is None:
             raise UsageError("no model: the spec has no `model` line and none was given",

@@ -655,3 +655,67 @@ def test_a_cached_tube_result_is_re_proved_before_it_is_used():
     cells = [dict(c) for c in res.evidence.cells]
     cells[0] = {**cells[0], "box": {k: [a, (a + b) / 2] for k, (a, b) in cells[0]["box"].items()}}
     assert not by_name("paved").verify(replace(res, evidence=replace(res.evidence, cells=cells)), conj, ctx)
+
+
+LQR = ("name: lqr_di\nstates:\n  - {name: p, min: -1, max: 1}\n  - {name: v, min: -1, max: 1}\n"
+       "inputs:\n  - {name: u}\ndynamics:\n  p: v\n  v: u\ncontroller:\n  type: lqr\n  Q: [1, 1]\n  R: [1]\n")
+LQR_SPEC = "predicate stay = 1 - p^2 >= 0\ninitial p in [-0.1, 0.1]\ninitial v in [-0.1, 0.1]\nspec = G[0,1] stay\n"
+
+
+def _lqr_task(tmp_path, model_text, cache_on):
+    (tmp_path / "m.yaml").write_text(model_text)
+    (tmp_path / "t.stl").write_text(LQR_SPEC)
+    return load_task(str(tmp_path / "t.stl"), str(tmp_path / "m.yaml"), cache=cache_on)
+
+
+def test_the_controller_design_is_kept_by_content(cache_dir, tmp_path):
+    """The model's Jacobians and Riccati solution come from the cache on a second load, and a
+    changed model (R = 1 → 4) computes its own: never the stale gains."""
+    import numpy as np
+
+    first = _lqr_task(tmp_path, LQR, True).model.controller
+    n1 = len(_entries(cache_dir, "model"))
+    assert n1 >= 3                      # the Jacobian, the residual and the CARE at least
+    again = _lqr_task(tmp_path, LQR, True).model.controller
+    assert len(_entries(cache_dir, "model")) == n1
+    assert np.array_equal(np.asarray(again.K), np.asarray(first.K))
+    # the closed form of the CARE for Q = I, R = 1: K = [1, √3]
+    assert np.allclose(np.asarray(first.K), [[1.0, 3 ** 0.5]], rtol=1e-12)
+    changed = _lqr_task(tmp_path, LQR.replace("R: [1]", "R: [4]"), True).model.controller
+    fresh = _lqr_task(tmp_path, LQR.replace("R: [1]", "R: [4]"), False).model.controller
+    assert len(_entries(cache_dir, "model")) > n1
+    assert np.array_equal(np.asarray(changed.K), np.asarray(fresh.K))
+    assert not np.allclose(np.asarray(changed.K), np.asarray(first.K))
+
+
+def test_a_model_loaded_without_the_cache_writes_nothing(cache_dir, tmp_path):
+    _lqr_task(tmp_path, LQR, False)
+    assert not _entries(cache_dir, "model")
+
+
+@pytest.mark.slow   # two whole checks in subprocesses (~6 s idle)
+def test_a_warm_check_needs_neither_sympy_nor_scipy(cache_dir, tmp_path):
+    """Kernels, controller design, bounds, Monte Carlo, the phase plane and the falsifier all come
+    from the cache on a warm run: it imports neither sympy nor scipy (their import alone is
+    about 0.5 s), and its certificate is the cold one's."""
+    import json
+    import subprocess
+    import sys
+
+    (tmp_path / "m.yaml").write_text(LQR)
+    (tmp_path / "t.stl").write_text(LQR_SPEC)
+    probe = ("import sys, json; from stlc.cli import main\n"
+             "rc = main(['check', sys.argv[1], '--model', sys.argv[2], '--json', sys.argv[3], '--quiet',"
+             " '--trials', '50', '--falsify-evaluations', '300'])\n"
+             "print(json.dumps({'rc': rc, 'heavy': [m for m in ('sympy', 'scipy') if m in sys.modules]}))\n")
+    runs = []
+    for name in ("cold", "warm"):
+        out = subprocess.run([sys.executable, "-c", probe, str(tmp_path / "t.stl"), str(tmp_path / "m.yaml"),
+                              str(tmp_path / f"{name}.json")], capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    assert runs[0]["heavy"]                      # the cold run compiled with sympy
+    assert runs[1]["heavy"] == [], runs[1]
+    cold, warm = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("cold", "warm"))
+    assert cold.pop("command").endswith("cold.json") and warm.pop("command").endswith("warm.json")
+    assert _scrub(cold) == _scrub(warm)

@@ -696,9 +696,7 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
             law.append(_expression(ctx, ("controller", u), raw[u], state_names + list(params)))
         law_t = tuple(law)
         # u_eq: the law at x_eq, unless the file fixes it
-        from ..symbolic.expr import evaluate_at
-
-        u_law = evaluate_at(law_t, dict(zip(state_names, x_eq)), params)
+        u_law = _evaluate_at(law_t, dict(zip(state_names, map(float, x_eq))), params)
         u_eq = np.array([eq.get(u, u_law[i]) for i, u in enumerate(input_names)])
     else:
         u_eq = np.array([eq.get(u, 0.0) for u in input_names])
@@ -728,7 +726,7 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
                                 hint=f"{req} is a diagonal list or a full matrix")
         Q = _matrix(ctx, ("controller", "Q"), raw["Q"], n, n, diag_ok=True, params=params)
         R = _matrix(ctx, ("controller", "R"), raw["R"], m, m, diag_ok=True, params=params)
-        K, P, _ = C.lqr(A, B, Q, R, where=where)
+        K, P, _ = _memo("lqr", [A, B, Q, R], lambda: C.lqr(A, B, Q, R, where=where))
         P_kind = "riccati"
         law_t = C.linear_law(K, state_names, x_eq, u_eq)
     elif ctype == "linear":
@@ -746,9 +744,7 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
         law_t = C.linear_law(K, state_names, x_eq, u_eq)
 
     if ctype == "expression":
-        from ..symbolic.expr import jacobian_at
-
-        Kx = -jacobian_at(law_t, state_names, dict(zip(state_names, x_eq)), params) + 0.0
+        Kx = -_jacobian_at(law_t, state_names, dict(zip(state_names, map(float, x_eq))), params) + 0.0
     else:
         Kx = K
     A_cl = A - B @ Kx
@@ -756,7 +752,7 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
     if is_fixed and np.all(np.isfinite(A_cl)):
         eig = tuple(complex(v) for v in np.linalg.eigvals(A_cl))
         if P is None:
-            P = C.lyapunov_P(A_cl)
+            P = _memo("lyapunov_P", [A_cl], lambda: C.lyapunov_P(A_cl))
             P_kind = "lyapunov" if P is not None else None
     sat = [u.name for u, v in zip(inputs, u_eq)
            if (u.lo is not None and v <= u.lo) or (u.hi is not None and v >= u.hi)]
@@ -873,7 +869,7 @@ def _autonomous(ctx, states, params, dynamics) -> Controller:
     A, _ = _linearise(ctx, dynamics, names, [], params, x_eq, np.zeros(0))
     fixed = _residual(dynamics, names, [], params, x_eq, np.zeros(0))
     if np.all(np.abs(fixed) <= EQUILIBRIUM_TOL) and np.all(np.isfinite(A)):
-        P = C.lyapunov_P(A)
+        P = _memo("lyapunov_P", [A], lambda: C.lyapunov_P(A))
         return Controller("none", equilibrium=tuple((n, 0.0) for n in names), A=_mat(A), A_cl=_mat(A),
                           eigenvalues=tuple(complex(v) for v in np.linalg.eigvals(A)),
                           P=_mat(P), P_kind="lyapunov" if P is not None else None)
@@ -894,13 +890,43 @@ def _equilibrium(ctx, raw, state_names, input_names) -> dict[str, float]:
     return out
 
 
-def _linearise(ctx, dynamics, state_names, input_names, params, x_eq, u_eq):
-    from ..symbolic.expr import jacobian_at
+def _memo(what, parts, build):
+    from .memo import memo
 
+    return memo(what, parts, build)
+
+
+def _jacobian_at(exprs, wrt, at, params):
+    """:func:`stlc.symbolic.expr.jacobian_at`, through the model cache (:mod:`stlc.model.memo`)."""
+    from ..spec.printer import print_expr
+    from .memo import memo
+
+    def build():
+        from ..symbolic.expr import jacobian_at
+
+        return jacobian_at(exprs, wrt, at, params)
+
+    return memo("jacobian_at", [[print_expr(e) for e in exprs], list(wrt), dict(at), dict(params or {})], build)
+
+
+def _evaluate_at(exprs, at, params):
+    """:func:`stlc.symbolic.expr.evaluate_at`, through the model cache."""
+    from ..spec.printer import print_expr
+    from .memo import memo
+
+    def build():
+        from ..symbolic.expr import evaluate_at
+
+        return evaluate_at(exprs, at, params)
+
+    return memo("evaluate_at", [[print_expr(e) for e in exprs], dict(at), dict(params or {})], build)
+
+
+def _linearise(ctx, dynamics, state_names, input_names, params, x_eq, u_eq):
     exprs = [e for _, e in dynamics]
     at = dict(zip(state_names, map(float, x_eq)))
     at.update(zip(input_names, map(float, u_eq)))
-    J = jacobian_at(exprs, list(state_names) + list(input_names), at, params)
+    J = _jacobian_at(exprs, list(state_names) + list(input_names), at, params)
     n = len(state_names)
     A, B = J[:, :n], J[:, n:]
     if not np.all(np.isfinite(J)):
@@ -912,8 +938,6 @@ def _linearise(ctx, dynamics, state_names, input_names, params, x_eq, u_eq):
 
 
 def _residual(dynamics, state_names, input_names, params, x_eq, u_eq) -> np.ndarray:
-    from ..symbolic.expr import evaluate_at
-
     at = dict(zip(state_names, map(float, x_eq)))
     at.update(zip(input_names, map(float, u_eq)))
-    return evaluate_at([e for _, e in dynamics], at, params)
+    return _evaluate_at([e for _, e in dynamics], at, params)

@@ -49,8 +49,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
-import sympy
-from sympy.printing.numpy import NumPyPrinter
+from ._sympy import sympy
 
 from ..errors import InternalError, ModelError, SpecError, did_you_mean
 from ..spec import ir
@@ -160,74 +159,88 @@ class _NotReal(Exception):
     """The printer met the imaginary unit: the expression is not a real function."""
 
 
-class _Printer(NumPyPrinter):
-    """NumPy printer with our local names, exact floats, fast small powers and 2-ary min/max."""
-
-    def __init__(self, names: dict[sympy.Symbol, str]) -> None:
-        super().__init__({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False})
-        self._names = names
-
-    def _print_Symbol(self, expr):
-        name = self._names.get(expr)
-        if name is not None:
-            return name
-        if _CSE_NAME.fullmatch(expr.name):   # our CSE temporaries
-            return expr.name
-        # every other symbol must have been given a safe local name: never print a user's name
-        raise InternalError("a symbol without a local name reached the code printer")
-
-    def _print_Float(self, expr):
-        return repr(float(expr))
-
-    def _print_Rational(self, expr):
-        return repr(float(expr))
-
-    def _print_Integer(self, expr):
-        return repr(float(int(expr)))
-
-    def _print_Pow(self, expr, rational=False):
-        base, exp = expr.args
-        b = self.parenthesize(base, 1000)  # atom or parenthesised
-        if exp.is_Integer:
-            k = int(exp)
-            if 2 <= k <= 4:
-                return "(" + "*".join([b] * k) + ")"
-            if -4 <= k <= -1:
-                return "(1.0/(" + "*".join([b] * (-k)) + "))"
-        if exp == sympy.Rational(1, 2):
-            return f"numpy.sqrt({self._print(base)})"
-        if exp == sympy.Rational(-1, 2):
-            return f"(1.0/numpy.sqrt({self._print(base)}))"
-        return f"{b}**{self.parenthesize(exp, 1000)}"
-
-    def _nested(self, fn, args):
-        out = self._print(args[0])
-        for a in args[1:]:
-            out = f"{fn}({out}, {self._print(a)})"
-        return out
-
-    def _print_Min(self, expr):
-        return self._nested("numpy.minimum", expr.args)
-
-    def _print_Max(self, expr):
-        return self._nested("numpy.maximum", expr.args)
-
-    def _print_Heaviside(self, expr):
-        return f"numpy.heaviside({self._print(expr.args[0])}, 0.5)"
-
-    def _print_ImaginaryUnit(self, expr):
-        # sympy rewrites e.g. sqrt(-x^2 - 1) as I*sqrt(x^2 + 1): a function that is never real.
-        # numpy would compute it in complex and the float output would drop the imaginary part.
-        raise _NotReal()
-
-    def _print_Abs(self, expr):
-        return f"numpy.abs({self._print(expr.args[0])})"
-
-
 _RESERVED = {"numpy", "X", "out", "h", "N", "ValueError", "None", "True", "False", "STATES",
              "PREDICATES"}
 _CSE_NAME = re.compile(r"_t[0-9]+")
 _SAFE_IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
+
+
+_PRINTER: Any = None
+
+
+def _Printer(names):
+    """The numpy printer of our kernels (its class is built on first use: it subclasses
+    sympy's NumPyPrinter)."""
+    global _PRINTER
+    if _PRINTER is None:
+        from sympy.printing.numpy import NumPyPrinter
+
+        class _Printer(NumPyPrinter):
+            """NumPy printer with our local names, exact floats, fast small powers and 2-ary min/max."""
+
+            def __init__(self, names: dict[sympy.Symbol, str]) -> None:
+                super().__init__({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False})
+                self._names = names
+
+            def _print_Symbol(self, expr):
+                name = self._names.get(expr)
+                if name is not None:
+                    return name
+                if _CSE_NAME.fullmatch(expr.name):   # our CSE temporaries
+                    return expr.name
+                # every other symbol must have been given a safe local name: never print a user's name
+                raise InternalError("a symbol without a local name reached the code printer")
+
+            def _print_Float(self, expr):
+                return repr(float(expr))
+
+            def _print_Rational(self, expr):
+                return repr(float(expr))
+
+            def _print_Integer(self, expr):
+                return repr(float(int(expr)))
+
+            def _print_Pow(self, expr, rational=False):
+                base, exp = expr.args
+                b = self.parenthesize(base, 1000)  # atom or parenthesised
+                if exp.is_Integer:
+                    k = int(exp)
+                    if 2 <= k <= 4:
+                        return "(" + "*".join([b] * k) + ")"
+                    if -4 <= k <= -1:
+                        return "(1.0/(" + "*".join([b] * (-k)) + "))"
+                if exp == sympy.Rational(1, 2):
+                    return f"numpy.sqrt({self._print(base)})"
+                if exp == sympy.Rational(-1, 2):
+                    return f"(1.0/numpy.sqrt({self._print(base)}))"
+                return f"{b}**{self.parenthesize(exp, 1000)}"
+
+            def _nested(self, fn, args):
+                out = self._print(args[0])
+                for a in args[1:]:
+                    out = f"{fn}({out}, {self._print(a)})"
+                return out
+
+            def _print_Min(self, expr):
+                return self._nested("numpy.minimum", expr.args)
+
+            def _print_Max(self, expr):
+                return self._nested("numpy.maximum", expr.args)
+
+            def _print_Heaviside(self, expr):
+                return f"numpy.heaviside({self._print(expr.args[0])}, 0.5)"
+
+            def _print_ImaginaryUnit(self, expr):
+                # sympy rewrites e.g. sqrt(-x^2 - 1) as I*sqrt(x^2 + 1): a function that is never real.
+                # numpy would compute it in complex and the float output would drop the imaginary part.
+                raise _NotReal()
+
+            def _print_Abs(self, expr):
+                return f"numpy.abs({self._print(expr.args[0])})"
+
+
+        _PRINTER = _Printer
+    return _PRINTER(names)
 
 
 def safe_identifier(name: object) -> bool:

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from typing import Mapping, Sequence
 
-import sympy
+from ._sympy import sympy
 
 from ..errors import InternalError
 from ..spec import ir
@@ -131,18 +131,17 @@ def to_sympy(
 
 # --------------------------------------------------------------------------- sympy -> IR
 
-_FROM_FUNCS = {
-    sympy.sin: "sin",
-    sympy.cos: "cos",
-    sympy.tan: "tan",
-    sympy.tanh: "tanh",
-    sympy.exp: "exp",
-    sympy.log: "log",
-    sympy.Abs: "abs",
-    sympy.atan2: "atan2",
-    sympy.Min: "min",
-    sympy.Max: "max",
-}
+_FROM_NAMES = (("sin", "sin"), ("cos", "cos"), ("tan", "tan"), ("tanh", "tanh"), ("exp", "exp"), ("log", "log"),
+               ("Abs", "abs"), ("atan2", "atan2"), ("Min", "min"), ("Max", "max"))
+_FROM: dict | None = None
+
+
+def _from_funcs() -> dict:
+    """sympy function class → IR function name (built on first use: sympy loads lazily)."""
+    global _FROM
+    if _FROM is None:
+        _FROM = {getattr(sympy, cls): fn for cls, fn in _FROM_NAMES}
+    return _FROM
 
 
 def _num(x) -> ir.Expr:
@@ -254,7 +253,7 @@ def _from_node(node, done, names) -> ir.Expr:
     if isinstance(node, sympy.atan):
         # sympy rewrites atan2(y, c) with a positive constant c as atan(y/c): atan(z) = atan2(z, 1)
         return ir.Call("atan2", (done[node.args[0]], ir.Num(1.0)))
-    for cls, fn in _FROM_FUNCS.items():
+    for cls, fn in _from_funcs().items():
         if isinstance(node, cls):
             return ir.Call(fn, tuple(done[a] for a in node.args))
     raise NotRepresentable(f"'{type(node).__name__}' has no IR form")

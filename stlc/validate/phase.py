@@ -51,6 +51,19 @@ def _binding_conjunct(conjuncts: Sequence[Mapping], delta: float) -> tuple[int, 
     return best
 
 
+def phase_plane_inputs(conjuncts: Sequence[Mapping], delta: float | None) -> dict | None:
+    """What :func:`phase_plane` depends on besides the task, its seed and dt: δᵀ, the binding
+    conjunct and its tube (no timings), as data for a cache key; None when there is no figure."""
+    if delta is None or not (math.isfinite(delta) and delta >= 0):
+        return None
+    found = _binding_conjunct(conjuncts, delta)
+    if found is None:
+        return None
+    i, conj, tube = found
+    return {"delta": float(delta), "conjunct": i, "formula": conj.get("formula"), "tube": dict(tube),
+            "families": [list(f) for f in FAMILIES]}
+
+
 #: the runs drawn: (disturbance family, trials), each seeded with the check's seed; the optimal-control
 #: adversary pushes its runs to the tube's edge, the others show typical behaviour (a "mixed" batch
 #: would re-run the adversary for every representative, three times the cost)
