@@ -123,7 +123,7 @@ def test_compare_rows_equal_the_individual_checks(compared):
         assert row["monte_carlo"]["trials"] == cert["validation"]["trials"] == 20
         assert row["controller"]["K"] == cert["model"]["controller"]["K"]
         # the single point X₀ far from x*: the paving's one cell, proved by the reference tube
-        assert row["method"] == "tubes over a paving of X₀ (linearised at x* or along each cell's reference) (Thm 2)"
+        assert row["method"] == "tubes over a paving of X₀ (linearised at x* or along each cell's reference, or moved by their faces) (Thm 2)"
     # the larger gain rejects more; both rankings say so
     assert cmp["rows"][1]["delta"] > cmp["rows"][0]["delta"]
     assert cmp["ranking"]["certified"] == ["gain_5", "gain_2"]

@@ -20,15 +20,16 @@ ROOT = Path(__file__).resolve().parent.parent
 EXPECTED = {
     "duffing.stl": (0.5140, 0.8398),
     "vanderpol.stl": (0.1141, 0.1544),
-    "saturated.stl": (0.6522, 0.7084),
+    "saturated.stl": (0.6668, 0.7084),
     "pendulum_reach.stl": (0.07821, 0.07882),
     "segway.stl": (0.2104, 0.3630),
     "double_integrator.stl": (0.2279, 0.2314),
     "matched.stl": (0.4554, 0.5121),
-    "single_integrator.stl": (0.04224, 0.1897),
+    "single_integrator.stl": (0.1438, 0.1897),
 }
 #: the nonlinear loops issue 14 aims at 0.6 for (certified / δ_upper)
-AIM = {"duffing.stl": 0.6, "vanderpol.stl": 0.6, "saturated.stl": 0.6, "pendulum_reach.stl": 0.6}
+AIM = {"duffing.stl": 0.6, "vanderpol.stl": 0.6, "saturated.stl": 0.6, "pendulum_reach.stl": 0.6,
+       "single_integrator.stl": 0.5}
 
 
 @pytest.mark.slow

@@ -167,10 +167,10 @@ def test_the_paving_takes_the_better_tube_per_cell_and_says_which():
     with blas_threads(1):
         lin_only = pave_linearised(task, f, None, "", None, opts, tubes=("linearised",))
         both = pave_linearised(task, f, None, "", None, opts)
-    assert tube_kinds(task) == ("linearised", "tvlin")
+    assert tube_kinds(task) == ("linearised", "tvlin", "faces")
     assert both.delta > lin_only.delta
     kinds = {c.tube for c in both.cells}
-    assert "tvlin" in kinds and kinds <= {"linearised", "tvlin"}
+    assert "tvlin" in kinds and kinds <= {"linearised", "tvlin", "faces"}
     assert both.detail["cells_by_tube"]["tvlin"] == sum(c.tube == "tvlin" for c in both.cells)
     assert min(c.delta for c in both.cells) == both.delta
 
@@ -188,17 +188,20 @@ def test_an_affine_loop_is_paved_by_the_equilibrium_tube_only():
 
 def test_a_point_initial_state_far_from_equilibrium_is_certified_through_the_reference():
     """The single integrator's reach task from the origin: the equilibrium tube leaves the
-    domain (its remainder is the saturation's whole jump); the paving's root cell, a point,
-    is proved by the reference tube, and the check stays sound under Monte Carlo."""
+    domain (its remainder is the saturation's whole jump); without the face tube (which proves
+    more here: tests/test_faces.py) the paving's root cell, a point, is proved by the reference
+    tube, and the check stays sound under Monte Carlo."""
     from stlc.validate import validate
 
     task = load_task(str(ROOT / "examples" / "single_integrator.stl"))
-    (c,) = certify_task(task, CertifyOptions(methods=("linearised", "paved"))).conjuncts
-    paved = [m for m in c.methods if m["method"] == "paved"][0]
+    (c,) = certify_task(task, CertifyOptions(methods=("linearised",))).conjuncts
     lin = [m for m in c.methods if m["method"] == "linearised"][0]
-    assert lin["value"] is None and paved["value"] is not None and paved["value"] > 0.03
-    assert paved["evidence"]["cells"][0]["tube"] == "tvlin"
-    mc = validate(task, delta=paved["value"], trials=200, seed=5, family="adversarial")
+    assert lin["value"] is None
+    res = pave_linearised(task, task.spec.formula, None, "", None, PavingOptions(max_cells=1, refine_cells=0),
+                          tubes=("linearised", "tvlin"))
+    assert res.delta is not None and res.delta > 0.03
+    assert res.cells[0].tube == "tvlin"
+    mc = validate(task, delta=res.delta, trials=200, seed=5, family="adversarial")
     assert mc["satisfied"] == mc["trials"]
 
 

@@ -105,9 +105,17 @@ class CellProver:
             return None
         ctx = self.contexts.get(kind)
         if ctx is None:
-            from .tvlin import tv_context
             try:
-                ctx = self.contexts[kind] = tv_context(self.task, self.formula, self.lin_opts, initial=(lo, hi))
+                if kind == "faces":
+                    from .faces import face_context
+
+                    # the x* tube's step: the same grid for every cell, whichever comes first
+                    ctx = face_context(self.task, self.formula, self.lin_opts, initial=(lo, hi), h=self.lin_ctx.h)
+                else:
+                    from .tvlin import tv_context
+
+                    ctx = tv_context(self.task, self.formula, self.lin_opts, initial=(lo, hi))
+                self.contexts[kind] = ctx
             except ValueError as exc:
                 self.unusable.setdefault(kind, str(exc))
                 return None
@@ -134,6 +142,10 @@ class CellProver:
 
                 ctx = tv_context(self.task, self.formula, fine, initial=(lo, hi))
                 return None if ctx.failed else ctx
+            if kind == "faces":
+                from .faces import face_context
+
+                return face_context(self.task, self.formula, fine, initial=(lo, hi), h=float(step))
             ctx = _Context(self.task, 0.0, float(ir.horizon(self.formula)), fine,
                            points=interval_ends(self.formula))
             ctx.set_initial(lo, hi)
@@ -202,9 +214,9 @@ class CellProver:
             return cell
         horizon = float(ir.horizon(self.formula))
         best, h = cell, cell.step
-        # the reference tube costs O(N²) per proof (no convolution structure): a lower cap
-        cap = self.lin_opts.refine_max_steps if best.tube != "tvlin" else min(self.lin_opts.refine_max_steps,
-                                                                              TV_REFINE_MAX_STEPS)
+        # the reference tube costs O(N²) per proof (no convolution structure), the face tube a
+        # pass of interval evaluations per step: lower caps
+        cap = min(self.lin_opts.refine_max_steps, REFINE_MAX_STEPS.get(best.tube, self.lin_opts.refine_max_steps))
         for _ in range(self.lin_opts.refine):
             h2 = 0.5 * h
             if int(round(horizon / h2)) > cap:
@@ -228,6 +240,8 @@ class CellProver:
 
 #: the most steps a refined reference tube (tvlin) may have
 TV_REFINE_MAX_STEPS = 1024
+#: the most steps a refined tube of each kind may have (beyond the options' own cap)
+REFINE_MAX_STEPS = {"tvlin": TV_REFINE_MAX_STEPS, "faces": 512}
 
 
 #: provers rebuilt in workers, one cache per thread: a prover's tube contexts are reset to each
@@ -407,12 +421,13 @@ def _half_searcher(prover: CellProver, task, formula, kinds, lin_opts, opts, exe
 
 
 def tube_kinds(task) -> tuple[str, ...]:
-    """The tubes a paving's cells are proved by: the linearised tube at x*, and the tube
-    linearised along each cell's own reference trajectory (:mod:`stlc.certify.tvlin`) unless
-    Df_cl is constant (an affine loop, where it proves what the first does, at more cost)."""
+    """The tubes a paving's cells are proved by: the linearised tube at x*, the tube linearised
+    along each cell's own reference trajectory (:mod:`stlc.certify.tvlin`) and the face tube
+    (:mod:`stlc.certify.faces`), unless Df_cl is constant (an affine loop, where the first is
+    the tightest: the others prove what it does or, through coupling, less, at more cost)."""
     from .tvlin import jacobian_is_constant
 
-    return ("linearised",) if jacobian_is_constant(task) else ("linearised", "tvlin")
+    return ("linearised",) if jacobian_is_constant(task) else ("linearised", "tvlin", "faces")
 
 
 __all__ = ["PavingOptions", "PavingResult", "Cell", "pave_linearised", "tube_kinds"]

@@ -25,7 +25,7 @@ _TUBES = {
     "lognorm": "log-norm tube",
     "contraction": "contraction tube",
     "linearised": "linearised tube",
-    "paved": "tubes over a paving of X₀ (linearised at x* or along each cell's reference)",
+    "paved": "tubes over a paving of X₀ (linearised at x* or along each cell's reference, or moved by their faces)",
     "constant": "constant formula",
 }
 _REGIONS = {

@@ -99,15 +99,31 @@ class Paved(MethodBase):
             tv = by.get("tvlin", 0)
             rate = (f"linearisation at x* = ({eq}); the remainder f_cl(x) - A(x - x*) bounded by an interval "
                     "enclosure of Df_cl - A on each step's box of each cell's tube; e^(At) enclosed rigorously")
-            if tv:
-                rate = (f"{by.get('linearised', 0)} cells by the linearisation at x* = ({eq}), {tv} by the linearisation "
-                        "along the cell's reference trajectory; each remainder bounded by an interval enclosure of "
-                        "Df_cl - A on each step's box; the transition matrices enclosed rigorously")
+            fc = by.get("faces", 0)
+            if tv or fc:
+                parts = [f"{by.get('linearised', 0)} cells by the linearisation at x* = ({eq})"]
+                if tv:
+                    parts.append(f"{tv} by the linearisation along the cell's reference trajectory")
+                if fc:
+                    parts.append(f"{fc} by the face tube (each face of a box moved at a speed f_cl provably beats "
+                                 "on it, interval arithmetic; no linearisation)")
+                rate = ("; ".join(parts) + "; each linearisation's remainder bounded by an interval enclosure of "
+                        "Df_cl - A on each step's box, the transition matrices enclosed rigorously")
             integration = "no numerical integration: each tube bounds the exact solution by variation of constants"
-            if tv:
-                integration = ("each reference is a polyline through integrated nodes; its defect (<= "
-                               f"{d.get('reference_defect_max') or 0:.3g}, interval arithmetic per segment) enters its "
-                               "tube as a forcing term, so the tube bounds the exact solution")
+            if tv or fc:
+                notes = []
+                if by.get("linearised", 0):
+                    notes.append("the tubes linearised at x* bound the exact solution by variation of constants "
+                                 "(no numerical integration)")
+                if tv:
+                    notes.append("each reference is a polyline through integrated nodes; its defect (<= "
+                                 f"{d.get('reference_defect_max') or 0:.3g}, interval arithmetic per segment) enters "
+                                 "its tube as a forcing term, so the tube bounds the exact solution")
+                if fc:
+                    notes.append("each step of a face tube starts from a validated a priori enclosure "
+                                 "(Picard-Lindelöf: the box plus [0, h] times f_cl's enclosure on it lies in it), "
+                                 "so the tube bounds the exact solution")
+                integration = "; ".join(notes)
             assumptions = (
                 Assumption("rate", "verified", rate),
                 Assumption("invariance", "verified",
