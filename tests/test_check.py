@@ -183,7 +183,8 @@ def test_python_api_three_lines(tmp_path, decay_model):
         stlc.check(str(spec), model=str(decay_model), trails=10)
 
 
-@pytest.mark.parametrize("name", ["single_integrator", pytest.param("double_integrator", marks=pytest.mark.slow)])
+@pytest.mark.slow   # two thorough checks (~6 s and ~10 s idle)
+@pytest.mark.parametrize("name", ["single_integrator", "double_integrator"])
 def test_gold_certificates(name):
     # thorough: every method's value is pinned, also those that cannot change δᵀ (the decisive
     # schedule's δᵀ equals the thorough one: tests/test_schedule.py)
@@ -209,5 +210,5 @@ def test_parse_and_compile_time_of_a_preloaded_task_is_its_load_time():
 
     task = load_task(str(ROOT / "examples" / "single_integrator.stl"))
     assert task.load_s is not None and task.load_s > 0
-    cert = run_check(task, None, CheckOptions(trials=20, falsify=False))
+    cert = run_check(task, None, CheckOptions(trials=20, falsify=False, cells_budget=1))
     assert cert.to_json()["timings"]["parse+compile"] == task.load_s

@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent
 EXPECTED = {
     "duffing.stl": (0.5140, 0.8398),
     "vanderpol.stl": (0.1141, 0.1544),
-    "saturated.stl": (0.6668, 0.7084),
+    "saturated.stl": (0.6673, 0.7084),
     "pendulum_reach.stl": (0.07821, 0.07882),
     "segway.stl": (0.2104, 0.3630),
     "double_integrator.stl": (0.2279, 0.2314),

@@ -102,6 +102,7 @@ def test_a_tube_that_leaves_the_domain_says_so():
     assert not tb.ok and "leaves the domain" in tb.reason
 
 
+@pytest.mark.slow   # a paving of the example with its step refinement (~3 s idle)
 def test_the_paving_proves_the_single_integrator_by_its_face_tube():
     from stlc.certify.paving import PavingOptions, pave_linearised, tube_kinds
 

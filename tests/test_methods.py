@@ -48,7 +48,7 @@ def test_evidence_round_trips_through_json(kind):
 
 #: the examples whose certification costs more than about a second run with the slow tests
 SLOW_EXAMPLES = {"segway.stl", "segway_paper.stl", "double_integrator.stl", "duffing.stl", "vanderpol.stl",
-                 "pendulum_reach.stl", "matched.stl"}
+                 "pendulum_reach.stl", "matched.stl", "single_integrator.stl"}
 
 
 @pytest.mark.parametrize("example", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_EXAMPLES else n
@@ -81,7 +81,8 @@ def test_options_are_never_mutated():
     d0, d1 = Delta0Options(), Delta1Options()
     before = (dataclasses.asdict(d0), {k: v for k, v in vars(d1).items()})
     task = load_task(ROOT / "examples" / "single_integrator.stl")
-    certify_task(task, CertifyOptions(resolution=7, cells=2, dt=0.02, delta0=d0, delta1=d1))
+    # every stage that takes these options runs; the paving (which takes none of them) does not
+    certify_task(task, CertifyOptions(resolution=7, cells=2, dt=0.02, delta0=d0, delta1=d1, paving=False))
     assert (dataclasses.asdict(d0), {k: v for k, v in vars(d1).items()}) == before
     with pytest.raises(dataclasses.FrozenInstanceError):
         CertifyOptions().resolution = 3
@@ -94,5 +95,5 @@ def test_stlc_certify_stays_callable_after_the_subpackage_is_imported():
 
     importlib.import_module("stlc.certify.compose")
     assert callable(stlc.certify)
-    cert = stlc.certify(str(ROOT / "examples" / "single_integrator.stl"), resolution=7, cells=2)
+    cert = stlc.certify(str(ROOT / "examples" / "single_integrator.stl"), resolution=7, cells=2, cells_budget=1)
     assert cert.verdict in ("certified", "not_certified") and cert.validation is None

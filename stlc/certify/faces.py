@@ -155,44 +155,46 @@ class FaceContext:
             else:
                 # the last step's speeds are a good first guess of this one's (it is checked)
                 sl, sh = speeds
-            E = None
+            # one interval evaluation per attempt: the candidate enclosure E and the 2n face
+            # regions built from the guessed speeds (sl, sh); accepted when E passes the Picard
+            # test and each face's proved speed lies within the guess (its slab then holds it)
+            found = None
             for attempt in range(APRIORI_TRIES):
                 grow = 1.5 * 2.0 ** attempt
                 e_lo = dn(lo + dn(h * grow * np.minimum(sl, 0.0)) - 1e-300)
                 e_hi = up(hi + up(h * grow * np.maximum(sh, 0.0)) + 1e-300)
                 if not self._in_domain(e_lo, e_hi):
                     return Tube(False, None, None, k, f"the tube leaves the domain X at t = {t:.3g}")
-                Flo, Fhi, ok = self._F(e_lo[None], e_hi[None])
+                # the 2n face regions: E with coordinate i in the slab its face sweeps
+                step_lo, step_hi = dn(h * np.minimum(sl, 0.0)), up(h * np.maximum(sh, 0.0))
+                slab_lo = (np.maximum(dn(lo + step_lo), e_lo), np.minimum(up(lo + step_hi), e_hi))
+                slab_hi = (np.maximum(dn(hi + step_lo), e_lo), np.minimum(up(hi + step_hi), e_hi))
+                B_lo = np.concatenate([e_lo[None, :], np.where(eye, slab_lo[0][None, :], e_lo[None, :]),
+                                       np.where(eye, slab_hi[0][None, :], e_lo[None, :])])
+                B_hi = np.concatenate([e_hi[None, :], np.where(eye, slab_lo[1][None, :], e_hi[None, :]),
+                                       np.where(eye, slab_hi[1][None, :], e_hi[None, :])])
+                Flo, Fhi, ok = self._F(B_lo, B_hi)
                 if not ok:
                     return Tube(False, None, None, k, f"f_cl is not defined on the tube at t = {t:.3g}")
-                s2l, s2h = dn(Flo[0] - dv), up(Fhi[0] + dv)
-                if (np.all(dn(lo + dn(h * np.minimum(s2l, 0.0))) >= e_lo)
-                        and np.all(up(hi + up(h * np.maximum(s2h, 0.0))) <= e_hi)):
-                    E, sl, sh = (e_lo, e_hi), s2l, s2h
+                s2l, s2h = dn(Flo[0] - dv), up(Fhi[0] + dv)          # f ± δc on E
+                # a lower (upper) bound on a face region; E's bound is one too (the region lies in E)
+                m = np.maximum(dn(np.diagonal(Flo[1:n + 1]) - dv), s2l)
+                M = np.minimum(up(np.diagonal(Fhi[n + 1:]) + dv), s2h)
+                m = dn(m - STRICT * (1.0 + np.abs(m)))
+                M = up(M + STRICT * (1.0 + np.abs(M)))
+                picard = (np.all(dn(lo + dn(h * np.minimum(s2l, 0.0))) >= e_lo)
+                          and np.all(up(hi + up(h * np.maximum(s2h, 0.0))) <= e_hi))
+                within = np.all((m >= sl) & (m <= sh) & (M >= sl) & (M <= sh))
+                if picard and within:
+                    found = (e_lo, e_hi, m, M, s2l, s2h)
                     break
-                sl, sh = np.minimum(sl, s2l), np.maximum(sh, s2h)
-            if E is None:
+                sl = np.minimum.reduce([sl, s2l, m, M])
+                sh = np.maximum.reduce([sh, s2h, m, M])
+            if found is None:
                 return Tube(False, None, None, k, f"no a priori enclosure of the step at t = {t:.3g}")
-            e_lo, e_hi = E
-            speeds = (sl, sh)
-            # the 2n face regions: E with coordinate i in the slab its face sweeps
-            slab_lo = (np.maximum(dn(lo + dn(h * np.minimum(sl, 0.0))), e_lo),
-                       np.minimum(up(lo + up(h * np.maximum(sh, 0.0))), e_hi))
-            slab_hi = (np.maximum(dn(hi + dn(h * np.minimum(sl, 0.0))), e_lo),
-                       np.minimum(up(hi + up(h * np.maximum(sh, 0.0))), e_hi))
-            R_lo = np.concatenate([np.where(eye, slab_lo[0][None, :], e_lo[None, :]),
-                                   np.where(eye, slab_hi[0][None, :], e_lo[None, :])])
-            R_hi = np.concatenate([np.where(eye, slab_lo[1][None, :], e_hi[None, :]),
-                                   np.where(eye, slab_hi[1][None, :], e_hi[None, :])])
-            Flo, Fhi, ok = self._F(R_lo, R_hi)
-            if not ok:
-                return Tube(False, None, None, k, f"f_cl is not defined on the tube at t = {t:.3g}")
-            m = dn(np.diagonal(Flo[:n]) - dv)
-            M = up(np.diagonal(Fhi[n:]) + dv)
-            m = np.minimum(np.maximum(m, sl), sh)
-            M = np.maximum(np.minimum(M, sh), sl)
-            m = dn(m - STRICT * (1.0 + np.abs(m)))
-            M = up(M + STRICT * (1.0 + np.abs(M)))
+            e_lo, e_hi, m, M, s2l, s2h = found
+            # the next step's guess: this step's speeds on E
+            speeds = (s2l, s2h)
             n_lo = dn(lo + dn(h * m))
             n_hi = up(hi + up(h * M))
             if np.any(n_lo > n_hi):
