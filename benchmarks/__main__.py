@@ -311,6 +311,13 @@ def main(argv=None) -> int:
     def stage(name):
         print(f"[{time.perf_counter() - t_start:6.1f} s] {name}", file=sys.stderr, flush=True)
 
+    # first, while this process holds no worker pools, thread pools or large arrays: the later
+    # stages' leftovers slowed the checks (subprocesses on the same 2 cores) by about 25 %
+    if quick:
+        res["check"] = {"error": "skipped with --quick"}
+    else:
+        stage("stlc check end to end")
+        res["check"] = check_e2e()
     stage("δ⁰ grid")
     res["grid"] = bench_grid.run(quick=quick, full=full)
     stage("scaling: grid points")
@@ -341,11 +348,6 @@ def main(argv=None) -> int:
     }
     stage("monitor")
     res["monitor"] = bench_monitor.run(quick=quick)
-    if quick:
-        res["check"] = {"error": "skipped with --quick"}
-    else:
-        stage("stlc check end to end")
-        res["check"] = check_e2e()
     res["total_s"] = time.perf_counter() - t_start
     md = table(res)
     res["table_markdown"] = md
