@@ -489,7 +489,8 @@ def test_bounds_contain_the_robustness_of_every_signal_between_them(case, data):
     np.testing.assert_array_equal(elo, ehi)
     np.testing.assert_array_equal(elo, fast(f, times, sig[:len(P)]).signal)
     inner = data.draw(st.floats(0, 1))
-    mixed = {p: lo[p] + inner * (hi[p] - lo[p]) for p in P}
+    # clipped: lo + 1.0·(hi − lo) can round one ulp above hi
+    mixed = {p: np.clip(lo[p] + inner * (hi[p] - lo[p]), lo[p], hi[p]) for p in P}
     want = np.array(ref.signal(f, list(times), lambda p, j: mixed[p][j]))
     assert np.all(blo[0] <= want) and np.all(want <= bhi[0])
 
