@@ -561,7 +561,7 @@ def _samples_inside(rng, lo, hi, k):
     t = rng.random((k,) + lo.shape)
     t[0] = 0.0
     t[1] = 1.0
-    return lo + t * (hi - lo)
+    return np.clip(lo + t * (hi - lo), lo, hi)     # lo + 1.0·(hi − lo) can round above hi
 
 
 @pytest.mark.parametrize("n", [2, 3, 4])
