@@ -16,6 +16,7 @@ from stlc.certify.sets import initial_hull
 from stlc.model import model_from_text
 from stlc.task import load_task
 from tests.reference.falsify_ref import rk4
+from tests.reference.tube_ref import runs_inside
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -77,11 +78,9 @@ def test_disturbed_trajectories_stay_inside_the_face_tube():
     D = delta * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
     D[2::3] = delta * corner
     S = rk4(task.kernels.f_cl, X0, D, dt)
-    t = np.arange(steps + 1) * dt
-    k = np.minimum((t / ctx.h).astype(int), ctx.N)
-    inside = (S >= lo[k][None] - 1e-9) & (S <= hi[k][None] + 1e-9)
-    inside_prev = (S >= lo[np.maximum(k - 1, 0)][None] - 1e-9) & (S <= hi[np.maximum(k - 1, 0)][None] + 1e-9)
-    assert np.all(inside.all(axis=-1) | inside_prev.all(axis=-1))
+    assert runs_inside(S, lo, hi, ctx.h, ctx.N, dt)
+    # the check can fail: the runs reach the tube's lower faces (a box trimmed there misses them)
+    assert not runs_inside(S, lo + 0.1 * (hi - lo), hi, ctx.h, ctx.N, dt)
     # not vacuous: at the horizon the tube is a small box around the goal
     assert np.max(hi[-1] - lo[-1]) < 0.2
 

@@ -19,6 +19,7 @@ from stlc.model import model_from_text
 from stlc.parallel import blas_threads
 from stlc.task import load_task
 from tests.reference.falsify_ref import rk4
+from tests.reference.tube_ref import runs_inside
 
 ROOT = Path(__file__).resolve().parents[1]
 VDP = (ROOT / "examples" / "vanderpol.yaml").read_text()
@@ -131,12 +132,7 @@ def test_disturbed_trajectories_stay_inside_the_proved_tube(vdp):
     theta = np.where(np.arange(N)[:, None] % 2 == 0, ang, flip[:, piece])
     D = delta * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
     S = rk4(task.kernels.f_cl, X0, D, dt)
-    t = np.arange(steps + 1) * dt
-    k = np.minimum((t / ctx.h).astype(int), ctx.N)
-    inside = (S >= lo[k][None] - 1e-9) & (S <= hi[k][None] + 1e-9)
-    # a sample on a step boundary may belong to the step before
-    inside_prev = (S >= lo[np.maximum(k - 1, 0)][None] - 1e-9) & (S <= hi[np.maximum(k - 1, 0)][None] + 1e-9)
-    assert np.all(inside.all(axis=-1) | inside_prev.all(axis=-1))
+    assert runs_inside(S, lo, hi, ctx.h, ctx.N, dt)
     # the tube is not trivially wide: its largest half-width is well below the domain's
     assert np.max(hi - lo) < 0.5 * np.min(task.domain.hi - task.domain.lo)
 

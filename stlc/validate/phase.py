@@ -51,12 +51,17 @@ def _binding_conjunct(conjuncts: Sequence[Mapping], delta: float) -> tuple[int, 
     return best
 
 
+def _binding(conjuncts: Sequence[Mapping], delta: float | None) -> tuple[int, Mapping, Mapping] | None:
+    """:func:`_binding_conjunct` for a finite δᵀ ≥ 0 (None otherwise)."""
+    if delta is None or not (math.isfinite(delta) and delta >= 0):
+        return None
+    return _binding_conjunct(conjuncts, delta)
+
+
 def phase_plane_inputs(conjuncts: Sequence[Mapping], delta: float | None) -> dict | None:
     """What :func:`phase_plane` depends on besides the task, its seed and dt: δᵀ, the binding
     conjunct and its tube (no timings), as data for a cache key; None when there is no figure."""
-    if delta is None or not (math.isfinite(delta) and delta >= 0):
-        return None
-    found = _binding_conjunct(conjuncts, delta)
+    found = _binding(conjuncts, delta)
     if found is None:
         return None
     i, conj, tube = found
@@ -79,9 +84,7 @@ def phase_plane(task, conjuncts: Sequence[Mapping], delta: float | None, *, seed
     from ._common import downsample_index
     from .montecarlo import validate
 
-    if delta is None or not (math.isfinite(delta) and delta >= 0):
-        return None
-    found = _binding_conjunct(conjuncts, delta)
+    found = _binding(conjuncts, delta)
     if found is None:
         return None
     i, conj, tube = found
