@@ -65,3 +65,36 @@ def test_the_region_ceiling_reuses_the_grids_of_the_full_run(di, monkeypatch):
     monkeypatch.setattr(delta0, "grid_estimate", lambda *a, **k: calls.append(1) or real(*a, **k))
     assert METHODS["delta0_region"].dominated(conjs[0], ctx, 10.0)
     assert calls == []
+
+
+def test_a_method_blind_to_the_channel_is_compared_before_its_division_by_the_gain():
+    """A method that ignores B_d reports δ_w / g: it beats δ in hand only if its own proof beats
+    δ·g.  With g = 0.5 the ceiling is asked about half the value; a channel-aware method about
+    the value itself; with B_d = 0 (every proof unbounded) nothing is ruled out."""
+    from stlc.certify.context import beat_before_channel
+    from stlc.numerics.channel import Channel
+
+    half = Channel(((0.5,), (0.0,)), "2")
+    assert half.gain() >= 0.5
+    blind, aware = METHODS["polyline"], METHODS["delta0_region"]
+    assert not blind.channel_aware and aware.channel_aware
+    b = beat_before_channel(blind, 0.3, half)
+    assert b <= 0.3 * half.gain() and b == pytest.approx(0.15, rel=1e-9)
+    assert beat_before_channel(aware, 0.3, half) == 0.3
+    assert beat_before_channel(blind, 0.3, Channel(((0.0,), (0.0,)), "2")) is None
+    assert beat_before_channel(blind, 0.3, None) == 0.3
+
+
+def test_under_a_channel_the_region_grid_bounds_only_the_sign():
+    """`matched.stl` (d on dv/dt only): the δ⁰ proof divides by ‖B_dᵀ∇h‖, which the grid of q
+    (divided by ‖∇h‖) does not bound, so a region with a non-negative grid value is never ruled
+    out, however large the value in hand."""
+    from stlc.certify.delta0 import region_ceilings
+
+    task = load_task(str(ROOT / "examples" / "matched.stl"), None, cache=False)
+    assert not task.channel.default
+    ctx = Context.make(task, CertifyOptions())
+    conj = next(c for c in classify(task.spec.formula) if METHODS["delta0_region"].applies(c, ctx) is None)
+    out = region_ceilings(ctx, conj)
+    assert any(v is not None and v >= 0 for _, v, _ in out), out
+    assert METHODS["delta0_region"].dominated(conj, ctx, 1e6) is None

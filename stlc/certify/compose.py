@@ -26,7 +26,7 @@ from typing import Any
 from ..errors import UsageError
 from ..results import Assumption, ConjunctResult
 from ..spec.fragments import DELTA0, DELTA1, MONITOR_ONLY, classify
-from .context import CertifyOptions, Context
+from .context import CertifyOptions, Context, beat_before_channel
 from .protocol import CHOSEN, FAILED, NOT_APPLICABLE, PAPER, SKIPPED, SOUND, VERIFIED, MethodResult
 
 #: the sound methods in the order that breaks a tie between equal values (the paper's own
@@ -203,10 +203,13 @@ def schedule(ctx: Context, conjs) -> list[list[MethodResult]]:
         ceiling = getattr(m, "dominated", None)
         t0 = time.perf_counter()
         why = None
-        if ceiling is not None and values[i] > -math.inf:
+        # the value the method's own proof must beat (a method blind to the disturbance channel
+        # has its result divided by the channel's gain afterwards)
+        beat = beat_before_channel(m, values[i], ctx.task.channel) if values[i] > -math.inf else None
+        if ceiling is not None and beat is not None:
             # a function of the task, the options, the conjunct and the value to beat: kept on disk
-            why = ctx.cached(("dominated", m.name, conjs[i].formula, float(values[i])),
-                             lambda: ceiling(conjs[i], ctx, values[i]), persist=True)
+            why = ctx.cached(("dominated", m.name, conjs[i].formula, float(beat)),
+                             lambda: ceiling(conjs[i], ctx, beat), persist=True)
         if why:
             # its time is that of the check that showed it
             skip(i, m, f"not computed (dominated by the value in hand δ = {values[i]:.6g}: {why})",

@@ -33,6 +33,22 @@ import numpy as np
 
 from ..results import Assumption
 
+def beat_before_channel(method: Any, beat: float, channel: Any) -> float | None:
+    """The value a method's own proof must exceed so that its result, after
+    :func:`through_channel`, exceeds ``beat``: ``beat`` itself for a ``channel_aware`` method or
+    the default channel, else ``beat·g`` rounded down (the result is ``δ_w/g`` rounded down, so
+    ``δ_w ≤ beat·g`` gives a result ≤ beat); None where no value is dominated (``g = 0``: any
+    proof is unbounded)."""
+    if channel is None or channel.default or getattr(method, "channel_aware", False):
+        return beat
+    g = channel.gain()
+    if g == 0.0:
+        return None
+    from ..numerics import interval as iv
+
+    return float(iv.round_down(np.float64(beat) * np.float64(g)))
+
+
 def through_channel(method: Any, result: Any, channel: Any) -> Any:
     """A method's result under the task's disturbance channel.
 

@@ -43,6 +43,11 @@ class Delta0Region(MethodBase):
         if ctx.task.kernels.f_cl_expr is None:
             return None          # fails at once, with its own reason
         out = region_ceilings(ctx, conj)
+        ch = getattr(ctx.task, "channel", None)
+        if ch is not None and not ch.default and any(v is not None and v >= 0 for _, v, _ in out):
+            # the grid's q divides by ‖∇h‖₂, the proof under a channel by ‖B_dᵀ∇h‖_q: only the
+            # sign of a grid value bounds the proof's (a negative one fails the region either way)
+            return None
         # a grid value is a float evaluation of q: keep a relative margin against its rounding
         if not out or any(v is not None and v > beat * (1 - 1e-9) + 1e-300 for _, v, _ in out):
             return None
