@@ -24,12 +24,23 @@ def di():
     return ctx, classify(task.spec.formula)
 
 
+_RUNS: dict = {}
+
+
+def _full(name, conj, ctx):
+    """The method's full run (once per module: the tests below share it)."""
+    key = (name, conj.text)
+    if key not in _RUNS:
+        _RUNS[key] = METHODS[name].run(conj, ctx)
+    return _RUNS[key]
+
+
 @pytest.mark.parametrize("name,k", [("polyline", 0), ("polyline", 1), ("delta0_region", 0)])
 def test_a_method_is_never_ruled_out_below_its_own_value(di, name, k):
     ctx, conjs = di
     m, conj = METHODS[name], conjs[k]
     assert m.applies(conj, ctx) is None
-    full = m.run(conj, ctx)
+    full = _full(name, conj, ctx)
     assert full.holds and full.value > 0.01, (name, k, full.reason)
     # just below what it certifies: it can beat that, so it must not be ruled out
     assert m.dominated(conj, ctx, full.value * (1 - 1e-6)) is None
@@ -46,7 +57,7 @@ def test_the_polyline_ceiling_is_above_every_variant(di):
     ctx, conjs = di
     m = METHODS["polyline"]
     for conj in conjs:
-        ev = m.run(conj, ctx).evidence
+        ev = _full("polyline", conj, ctx).evidence
         best = max(v for v in ev.bounds.values() if v is not None)
         assert best == pytest.approx(ev.value)
         for v in ev.bounds.values():
@@ -59,7 +70,7 @@ def test_the_region_ceiling_reuses_the_grids_of_the_full_run(di, monkeypatch):
     from stlc.certify import delta0
 
     ctx, conjs = di
-    METHODS["delta0_region"].run(conjs[0], ctx)
+    _full("delta0_region", conjs[0], ctx)
     calls = []
     real = delta0.grid_estimate
     monkeypatch.setattr(delta0, "grid_estimate", lambda *a, **k: calls.append(1) or real(*a, **k))
