@@ -663,10 +663,7 @@ def region_delta0(ctx, conj: Conjunct) -> dict:
     """Theorem 1 made sound (module docstring): a rigorous lower bound of the min-max on a set
     that provably keeps its trajectories (``inside``, ``faces``, ``lyapunov``, or the user's
     ``assume invariant``).  Returns the value, why not, its details and assumptions."""
-    task, opts = ctx.task, ctx.delta0
-    lits = smooth_barriers(literal_barriers(conj, task), task)
-    r = opts.resolution or default_resolution(len(task.state_names))
-    cert, reason, details, assumptions = _certified(conj, task, lits, opts, r, None, memo=_region_memo(ctx, conj))
+    cert, reason, details, assumptions = _certified(*_region_args(ctx, conj), None, memo=_region_memo(ctx, conj))
     assumptions = list(assumptions)
     if cert is None:
         paper = paper_delta0(ctx, conj).get("paper")
@@ -685,10 +682,14 @@ def region_ceilings(ctx, conj: Conjunct) -> list[tuple[str, float | None, str]]:
     whatever the sound stage gives.  The certified value of a region is ≤ its ceiling, the
     smallest over its barriers of the grid minimum of q at the γ the sound stage would try (a
     sound lower bound of a minimum is ≤ the value of q at any point of the set)."""
+    return _certified(*_region_args(ctx, conj), None, memo=_region_memo(ctx, conj), ceilings=True)
+
+
+def _region_args(ctx, conj: Conjunct) -> tuple:
+    """(conj, task, barriers, options, grid resolution) of the regions' certification."""
     task, opts = ctx.task, ctx.delta0
     lits = smooth_barriers(literal_barriers(conj, task), task)
-    r = opts.resolution or default_resolution(len(task.state_names))
-    return _certified(conj, task, lits, opts, r, None, memo=_region_memo(ctx, conj), ceilings=True)
+    return conj, task, lits, opts, opts.resolution or default_resolution(len(task.state_names))
 
 
 def _region_memo(ctx, conj: Conjunct) -> Callable[[Any, Callable[[], Any]], Any]:

@@ -92,7 +92,6 @@ class FaceContext:
         # the saturation slopes enter Jacobians, not f_cl itself: evaluated only if it names them
         self._slopes = any(v in self.fprog.names for v in self.extra)
         ch = task.channel
-        self.channel = ch
         self.d_rows = np.ones(n) if ch.default else ch.support_of_magnitudes(np.eye(n))
         self.lit_progs: dict = {}
         self.evaluations = 0
@@ -205,9 +204,4 @@ class FaceContext:
         return Tube(True, out_lo, out_hi, self.N + 1)
 
 
-def face_context(task, formula: ir.Formula, opts: LinearisedOptions, *, initial: tuple,
-                 h: float | None = None) -> FaceContext:
-    return FaceContext(task, formula, opts, initial=initial, h=h)
-
-
-__all__ = ["FaceContext", "face_context"]
+__all__ = ["FaceContext"]

@@ -107,10 +107,10 @@ class CellProver:
         if ctx is None:
             try:
                 if kind == "faces":
-                    from .faces import face_context
+                    from .faces import FaceContext
 
                     # the x* tube's step: the same grid for every cell, whichever comes first
-                    ctx = face_context(self.task, self.formula, self.lin_opts, initial=(lo, hi), h=self.lin_ctx.h)
+                    ctx = FaceContext(self.task, self.formula, self.lin_opts, initial=(lo, hi), h=self.lin_ctx.h)
                 else:
                     from .tvlin import tv_context
 
@@ -143,9 +143,9 @@ class CellProver:
                 ctx = tv_context(self.task, self.formula, fine, initial=(lo, hi))
                 return None if ctx.failed else ctx
             if kind == "faces":
-                from .faces import face_context
+                from .faces import FaceContext
 
-                return face_context(self.task, self.formula, fine, initial=(lo, hi), h=float(step))
+                return FaceContext(self.task, self.formula, fine, initial=(lo, hi), h=float(step))
             ctx = _Context(self.task, 0.0, float(ir.horizon(self.formula)), fine,
                            points=interval_ends(self.formula))
             ctx.set_initial(lo, hi)

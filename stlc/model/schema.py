@@ -37,6 +37,7 @@ import numpy as np
 from ..errors import ModelError, Span, SpecError, did_you_mean
 from ..numerics.channel import MAX_INPUTS, Channel, identity_channel
 from ..spec import ir
+from .memo import memo
 
 TOP_KEYS = ("name", "description", "source", "states", "inputs", "parameters", "dynamics", "controller",
             "disturbance")
@@ -726,7 +727,7 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
                                 hint=f"{req} is a diagonal list or a full matrix")
         Q = _matrix(ctx, ("controller", "Q"), raw["Q"], n, n, diag_ok=True, params=params)
         R = _matrix(ctx, ("controller", "R"), raw["R"], m, m, diag_ok=True, params=params)
-        K, P, _ = _memo("lqr", [A, B, Q, R], lambda: C.lqr(A, B, Q, R, where=where))
+        K, P, _ = memo("lqr", [A, B, Q, R], lambda: C.lqr(A, B, Q, R, where=where))
         P_kind = "riccati"
         law_t = C.linear_law(K, state_names, x_eq, u_eq)
     elif ctype == "linear":
@@ -752,7 +753,7 @@ def _controller(ctx: _Ctx, raw: Any, states: list[State], inputs: list[Input],
     if is_fixed and np.all(np.isfinite(A_cl)):
         eig = tuple(complex(v) for v in np.linalg.eigvals(A_cl))
         if P is None:
-            P = _memo("lyapunov_P", [A_cl], lambda: C.lyapunov_P(A_cl))
+            P = memo("lyapunov_P", [A_cl], lambda: C.lyapunov_P(A_cl))
             P_kind = "lyapunov" if P is not None else None
     sat = [u.name for u, v in zip(inputs, u_eq)
            if (u.lo is not None and v <= u.lo) or (u.hi is not None and v >= u.hi)]
@@ -869,7 +870,7 @@ def _autonomous(ctx, states, params, dynamics) -> Controller:
     A, _ = _linearise(ctx, dynamics, names, [], params, x_eq, np.zeros(0))
     fixed = _residual(dynamics, names, [], params, x_eq, np.zeros(0))
     if np.all(np.abs(fixed) <= EQUILIBRIUM_TOL) and np.all(np.isfinite(A)):
-        P = _memo("lyapunov_P", [A], lambda: C.lyapunov_P(A))
+        P = memo("lyapunov_P", [A], lambda: C.lyapunov_P(A))
         return Controller("none", equilibrium=tuple((n, 0.0) for n in names), A=_mat(A), A_cl=_mat(A),
                           eigenvalues=tuple(complex(v) for v in np.linalg.eigvals(A)),
                           P=_mat(P), P_kind="lyapunov" if P is not None else None)
@@ -890,16 +891,9 @@ def _equilibrium(ctx, raw, state_names, input_names) -> dict[str, float]:
     return out
 
 
-def _memo(what, parts, build):
-    from .memo import memo
-
-    return memo(what, parts, build)
-
-
 def _jacobian_at(exprs, wrt, at, params):
     """:func:`stlc.symbolic.expr.jacobian_at`, through the model cache (:mod:`stlc.model.memo`)."""
     from ..spec.printer import print_expr
-    from .memo import memo
 
     def build():
         from ..symbolic.expr import jacobian_at
@@ -912,7 +906,6 @@ def _jacobian_at(exprs, wrt, at, params):
 def _evaluate_at(exprs, at, params):
     """:func:`stlc.symbolic.expr.evaluate_at`, through the model cache."""
     from ..spec.printer import print_expr
-    from .memo import memo
 
     def build():
         from ..symbolic.expr import evaluate_at
